@@ -1,0 +1,10 @@
+//! Learning only: the goal-conditioned environment interface, seeding, and (in later issues)
+//! networks, DDPG, HER replay, noise, the decision block and checkpoints.
+//!
+//! This crate knows nothing of robots: an environment is anything that implements [`GoalEnv`].
+#![warn(missing_docs)]
+
+pub mod env;
+pub mod seed;
+
+pub use env::{EnvError, EnvSpec, GoalEnv, GoalObs, StepResult};

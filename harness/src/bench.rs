@@ -1,0 +1,204 @@
+//! Benchmarks printed as JSON by `harness bench …`. Medians over repeated runs, with a reference
+//! measured in the same invocation where a ratio is reported.
+
+use agents::GoalEnv;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+use std::time::Instant;
+
+use crate::env::config::{EnvConfig, SimMode};
+use crate::env::{BuildError, ReachAvoidEnv};
+
+/// Why a benchmark could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum BenchError {
+    /// The environment could not be built.
+    #[error("{0}")]
+    Build(#[from] BuildError),
+    /// The environment failed while running.
+    #[error("{0}")]
+    Env(#[from] agents::EnvError),
+}
+
+/// Result of `harness bench env` for one simulation mode.
+#[derive(Debug, Clone, Serialize)]
+pub struct EnvBench {
+    /// `kinematic` or `physics`.
+    pub mode: String,
+    /// Median environment steps per second over the repeats (single thread).
+    pub env_steps_per_s: f64,
+    /// Steps per second of every repeat.
+    pub repeats_steps_per_s: Vec<f64>,
+    /// Steps per repeat.
+    pub steps: u64,
+    /// Episodes per repeat.
+    pub episodes: u64,
+    /// Median microseconds per step.
+    pub us_per_step: f64,
+    /// Median microseconds per reset (episode sampling included).
+    pub us_per_reset: f64,
+    /// Physics substeps per control step (0 in kinematic mode).
+    pub substeps: usize,
+    /// Largest TCP tracking error at the end of a control step (m): distance between the TCP and
+    /// the forward kinematics of the commanded joints.
+    pub max_tracking_err_m: f64,
+    /// Fraction of steps with an obstacle present.
+    pub obstacle_present_fraction: f64,
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(|a, b| a.total_cmp(b));
+    v[v.len() / 2]
+}
+
+/// Runs random actions in the paper scenario with the obstacle always present.
+pub fn bench_env(
+    mode: SimMode,
+    steps: u64,
+    repeats: usize,
+    seed: u64,
+) -> Result<EnvBench, BenchError> {
+    let mut cfg = EnvConfig::paper();
+    cfg.control.mode = mode;
+    cfg.episode.p_obs = 1.0;
+    let mut env = ReachAvoidEnv::new(cfg, seed)?;
+    let substeps = env.arm().physics().map_or(0, |p| p.substeps());
+    let mut rates = Vec::new();
+    let mut step_us = Vec::new();
+    let mut reset_us = Vec::new();
+    let mut episodes = 0;
+    let mut max_track: f64 = 0.0;
+    let mut present = 0u64;
+    let mut total = 0u64;
+    for r in 0..repeats {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ (r as u64 + 1));
+        let mut reset_time = 0.0;
+        let mut n_resets = 0u64;
+        let t0 = Instant::now();
+        let tr = Instant::now();
+        env.reset(Some(seed + r as u64))?;
+        reset_time += tr.elapsed().as_secs_f64();
+        n_resets += 1;
+        let mut done = 0;
+        while done < steps {
+            let a: [f32; 3] = [
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+            ];
+            let s = env.step(&a)?;
+            done += 1;
+            let rec = env.record();
+            present += u64::from(rec.meas.present > 0);
+            total += 1;
+            if mode == SimMode::Physics && r == 0 {
+                let p = env.arm().model().fk(env.arm().q_cmd()).translation.vector;
+                max_track = max_track.max((p - env.arm().tcp().translation.vector).norm());
+            }
+            if s.truncated || s.terminated {
+                let tr = Instant::now();
+                env.reset(None)?;
+                reset_time += tr.elapsed().as_secs_f64();
+                n_resets += 1;
+            }
+        }
+        let el = t0.elapsed().as_secs_f64();
+        rates.push(steps as f64 / el);
+        step_us.push((el - reset_time) / steps as f64 * 1e6);
+        reset_us.push(reset_time / n_resets as f64 * 1e6);
+        episodes = n_resets;
+    }
+    let repeats_steps_per_s = rates.clone();
+    Ok(EnvBench {
+        mode: format!("{mode:?}").to_lowercase(),
+        env_steps_per_s: median(&mut rates),
+        repeats_steps_per_s,
+        steps,
+        episodes,
+        us_per_step: median(&mut step_us),
+        us_per_reset: median(&mut reset_us),
+        substeps,
+        max_tracking_err_m: max_track,
+        obstacle_present_fraction: present as f64 / total.max(1) as f64,
+    })
+}
+
+/// Result of `harness bench ik`: our damped least squares against rapier's multibody IK on the
+/// same random workspace targets (fixed tool orientation), both warm-started from home.
+#[derive(Debug, Clone, Serialize)]
+pub struct IkBench {
+    /// Targets tried.
+    pub targets: usize,
+    /// Our DLS: targets within 0.1 mm and 1e-3 rad.
+    pub dls_reached: usize,
+    /// Our DLS: median microseconds per solve.
+    pub dls_us_median: f64,
+    /// Our DLS: largest position error among reached targets (m).
+    pub dls_max_err_m: f64,
+    /// Our DLS: median position error (m).
+    pub dls_median_err_m: f64,
+    /// rapier `Multibody::inverse_kinematics`: targets within 0.1 mm and 1e-3 rad.
+    pub rapier_reached: usize,
+    /// rapier: median microseconds per solve.
+    pub rapier_us_median: f64,
+    /// rapier: median position error (m).
+    pub rapier_median_err_m: f64,
+    /// rapier: joint-limit violations among its solutions (it does not enforce limits).
+    pub rapier_limit_violations: usize,
+}
+
+/// Compares the two IK solvers on `n` random targets of the paper workspace.
+pub fn bench_ik(n: usize, seed: u64) -> Result<IkBench, BenchError> {
+    let cfg = EnvConfig::paper();
+    let env = ReachAvoidEnv::new(cfg.clone(), seed)?;
+    let model = env.arm().model().clone();
+    let mut phys =
+        crate::sim::physics::PhysicsArm::new(&model, cfg.control.physics, cfg.control.control_dt_s)
+            .map_err(BuildError::from)?;
+    let home = env.home().to_vec();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let ws = cfg.episode.workspace;
+    let (mut d_us, mut r_us, mut d_err, mut r_err) = (vec![], vec![], vec![], vec![]);
+    let (mut d_ok, mut r_ok, mut viol) = (0, 0, 0);
+    let mut d_max: f64 = 0.0;
+    for _ in 0..n {
+        let p = [0, 1, 2].map(|i| rng.random_range(ws.min_m[i]..ws.max_m[i]));
+        let target = env.tcp_pose_at(p);
+        let t = Instant::now();
+        let sol = model.ik(&target, &home, &home, &cfg.robot.ik);
+        d_us.push(t.elapsed().as_secs_f64() * 1e6);
+        let rot_ok = |q: &[f64]| (model.fk(q).rotation.inverse() * target.rotation).angle() < 1e-3;
+        let err = (model.fk(&sol.q).translation.vector - target.translation.vector).norm();
+        d_err.push(err);
+        if err < 1e-4 && rot_ok(&sol.q) {
+            d_ok += 1;
+            d_max = d_max.max(err);
+        }
+        let t = Instant::now();
+        let q = phys.rapier_ik(&model, &target, &home, 60);
+        r_us.push(t.elapsed().as_secs_f64() * 1e6);
+        let err = (model.fk(&q).translation.vector - target.translation.vector).norm();
+        r_err.push(err);
+        if err < 1e-4 && rot_ok(&q) {
+            r_ok += 1;
+        }
+        if q.iter()
+            .zip(&model.joints)
+            .any(|(v, j)| *v < j.lower || *v > j.upper)
+        {
+            viol += 1;
+        }
+    }
+    Ok(IkBench {
+        targets: n,
+        dls_reached: d_ok,
+        dls_us_median: median(&mut d_us),
+        dls_max_err_m: d_max,
+        dls_median_err_m: median(&mut d_err),
+        rapier_reached: r_ok,
+        rapier_us_median: median(&mut r_us),
+        rapier_median_err_m: median(&mut r_err),
+        rapier_limit_violations: viol,
+    })
+}

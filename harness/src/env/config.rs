@@ -1,0 +1,473 @@
+//! Configuration of the reach-avoid environment. Every field has a default (the paper's setting
+//! where the paper gives one) and a unit. Validation names the offending field.
+
+use serde::{Deserialize, Serialize};
+use std::path::PathBuf;
+
+use crate::sim::obstacle::ShapeSpec;
+use crate::sim::physics::PhysicsConfig;
+use crate::sim::robot::IkOptions;
+
+/// An invalid configuration value.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{field}: expected {expected}, found {found}")]
+pub struct ConfigError {
+    /// Dotted field path, e.g. `workspace.min_m[0]`.
+    pub field: String,
+    /// What was expected.
+    pub expected: String,
+    /// What was found.
+    pub found: String,
+}
+
+impl ConfigError {
+    /// Builds an error.
+    pub fn new(
+        field: impl Into<String>,
+        expected: impl Into<String>,
+        found: impl ToString,
+    ) -> Self {
+        Self {
+            field: field.into(),
+            expected: expected.into(),
+            found: found.to_string(),
+        }
+    }
+}
+
+/// How the arm is simulated.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum SimMode {
+    /// Joints reach the (speed-limited) IK solution at the end of each control period. Fast.
+    #[default]
+    Kinematic,
+    /// rapier multibody with position motors tracking a ramp over the control period.
+    Physics,
+}
+
+/// The robot: a URDF and how it is used.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RobotConfig {
+    /// Built-in model name (`rv12sdl`, `offset6`), used when `urdf` is not set.
+    pub model: String,
+    /// Path of a URDF file; overrides `model`.
+    pub urdf: Option<PathBuf>,
+    /// Name of the tool-centre-point link.
+    pub tcp_link: String,
+    /// Home joint angles (degrees): IK seed and restart point. Default (0, 0, 90, 0, 90, 0).
+    pub home_deg: Vec<f64>,
+    /// Fixed tool orientation as roll, pitch, yaw (rad) in the base frame; default: the TCP
+    /// orientation at the home pose (tool pointing down, −z, for the RV-12SDL).
+    pub tool_rpy_rad: Option<[f64; 3]>,
+    /// Fraction of each joint's URDF speed limit that may be used (0, 1].
+    pub speed_scale: f64,
+    /// Inverse-kinematics solver settings.
+    pub ik: IkOptions,
+}
+
+impl Default for RobotConfig {
+    fn default() -> Self {
+        Self {
+            model: "rv12sdl".into(),
+            urdf: None,
+            tcp_link: "tcp".into(),
+            home_deg: vec![0.0, 0.0, 90.0, 0.0, 90.0, 0.0],
+            tool_rpy_rad: None,
+            speed_scale: 1.0,
+            ik: IkOptions::default(),
+        }
+    }
+}
+
+/// Cartesian TCP control.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ControlConfig {
+    /// Simulation mode.
+    pub mode: SimMode,
+    /// Largest TCP displacement per step along each axis (m): action `a ∈ [-1,1]³` times this.
+    pub max_step_m: f64,
+    /// Control period (s). Default 1/15 s, the sensor head's 15 Hz sampling rate, so that every
+    /// decision sees a fresh obstacle distance.
+    pub control_dt_s: f64,
+    /// Physics-mode settings.
+    pub physics: PhysicsConfig,
+}
+
+impl Default for ControlConfig {
+    fn default() -> Self {
+        Self {
+            mode: SimMode::Kinematic,
+            max_step_m: 0.05,
+            control_dt_s: 1.0 / 15.0,
+            physics: PhysicsConfig::default(),
+        }
+    }
+}
+
+/// An axis-aligned box in the base frame.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Aabb {
+    /// Lower corner x, y, z (m).
+    pub min_m: [f64; 3],
+    /// Upper corner x, y, z (m).
+    pub max_m: [f64; 3],
+}
+
+impl Aabb {
+    /// Whether `p` lies inside (boundary included).
+    pub fn contains(&self, p: [f64; 3]) -> bool {
+        (0..3).all(|i| p[i] >= self.min_m[i] && p[i] <= self.max_m[i])
+    }
+
+    /// Clips `p` into the box.
+    pub fn clip(&self, p: [f64; 3]) -> [f64; 3] {
+        [0, 1, 2].map(|i| p[i].clamp(self.min_m[i], self.max_m[i]))
+    }
+
+    fn validate(&self, field: &str, allow_flat: bool) -> Result<(), ConfigError> {
+        for i in 0..3 {
+            for (name, v) in [("min_m", self.min_m[i]), ("max_m", self.max_m[i])] {
+                if !v.is_finite() {
+                    return Err(ConfigError::new(
+                        format!("{field}.{name}[{i}]"),
+                        "a finite number (m)",
+                        v,
+                    ));
+                }
+            }
+            let bad = if allow_flat {
+                self.min_m[i] > self.max_m[i]
+            } else {
+                self.min_m[i] >= self.max_m[i]
+            };
+            if bad {
+                return Err(ConfigError::new(
+                    format!("{field}.min_m[{i}]"),
+                    format!("a value below {field}.max_m[{i}] = {}", self.max_m[i]),
+                    self.min_m[i],
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Which reading of the paper's `p_gptp` to use (the text and Algorithm 1 disagree).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum GptpReading {
+    /// §2.3.2 text: `p_gptp` is the probability that the start is on the **same** side as the goal.
+    #[default]
+    Text,
+    /// Algorithm 1 lines 10–13: same side when `uniform > p_gptp`, i.e. with probability `1 − p_gptp`.
+    Algorithm,
+}
+
+/// Episode generation (Algorithm 1).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EpisodeConfig {
+    /// Steps per episode (time limit; truncation, not termination).
+    pub max_steps: u32,
+    /// Probability that the obstacle is present (paper: 0.9).
+    pub p_obs: f64,
+    /// Start/goal side probability (paper: 0.1); meaning set by `gptp_reading`.
+    pub p_gptp: f64,
+    /// Reading of `p_gptp`.
+    pub gptp_reading: GptpReading,
+    /// Where start and goal are drawn uniformly (m). Paper: x 0.7–1.05, y ±0.45, z 0.6–0.9.
+    pub workspace: Aabb,
+    /// Where the obstacle reference point is drawn uniformly (m); a flat axis is constant.
+    /// Paper: x 0.85–1.05, y ±0.1, z constant (0.6 here: the 1.2 m box spans z 0–1.2).
+    pub obstacle_region: Aabb,
+    /// Shape of the sampled obstacle (paper: 0.07 × 0.1 × 1.2 m cuboid).
+    pub obstacle_shape: ShapeSpec,
+    /// Step at which a sampled obstacle appears (0 = present from the start).
+    pub appear_step: u32,
+    /// Goals closer than this to the obstacle surface (m) are rejected (the "forbidden zone").
+    pub goal_margin_m: f64,
+    /// Starts closer than this to the obstacle surface (m) are rejected.
+    pub start_margin_m: f64,
+    /// Whether a start must also leave every arm link clear of the obstacle.
+    pub start_link_clearance: bool,
+    /// Draws before episode generation gives up.
+    pub max_draws: u32,
+}
+
+impl Default for EpisodeConfig {
+    fn default() -> Self {
+        Self {
+            max_steps: 50,
+            p_obs: 0.9,
+            p_gptp: 0.1,
+            gptp_reading: GptpReading::Text,
+            workspace: Aabb {
+                min_m: [0.7, -0.45, 0.6],
+                max_m: [1.05, 0.45, 0.9],
+            },
+            obstacle_region: Aabb {
+                min_m: [0.85, -0.1, 0.6],
+                max_m: [1.05, 0.1, 0.6],
+            },
+            obstacle_shape: ShapeSpec::paper_cuboid(),
+            appear_step: 0,
+            goal_margin_m: 0.05,
+            start_margin_m: 0.05,
+            start_link_clearance: true,
+            max_draws: 10_000,
+        }
+    }
+}
+
+/// Which of the paper's rewards (§2.3.4).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum RewardKind {
+    /// Agent#1: `R = −‖a − g‖ + R_obs`.
+    #[default]
+    Dobs,
+    /// Agent#2: `R = −‖a − g‖ − w_dtr · d_tr`.
+    Dtr,
+}
+
+/// Reward weights.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RewardConfig {
+    /// Reward kind.
+    pub kind: RewardKind,
+    /// `w_obs` (paper 0.5).
+    pub w_obs: f64,
+    /// `d_robs` (m): R_obs is zero beyond this distance (paper 0.115).
+    pub d_robs_m: f64,
+    /// ε inside the logarithm (m) (paper 1e-5).
+    pub log_eps_m: f64,
+    /// `w_dtr` (paper 20).
+    pub w_dtr: f64,
+    /// Penalty per step with contact `c = 1` (paper's formulas: 0).
+    pub w_contact: f64,
+}
+
+impl Default for RewardConfig {
+    fn default() -> Self {
+        Self {
+            kind: RewardKind::Dobs,
+            w_obs: 0.5,
+            d_robs_m: 0.115,
+            log_eps_m: 1e-5,
+            w_dtr: 20.0,
+            w_contact: 0.0,
+        }
+    }
+}
+
+/// When an episode terminates before the time limit (paper: never).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct TerminationConfig {
+    /// Terminate when ‖a − g‖ is below this (m); `None` = never.
+    pub success_m: Option<f64>,
+    /// Terminate on contact.
+    pub on_contact: bool,
+}
+
+/// The whole environment configuration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EnvConfig {
+    /// Robot.
+    pub robot: RobotConfig,
+    /// Control.
+    pub control: ControlConfig,
+    /// Episode generation.
+    pub episode: EpisodeConfig,
+    /// Reward.
+    pub reward: RewardConfig,
+    /// Termination.
+    pub termination: TerminationConfig,
+    /// `d_obs` reported when no obstacle is present, and the cap on `d_obs` (m). Default 1.5,
+    /// the sensor head's range.
+    pub absent_distance_m: f64,
+}
+
+impl Default for EnvConfig {
+    fn default() -> Self {
+        Self {
+            robot: RobotConfig::default(),
+            control: ControlConfig::default(),
+            episode: EpisodeConfig::default(),
+            reward: RewardConfig::default(),
+            termination: TerminationConfig::default(),
+            absent_distance_m: 1.5,
+        }
+    }
+}
+
+impl EnvConfig {
+    /// The paper's setting (the defaults).
+    pub fn paper() -> Self {
+        Self::default()
+    }
+
+    /// Checks every numeric field; the error names the field.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let pos = |field: &str, v: f64| {
+            if v > 0.0 && v.is_finite() {
+                Ok(())
+            } else {
+                Err(ConfigError::new(field, "a positive finite number", v))
+            }
+        };
+        let prob = |field: &str, v: f64| {
+            if (0.0..=1.0).contains(&v) {
+                Ok(())
+            } else {
+                Err(ConfigError::new(field, "a probability in [0, 1]", v))
+            }
+        };
+        let nonneg = |field: &str, v: f64| {
+            if v >= 0.0 && v.is_finite() {
+                Ok(())
+            } else {
+                Err(ConfigError::new(field, "a non-negative finite number", v))
+            }
+        };
+        let c = &self.control;
+        pos("control.max_step_m", c.max_step_m)?;
+        pos("control.control_dt_s", c.control_dt_s)?;
+        pos("control.physics.dt_s", c.physics.dt_s)?;
+        if c.physics.dt_s > c.control_dt_s {
+            return Err(ConfigError::new(
+                "control.physics.dt_s",
+                format!("at most control.control_dt_s = {}", c.control_dt_s),
+                c.physics.dt_s,
+            ));
+        }
+        pos("control.physics.stiffness", c.physics.stiffness)?;
+        nonneg("control.physics.damping", c.physics.damping)?;
+        nonneg("control.physics.gravity_mps2", c.physics.gravity_mps2)?;
+        let r = &self.robot;
+        if !(r.speed_scale > 0.0 && r.speed_scale <= 1.0) {
+            return Err(ConfigError::new(
+                "robot.speed_scale",
+                "a fraction in (0, 1]",
+                r.speed_scale,
+            ));
+        }
+        for (i, v) in r.home_deg.iter().enumerate() {
+            if !v.is_finite() {
+                return Err(ConfigError::new(
+                    format!("robot.home_deg[{i}]"),
+                    "a finite angle (deg)",
+                    v,
+                ));
+            }
+        }
+        if let Some(rpy) = r.tool_rpy_rad {
+            if rpy.iter().any(|v| !v.is_finite()) {
+                return Err(ConfigError::new(
+                    "robot.tool_rpy_rad",
+                    "three finite angles (rad)",
+                    format!("{rpy:?}"),
+                ));
+            }
+        }
+        if r.ik.max_iters == 0 {
+            return Err(ConfigError::new("robot.ik.max_iters", "at least 1", 0));
+        }
+        pos("robot.ik.tol_pos_m", r.ik.tol_pos_m)?;
+        pos("robot.ik.tol_rot_rad", r.ik.tol_rot_rad)?;
+        nonneg("robot.ik.damping", r.ik.damping)?;
+        nonneg("robot.ik.rot_weight_m", r.ik.rot_weight_m)?;
+        let e = &self.episode;
+        if e.max_steps == 0 {
+            return Err(ConfigError::new("episode.max_steps", "at least 1", 0));
+        }
+        prob("episode.p_obs", e.p_obs)?;
+        prob("episode.p_gptp", e.p_gptp)?;
+        e.workspace.validate("episode.workspace", false)?;
+        e.obstacle_region
+            .validate("episode.obstacle_region", true)?;
+        nonneg("episode.goal_margin_m", e.goal_margin_m)?;
+        nonneg("episode.start_margin_m", e.start_margin_m)?;
+        if e.max_draws == 0 {
+            return Err(ConfigError::new("episode.max_draws", "at least 1", 0));
+        }
+        e.obstacle_shape
+            .validate("episode.obstacle_shape")
+            .map_err(|s| ConfigError::new(s.field, s.expected, s.found))?;
+        if e.p_obs > 0.0 {
+            // The obstacle must be able to matter: its region has to reach the workspace box.
+            let overlaps = (0..3).all(|i| {
+                e.obstacle_region.max_m[i] >= e.workspace.min_m[i] - 1.0
+                    && e.obstacle_region.min_m[i] <= e.workspace.max_m[i] + 1.0
+            });
+            if !overlaps {
+                return Err(ConfigError::new(
+                    "episode.obstacle_region",
+                    "a region within 1 m of the workspace box",
+                    format!(
+                        "{:?}..{:?}",
+                        e.obstacle_region.min_m, e.obstacle_region.max_m
+                    ),
+                ));
+            }
+        }
+        let w = &self.reward;
+        nonneg("reward.w_obs", w.w_obs)?;
+        nonneg("reward.d_robs_m", w.d_robs_m)?;
+        pos("reward.log_eps_m", w.log_eps_m)?;
+        nonneg("reward.w_dtr", w.w_dtr)?;
+        nonneg("reward.w_contact", w.w_contact)?;
+        if let Some(s) = self.termination.success_m {
+            pos("termination.success_m", s)?;
+        }
+        pos("absent_distance_m", self.absent_distance_m)?;
+        Ok(())
+    }
+
+    /// Parses TOML text (unknown fields rejected) and validates it.
+    pub fn from_toml(text: &str) -> Result<Self, ConfigError> {
+        // Start from the paper defaults so that omitted top-level fields keep them.
+        #[derive(Deserialize)]
+        #[serde(deny_unknown_fields)]
+        struct Partial {
+            #[serde(default)]
+            robot: Option<RobotConfig>,
+            #[serde(default)]
+            control: Option<ControlConfig>,
+            #[serde(default)]
+            episode: Option<EpisodeConfig>,
+            #[serde(default)]
+            reward: Option<RewardConfig>,
+            #[serde(default)]
+            termination: Option<TerminationConfig>,
+            #[serde(default)]
+            absent_distance_m: Option<f64>,
+        }
+        let p: Partial = toml::from_str(text).map_err(|e| {
+            ConfigError::new(
+                e.span().map_or("<toml>".to_string(), |s| {
+                    format!("byte {}..{}", s.start, s.end)
+                }),
+                "a valid environment table",
+                e.message(),
+            )
+        })?;
+        let d = Self::paper();
+        let cfg = Self {
+            robot: p.robot.unwrap_or(d.robot),
+            control: p.control.unwrap_or(d.control),
+            episode: p.episode.unwrap_or(d.episode),
+            reward: p.reward.unwrap_or(d.reward),
+            termination: p.termination.unwrap_or(d.termination),
+            absent_distance_m: p.absent_distance_m.unwrap_or(d.absent_distance_m),
+        };
+        cfg.validate()?;
+        Ok(cfg)
+    }
+}

@@ -1,0 +1,178 @@
+//! Episode generation: the paper's Algorithm 1 (lines 4–13), with rejection of unreachable or
+//! forbidden samples, and fixed episodes (test sets).
+
+use agents::EnvError;
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use super::config::{EnvConfig, GptpReading};
+use crate::sim::obstacle::{ObstacleSpec, Scene, ShapeError};
+use crate::sim::robot::{to_parry, RobotModel};
+
+/// One episode: start and goal TCP positions and the obstacles (empty = no obstacle).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EpisodeSpec {
+    /// Start TCP position (m).
+    pub start_m: [f64; 3],
+    /// Goal TCP position (m).
+    pub goal_m: [f64; 3],
+    /// Obstacles of the episode.
+    #[serde(default)]
+    pub obstacles: Vec<ObstacleSpec>,
+}
+
+impl EpisodeSpec {
+    /// Checks numbers and shapes.
+    pub fn validate(&self) -> Result<(), ShapeError> {
+        for (name, v) in [("start_m", self.start_m), ("goal_m", self.goal_m)] {
+            if v.iter().any(|x| !x.is_finite()) {
+                return Err(ShapeError {
+                    field: name.into(),
+                    expected: "three finite numbers (m)".into(),
+                    found: format!("{v:?}"),
+                });
+            }
+        }
+        for (i, o) in self.obstacles.iter().enumerate() {
+            o.validate(&format!("obstacles[{i}]"))?;
+        }
+        Ok(())
+    }
+
+    /// Whether start and goal lie on the same side (same sign of y; y = 0 counts as positive).
+    pub fn same_side(&self) -> bool {
+        (self.start_m[1] >= 0.0) == (self.goal_m[1] >= 0.0)
+    }
+}
+
+fn uniform(rng: &mut ChaCha8Rng, lo: f64, hi: f64) -> f64 {
+    if hi > lo {
+        rng.random_range(lo..hi)
+    } else {
+        lo
+    }
+}
+
+/// Draws one episode per Algorithm 1. Deterministic in `rng`.
+pub fn sample(
+    cfg: &EnvConfig,
+    model: &RobotModel,
+    home: &[f64],
+    tool_rot: UnitQuaternion<f64>,
+    rng: &mut ChaCha8Rng,
+) -> Result<EpisodeSpec, EnvError> {
+    let e = &cfg.episode;
+    let ws = &e.workspace;
+    let reachable = |p: [f64; 3]| -> Option<Vec<f64>> {
+        let target = Isometry3::from_parts(Translation3::new(p[0], p[1], p[2]), tool_rot);
+        let sol = model.ik(&target, home, home, &cfg.robot.ik);
+        sol.converged.then_some(sol.q)
+    };
+    let point = |rng: &mut ChaCha8Rng, y: (f64, f64)| -> [f64; 3] {
+        [
+            uniform(rng, ws.min_m[0], ws.max_m[0]),
+            uniform(rng, y.0, y.1),
+            uniform(rng, ws.min_m[2], ws.max_m[2]),
+        ]
+    };
+    let full_y = (ws.min_m[1], ws.max_m[1]);
+    for _ in 0..e.max_draws {
+        // Line 4: the obstacle is hidden when uniform(0,1) > p_obs.
+        let present = rng.random::<f64>() <= e.p_obs;
+        if !present {
+            let goal = point(rng, full_y);
+            let start = point(rng, full_y);
+            if reachable(goal).is_some() && reachable(start).is_some() {
+                return Ok(EpisodeSpec {
+                    start_m: start,
+                    goal_m: goal,
+                    obstacles: vec![],
+                });
+            }
+            continue;
+        }
+        let r = &e.obstacle_region;
+        let obstacle = ObstacleSpec {
+            shape: e.obstacle_shape.clone(),
+            position_m: [0, 1, 2].map(|i| uniform(rng, r.min_m[i], r.max_m[i])),
+            yaw_rad: 0.0,
+            appear_step: e.appear_step,
+            velocity_mps: [0.0; 3],
+        };
+        let scene = Scene::new(vec![ObstacleSpec {
+            appear_step: 0,
+            ..obstacle.clone()
+        }]);
+        // Line 9: goal not inside the obstacle nor in the forbidden zone near it.
+        let goal = point(rng, full_y);
+        let clear = |p: [f64; 3], margin: f64| {
+            scene
+                .distance_to_point(&Vector3::from(p))
+                .is_none_or(|d| d >= margin)
+        };
+        if !clear(goal, e.goal_margin_m) {
+            continue;
+        }
+        // Lines 10–13: the start's side (sign of y) relative to the goal's.
+        let u = rng.random::<f64>();
+        let same = match e.gptp_reading {
+            GptpReading::Text => u < e.p_gptp,
+            GptpReading::Algorithm => u > e.p_gptp,
+        };
+        let goal_pos = goal[1] >= 0.0;
+        let want_pos = goal_pos == same;
+        let y = if want_pos {
+            (ws.min_m[1].max(0.0), ws.max_m[1])
+        } else {
+            (ws.min_m[1], ws.max_m[1].min(0.0))
+        };
+        if y.0 >= y.1 {
+            return Err(EnvError::Failed(format!(
+                "episode.workspace: the y range {:?} has no {} side for the start",
+                full_y,
+                if want_pos { "positive" } else { "negative" }
+            )));
+        }
+        let start = point(rng, y);
+        if !clear(start, e.start_margin_m) {
+            continue;
+        }
+        if reachable(goal).is_none() {
+            continue;
+        }
+        let Some(q_start) = reachable(start) else {
+            continue;
+        };
+        if e.start_link_clearance && e.appear_step == 0 {
+            let mut frames = Vec::new();
+            model.frames(&q_start, &mut frames);
+            let poses: Vec<_> = model
+                .shapes
+                .iter()
+                .map(|s| to_parry(&(frames[s.frame] * s.local)))
+                .collect();
+            let tcp = frames[model.dof()] * model.tool;
+            let m = scene.measure(
+                &tcp.translation.vector,
+                &model.shapes,
+                &poses,
+                cfg.absent_distance_m,
+            );
+            if m.contact {
+                continue;
+            }
+        }
+        return Ok(EpisodeSpec {
+            start_m: start,
+            goal_m: goal,
+            obstacles: vec![obstacle],
+        });
+    }
+    Err(EnvError::Failed(format!(
+        "no valid episode in episode.max_draws = {} draws; widen the workspace or lower the margins",
+        e.max_draws
+    )))
+}

@@ -1,0 +1,463 @@
+//! The paper's reach-avoid environment (§2.3): Cartesian TCP control of the simulated arm,
+//! Algorithm 1 episode generation, the 11-value observation and the rewards of §2.3.4.
+//!
+//! Observation (f32, in order): TCP x, y, z (m); TCP linear velocity vx, vy, vz (m/s, mean over
+//! the last control period); goal x, y, z (m); `d_obs` (m); `c` (0/1). Achieved goal = TCP
+//! position.
+
+pub mod config;
+pub mod episode;
+pub mod reward;
+
+use agents::env::check_batch;
+use agents::{EnvError, EnvSpec, GoalEnv, GoalObs, StepResult};
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use std::path::Path;
+use std::sync::Arc;
+
+use crate::sim::obstacle::{Measurement, Scene};
+use crate::sim::robot::{RobotError, RobotModel};
+use crate::sim::{builtin_robot, Arm, BUILTIN_ROBOTS};
+use config::{ConfigError, EnvConfig};
+pub use episode::EpisodeSpec;
+use reward::{INFO_DIM, INFO_NAMES};
+
+/// Length of the observation.
+pub const OBS_DIM: usize = 11;
+
+/// Errors building the environment.
+#[derive(Debug, thiserror::Error)]
+pub enum BuildError {
+    /// A configuration value is invalid.
+    #[error("{0}")]
+    Config(#[from] ConfigError),
+    /// The robot description is invalid.
+    #[error("{0}")]
+    Robot(#[from] RobotError),
+    /// The physics world could not be built.
+    #[error("{0}")]
+    Physics(#[from] crate::sim::physics::PhysicsError),
+}
+
+/// Loads the robot named by the configuration.
+pub fn load_robot(cfg: &config::RobotConfig) -> Result<RobotModel, BuildError> {
+    let model = match &cfg.urdf {
+        Some(path) => RobotModel::from_urdf_file(path, &cfg.tcp_link)?,
+        None => {
+            let text = builtin_robot(&cfg.model).ok_or_else(|| {
+                ConfigError::new(
+                    "robot.model",
+                    format!("one of {BUILTIN_ROBOTS:?} (or set robot.urdf)"),
+                    format!("{:?}", cfg.model),
+                )
+            })?;
+            RobotModel::from_urdf_str(
+                text,
+                &cfg.tcp_link,
+                Path::new(&format!("<builtin {}>", cfg.model)),
+            )?
+        }
+    };
+    if cfg.home_deg.len() != model.dof() {
+        return Err(ConfigError::new(
+            "robot.home_deg",
+            format!(
+                "{} angles (the robot has {} joints)",
+                model.dof(),
+                model.dof()
+            ),
+            cfg.home_deg.len(),
+        )
+        .into());
+    }
+    Ok(model)
+}
+
+/// Everything recorded about the latest step (or reset), for analysis and reports.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StepRecord {
+    /// Step index after the action (0 after reset).
+    pub t: u32,
+    /// TCP position (m).
+    pub tcp_m: [f64; 3],
+    /// TCP velocity (m/s).
+    pub vel_mps: [f64; 3],
+    /// Commanded TCP target after workspace clipping (m).
+    pub target_m: [f64; 3],
+    /// Ground-truth measurement.
+    pub meas: Measurement,
+    /// Remaining IK position error of the commanded target (m).
+    pub ik_err_m: f64,
+    /// Whether the joint speed limits shortened this step.
+    pub speed_limited: bool,
+    /// Joint angles (rad).
+    pub q: Vec<f64>,
+}
+
+struct Running {
+    spec: EpisodeSpec,
+    scene: Scene,
+    t: u32,
+    start_f32: [f32; 3],
+    goal_f32: [f32; 3],
+    done: bool,
+}
+
+/// The reach-avoid environment.
+pub struct ReachAvoidEnv {
+    cfg: EnvConfig,
+    arm: Arm,
+    home: Vec<f64>,
+    tool_rot: UnitQuaternion<f64>,
+    rng: ChaCha8Rng,
+    ep: Option<Running>,
+    record: StepRecord,
+}
+
+impl ReachAvoidEnv {
+    /// Builds the environment; `seed` seeds episode generation.
+    pub fn new(cfg: EnvConfig, seed: u64) -> Result<Self, BuildError> {
+        cfg.validate()?;
+        let model = Arc::new(load_robot(&cfg.robot)?);
+        Self::with_model(cfg, model, seed)
+    }
+
+    /// Builds the environment around an already loaded robot (shared between environments).
+    pub fn with_model(
+        cfg: EnvConfig,
+        model: Arc<RobotModel>,
+        seed: u64,
+    ) -> Result<Self, BuildError> {
+        cfg.validate()?;
+        let home: Vec<f64> = cfg.robot.home_deg.iter().map(|d| d.to_radians()).collect();
+        if home.len() != model.dof() {
+            return Err(ConfigError::new(
+                "robot.home_deg",
+                format!("{} angles", model.dof()),
+                home.len(),
+            )
+            .into());
+        }
+        let tool_rot = match cfg.robot.tool_rpy_rad {
+            Some([r, p, y]) => UnitQuaternion::from_euler_angles(r, p, y),
+            None => model.fk(&home).rotation,
+        };
+        let mut arm = Arm::new(
+            model,
+            cfg.control.mode,
+            &cfg.control.physics,
+            cfg.control.control_dt_s,
+        )?;
+        arm.reset(&home);
+        let record = StepRecord {
+            t: 0,
+            tcp_m: arm.tcp().translation.vector.into(),
+            vel_mps: [0.0; 3],
+            target_m: arm.tcp().translation.vector.into(),
+            meas: Measurement {
+                d_obs_m: cfg.absent_distance_m,
+                contact: false,
+                min_link_dist_m: cfg.absent_distance_m,
+                present: 0,
+            },
+            ik_err_m: 0.0,
+            speed_limited: false,
+            q: home.clone(),
+        };
+        Ok(Self {
+            cfg,
+            arm,
+            home,
+            tool_rot,
+            rng: ChaCha8Rng::seed_from_u64(seed),
+            ep: None,
+            record,
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &EnvConfig {
+        &self.cfg
+    }
+
+    /// The arm.
+    pub fn arm(&self) -> &Arm {
+        &self.arm
+    }
+
+    /// Home joint angles (rad).
+    pub fn home(&self) -> &[f64] {
+        &self.home
+    }
+
+    /// The fixed tool orientation.
+    pub fn tool_rotation(&self) -> UnitQuaternion<f64> {
+        self.tool_rot
+    }
+
+    /// The record of the latest step or reset.
+    pub fn record(&self) -> &StepRecord {
+        &self.record
+    }
+
+    /// The running episode's specification.
+    pub fn episode(&self) -> Option<&EpisodeSpec> {
+        self.ep.as_ref().map(|e| &e.spec)
+    }
+
+    /// The running episode's obstacles.
+    pub fn scene(&self) -> Option<&Scene> {
+        self.ep.as_ref().map(|e| &e.scene)
+    }
+
+    /// The TCP pose with the fixed tool orientation at `p` (m).
+    pub fn tcp_pose_at(&self, p: [f64; 3]) -> Isometry3<f64> {
+        Isometry3::from_parts(Translation3::new(p[0], p[1], p[2]), self.tool_rot)
+    }
+
+    /// Draws an episode with Algorithm 1 from the environment's generator.
+    pub fn sample_episode(&mut self) -> Result<EpisodeSpec, EnvError> {
+        episode::sample(
+            &self.cfg,
+            self.arm.model(),
+            &self.home,
+            self.tool_rot,
+            &mut self.rng,
+        )
+    }
+
+    /// Starts the given episode (e.g. one row of a fixed test set).
+    pub fn reset_to(&mut self, spec: EpisodeSpec) -> Result<GoalObs, EnvError> {
+        spec.validate()
+            .map_err(|e| EnvError::Failed(e.to_string()))?;
+        let target = self.tcp_pose_at(spec.start_m);
+        let sol = self
+            .arm
+            .model()
+            .ik(&target, &self.home, &self.home, &self.cfg.robot.ik);
+        if !sol.converged {
+            return Err(EnvError::Failed(format!(
+                "start {:?} is unreachable with the fixed tool orientation (IK error {:.2} mm)",
+                spec.start_m,
+                sol.pos_err_m * 1e3
+            )));
+        }
+        self.arm.reset(&sol.q);
+        let scene = Scene::new(spec.obstacles.clone());
+        let start_f32 = f32x3(self.arm.tcp().translation.vector.into());
+        let goal_f32 = f32x3(spec.goal_m);
+        self.ep = Some(Running {
+            spec,
+            scene,
+            t: 0,
+            start_f32,
+            goal_f32,
+            done: false,
+        });
+        let meas = self.measure();
+        self.record = StepRecord {
+            t: 0,
+            tcp_m: self.arm.tcp().translation.vector.into(),
+            vel_mps: [0.0; 3],
+            target_m: self.arm.tcp().translation.vector.into(),
+            meas,
+            ik_err_m: sol.pos_err_m,
+            speed_limited: false,
+            q: self.arm.q().to_vec(),
+        };
+        Ok(self.observe())
+    }
+
+    fn measure(&self) -> Measurement {
+        let ep = self.ep.as_ref().expect("measure needs an episode");
+        ep.scene.measure(
+            &self.arm.tcp().translation.vector,
+            &self.arm.model().shapes,
+            self.arm.link_poses(),
+            self.cfg.absent_distance_m,
+        )
+    }
+
+    fn info(&self) -> [f32; INFO_DIM] {
+        let ep = self.ep.as_ref().expect("info needs an episode");
+        let m = &self.record.meas;
+        [
+            m.d_obs_m as f32,
+            if m.contact { 1.0 } else { 0.0 },
+            ep.start_f32[0],
+            ep.start_f32[1],
+            ep.start_f32[2],
+        ]
+    }
+
+    fn observe(&self) -> GoalObs {
+        let ep = self.ep.as_ref().expect("observe needs an episode");
+        let p = f32x3(self.record.tcp_m);
+        let v = f32x3(self.record.vel_mps);
+        let g = ep.goal_f32;
+        let m = &self.record.meas;
+        GoalObs {
+            observation: vec![
+                p[0],
+                p[1],
+                p[2],
+                v[0],
+                v[1],
+                v[2],
+                g[0],
+                g[1],
+                g[2],
+                m.d_obs_m as f32,
+                if m.contact { 1.0 } else { 0.0 },
+            ],
+            achieved_goal: p.to_vec(),
+            desired_goal: g.to_vec(),
+        }
+    }
+}
+
+fn f32x3(v: [f64; 3]) -> [f32; 3] {
+    [v[0] as f32, v[1] as f32, v[2] as f32]
+}
+
+impl GoalEnv for ReachAvoidEnv {
+    fn spec(&self) -> EnvSpec {
+        EnvSpec {
+            obs_dim: OBS_DIM,
+            goal_dim: 3,
+            action_dim: 3,
+            info_names: INFO_NAMES.to_vec(),
+        }
+    }
+
+    fn reset(&mut self, seed: Option<u64>) -> Result<GoalObs, EnvError> {
+        if let Some(s) = seed {
+            self.rng = ChaCha8Rng::seed_from_u64(s);
+        }
+        let spec = self.sample_episode()?;
+        self.reset_to(spec)
+    }
+
+    fn step(&mut self, action: &[f32]) -> Result<StepResult, EnvError> {
+        if action.len() != 3 {
+            return Err(EnvError::InvalidAction(format!(
+                "expected 3 components, found {}",
+                action.len()
+            )));
+        }
+        if let Some(bad) = action.iter().find(|a| !a.is_finite()) {
+            return Err(EnvError::InvalidAction(format!(
+                "non-finite component {bad} in {action:?}; the simulation was not touched"
+            )));
+        }
+        match &self.ep {
+            None => return Err(EnvError::NotRunning("call reset first".into())),
+            Some(ep) if ep.done => {
+                return Err(EnvError::NotRunning(
+                    "the episode has ended; call reset".into(),
+                ))
+            }
+            _ => {}
+        }
+        let dt = self.cfg.control.control_dt_s;
+        let step = self.cfg.control.max_step_m;
+        let p0: [f64; 3] = self.arm.tcp().translation.vector.into();
+        let raw = [0, 1, 2].map(|i| p0[i] + f64::from(action[i].clamp(-1.0, 1.0)) * step);
+        let target = self.cfg.episode.workspace.clip(raw);
+        let model = Arc::clone(self.arm.model());
+        let sol = model.ik(
+            &self.tcp_pose_at(target),
+            self.arm.q_cmd(),
+            &self.home,
+            &self.cfg.robot.ik,
+        );
+        // Joint speed limits: scale the whole joint step so the motion keeps its direction.
+        let q0 = self.arm.q_cmd().to_vec();
+        let mut ratio: f64 = 1.0;
+        for ((qt, qc), j) in sol.q.iter().zip(&q0).zip(&model.joints) {
+            let lim = j.max_velocity * self.cfg.robot.speed_scale * dt;
+            ratio = ratio.max((qt - qc).abs() / lim);
+        }
+        let q_next: Vec<f64> = sol
+            .q
+            .iter()
+            .zip(&q0)
+            .map(|(qt, qc)| qc + (qt - qc) / ratio)
+            .collect();
+        self.arm.drive(&q_next, dt);
+        let ep = self.ep.as_mut().expect("checked above");
+        ep.t += 1;
+        ep.scene.update(ep.t, dt);
+        let t = ep.t;
+        let meas = self.measure();
+        let p1: [f64; 3] = self.arm.tcp().translation.vector.into();
+        if p1.iter().any(|v| !v.is_finite()) {
+            self.ep.as_mut().expect("running").done = true;
+            return Err(EnvError::Failed(
+                "simulation diverged (non-finite TCP)".into(),
+            ));
+        }
+        self.record = StepRecord {
+            t,
+            tcp_m: p1,
+            vel_mps: [0, 1, 2].map(|i| (p1[i] - p0[i]) / dt),
+            target_m: target,
+            meas,
+            ik_err_m: sol.pos_err_m,
+            speed_limited: ratio > 1.0,
+            q: self.arm.q().to_vec(),
+        };
+        let obs = self.observe();
+        let info = self.info();
+        let mut reward = [0.0f32];
+        let mut terminated = [false];
+        self.compute_reward(&obs.achieved_goal, &obs.desired_goal, &info, &mut reward)?;
+        self.compute_terminated(
+            &obs.achieved_goal,
+            &obs.desired_goal,
+            &info,
+            &mut terminated,
+        )?;
+        let truncated = t >= self.cfg.episode.max_steps;
+        let ep = self.ep.as_mut().expect("running");
+        ep.done = terminated[0] || truncated;
+        Ok(StepResult {
+            obs,
+            reward: reward[0],
+            terminated: terminated[0],
+            truncated,
+            info: info.to_vec(),
+        })
+    }
+
+    fn compute_reward(
+        &self,
+        achieved: &[f32],
+        desired: &[f32],
+        info: &[f32],
+        out: &mut [f32],
+    ) -> Result<(), EnvError> {
+        check_batch(&self.spec(), achieved, desired, info, out.len())?;
+        reward::compute_reward(&self.cfg.reward, achieved, desired, info, out);
+        Ok(())
+    }
+
+    fn compute_terminated(
+        &self,
+        achieved: &[f32],
+        desired: &[f32],
+        info: &[f32],
+        out: &mut [bool],
+    ) -> Result<(), EnvError> {
+        check_batch(&self.spec(), achieved, desired, info, out.len())?;
+        reward::compute_terminated(&self.cfg.termination, achieved, desired, info, out);
+        Ok(())
+    }
+}
+
+/// Vector helper for tests and callers.
+pub fn v3(p: [f64; 3]) -> Vector3<f64> {
+    Vector3::from(p)
+}

@@ -1,0 +1,12 @@
+//! The harness: simulator (`sim`), the reach-avoid environment (`env`), benchmarks (`bench`)
+//! and the library behind the `harness` CLI.
+//!
+//! Units are SI everywhere in code (m, s, rad); the frame is the robot base frame (x forward,
+//! z up). Millimetres appear only in printed reports.
+#![warn(missing_docs)]
+
+pub mod bench;
+pub mod env;
+pub mod eval;
+pub mod sim;
+pub mod table;

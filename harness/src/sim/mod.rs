@@ -1,0 +1,138 @@
+//! The simulator: robot model, obstacles, and the arm in kinematic or physics mode. It knows
+//! nothing of runs, rewards or reports.
+
+pub mod obstacle;
+pub mod physics;
+pub mod robot;
+
+use nalgebra::Isometry3;
+use std::sync::Arc;
+
+use crate::env::config::SimMode;
+use physics::{PhysicsArm, PhysicsConfig, PhysicsError};
+use robot::{to_parry, RobotModel};
+
+/// URDF text of the built-in robots, by name.
+pub fn builtin_robot(name: &str) -> Option<&'static str> {
+    match name {
+        "rv12sdl" => Some(include_str!("../../robots/rv12sdl.urdf")),
+        "offset6" => Some(include_str!("../../robots/offset6.urdf")),
+        _ => None,
+    }
+}
+
+/// Names of the built-in robots.
+pub const BUILTIN_ROBOTS: [&str; 2] = ["rv12sdl", "offset6"];
+
+/// The arm's state and how it moves.
+pub struct Arm {
+    model: Arc<RobotModel>,
+    physics: Option<PhysicsArm>,
+    q: Vec<f64>,
+    q_cmd: Vec<f64>,
+    frames: Vec<Isometry3<f64>>,
+    link_poses: Vec<parry3d::math::Pose>,
+    tcp: Isometry3<f64>,
+}
+
+impl Arm {
+    /// Builds an arm in `mode`.
+    pub fn new(
+        model: Arc<RobotModel>,
+        mode: SimMode,
+        physics: &PhysicsConfig,
+        control_dt_s: f64,
+    ) -> Result<Self, PhysicsError> {
+        let physics = match mode {
+            SimMode::Kinematic => None,
+            SimMode::Physics => Some(PhysicsArm::new(&model, *physics, control_dt_s)?),
+        };
+        let n = model.dof();
+        let mut arm = Self {
+            model,
+            physics,
+            q: vec![0.0; n],
+            q_cmd: vec![0.0; n],
+            frames: Vec::with_capacity(n + 1),
+            link_poses: Vec::new(),
+            tcp: Isometry3::identity(),
+        };
+        arm.refresh();
+        Ok(arm)
+    }
+
+    /// The robot model.
+    pub fn model(&self) -> &Arc<RobotModel> {
+        &self.model
+    }
+
+    /// Measured joint angles (rad).
+    pub fn q(&self) -> &[f64] {
+        &self.q
+    }
+
+    /// Last commanded joint angles (rad).
+    pub fn q_cmd(&self) -> &[f64] {
+        &self.q_cmd
+    }
+
+    /// TCP pose (base frame, m).
+    pub fn tcp(&self) -> &Isometry3<f64> {
+        &self.tcp
+    }
+
+    /// World poses of the model's link shapes (same order as `model().shapes`).
+    pub fn link_poses(&self) -> &[parry3d::math::Pose] {
+        &self.link_poses
+    }
+
+    /// Places the arm at rest at `q` (rad).
+    pub fn reset(&mut self, q: &[f64]) {
+        self.q_cmd.copy_from_slice(q);
+        match &mut self.physics {
+            Some(p) => {
+                p.reset(q);
+                p.joint_positions(&mut self.q);
+            }
+            None => self.q.copy_from_slice(q),
+        }
+        self.refresh();
+    }
+
+    /// Drives the joints to `q_target` (rad) over one control period of `dt_s`.
+    pub fn drive(&mut self, q_target: &[f64], dt_s: f64) {
+        match &mut self.physics {
+            Some(p) => {
+                p.drive(&self.q_cmd, q_target, dt_s);
+                p.joint_positions(&mut self.q);
+            }
+            None => self.q.copy_from_slice(q_target),
+        }
+        self.q_cmd.copy_from_slice(q_target);
+        self.refresh();
+    }
+
+    /// Physics mode only: holds the current targets for `n` substeps.
+    pub fn hold(&mut self, n: usize) {
+        if let Some(p) = &mut self.physics {
+            p.hold(n);
+            p.joint_positions(&mut self.q);
+        }
+        self.refresh();
+    }
+
+    /// The physics backend, when in physics mode.
+    pub fn physics(&self) -> Option<&PhysicsArm> {
+        self.physics.as_ref()
+    }
+
+    fn refresh(&mut self) {
+        self.model.frames(&self.q, &mut self.frames);
+        self.tcp = self.frames[self.model.dof()] * self.model.tool;
+        self.link_poses.clear();
+        for s in &self.model.shapes {
+            self.link_poses
+                .push(to_parry(&(self.frames[s.frame] * s.local)));
+        }
+    }
+}

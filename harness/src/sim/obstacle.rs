@@ -1,0 +1,350 @@
+//! Obstacles: shapes, pose, appearance step and constant velocity, plus the ground-truth
+//! measurements `d_obs` (TCP to nearest obstacle surface) and `c` (any link touches any obstacle).
+//!
+//! Units: metres, seconds, radians; base frame (x forward, z up).
+
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use parry3d::shape::SharedShape;
+use serde::{Deserialize, Serialize};
+
+use super::robot::{to_parry, LinkShape};
+
+/// The geometry of one obstacle. Vertical extents are along base z.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum ShapeSpec {
+    /// Axis-aligned (before yaw) box; `size_m` = full extents x, y, z (m). Paper: 0.07 × 0.1 × 1.2.
+    Cuboid {
+        /// Full edge lengths along x, y, z (m).
+        size_m: [f64; 3],
+    },
+    /// Vertical cylinder.
+    Cylinder {
+        /// Radius (m).
+        radius_m: f64,
+        /// Height along z (m).
+        height_m: f64,
+    },
+    /// A human-like figure of capsules (legs, torso, arms) and a ball (head); the obstacle position
+    /// is the point on the floor between the feet.
+    Human {
+        /// Standing height (m); default 1.7.
+        #[serde(default = "default_human_height")]
+        height_m: f64,
+    },
+    /// Several shapes moving together; each part has an offset from the obstacle position.
+    Set {
+        /// The parts.
+        parts: Vec<PartSpec>,
+    },
+}
+
+fn default_human_height() -> f64 {
+    1.7
+}
+
+/// One part of a [`ShapeSpec::Set`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PartSpec {
+    /// Offset of the part's reference point from the obstacle position (m).
+    pub offset_m: [f64; 3],
+    /// The part's shape (sets may not nest).
+    pub shape: ShapeSpec,
+}
+
+/// A fully specified obstacle of one episode.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ObstacleSpec {
+    /// Geometry.
+    pub shape: ShapeSpec,
+    /// Reference point at step 0 (m): the centre for cuboids and cylinders.
+    pub position_m: [f64; 3],
+    /// Rotation about z (rad).
+    #[serde(default)]
+    pub yaw_rad: f64,
+    /// First step index at which the obstacle is present (0 = from the start).
+    #[serde(default)]
+    pub appear_step: u32,
+    /// Constant velocity (m/s), applied from step 0 whether or not the obstacle is present yet.
+    #[serde(default)]
+    pub velocity_mps: [f64; 3],
+}
+
+/// Why an obstacle description is invalid.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{field}: expected {expected}, found {found}")]
+pub struct ShapeError {
+    /// Field path relative to the obstacle.
+    pub field: String,
+    /// What was expected.
+    pub expected: String,
+    /// What was found.
+    pub found: String,
+}
+
+fn positive(field: &str, v: f64) -> Result<(), ShapeError> {
+    if v > 0.0 && v.is_finite() {
+        Ok(())
+    } else {
+        Err(ShapeError {
+            field: field.into(),
+            expected: "a positive finite length (m)".into(),
+            found: v.to_string(),
+        })
+    }
+}
+
+impl ShapeSpec {
+    /// The paper's simulation obstacle: a 0.07 × 0.1 × 1.2 m cuboid.
+    pub fn paper_cuboid() -> Self {
+        ShapeSpec::Cuboid {
+            size_m: [0.07, 0.1, 1.2],
+        }
+    }
+
+    /// Checks sizes; `field` is the path used in errors.
+    pub fn validate(&self, field: &str) -> Result<(), ShapeError> {
+        match self {
+            ShapeSpec::Cuboid { size_m } => {
+                for (i, v) in size_m.iter().enumerate() {
+                    positive(&format!("{field}.size_m[{i}]"), *v)?;
+                }
+            }
+            ShapeSpec::Cylinder { radius_m, height_m } => {
+                positive(&format!("{field}.radius_m"), *radius_m)?;
+                positive(&format!("{field}.height_m"), *height_m)?;
+            }
+            ShapeSpec::Human { height_m } => positive(&format!("{field}.height_m"), *height_m)?,
+            ShapeSpec::Set { parts } => {
+                if parts.is_empty() {
+                    return Err(ShapeError {
+                        field: format!("{field}.parts"),
+                        expected: "at least one part".into(),
+                        found: "an empty list".into(),
+                    });
+                }
+                for (i, p) in parts.iter().enumerate() {
+                    if matches!(p.shape, ShapeSpec::Set { .. }) {
+                        return Err(ShapeError {
+                            field: format!("{field}.parts[{i}].shape"),
+                            expected: "cuboid, cylinder or human".into(),
+                            found: "a nested set".into(),
+                        });
+                    }
+                    if p.offset_m.iter().any(|v| !v.is_finite()) {
+                        return Err(ShapeError {
+                            field: format!("{field}.parts[{i}].offset_m"),
+                            expected: "finite numbers (m)".into(),
+                            found: format!("{:?}", p.offset_m),
+                        });
+                    }
+                    p.shape.validate(&format!("{field}.parts[{i}].shape"))?;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Convex parts (local pose relative to the obstacle reference point, shape).
+    pub fn parts(&self) -> Vec<(Isometry3<f64>, SharedShape)> {
+        // parry cylinders and `capsule_y` are along local y; rotate them to stand along z.
+        let upright = UnitQuaternion::from_euler_angles(std::f64::consts::FRAC_PI_2, 0.0, 0.0);
+        let at =
+            |x: f64, y: f64, z: f64| Isometry3::from_parts(Translation3::new(x, y, z), upright);
+        match self {
+            ShapeSpec::Cuboid { size_m } => vec![(
+                Isometry3::identity(),
+                SharedShape::cuboid(
+                    (size_m[0] / 2.0) as f32,
+                    (size_m[1] / 2.0) as f32,
+                    (size_m[2] / 2.0) as f32,
+                ),
+            )],
+            ShapeSpec::Cylinder { radius_m, height_m } => vec![(
+                at(0.0, 0.0, 0.0),
+                SharedShape::cylinder((height_m / 2.0) as f32, *radius_m as f32),
+            )],
+            ShapeSpec::Human { height_m } => {
+                let s = height_m / 1.7;
+                let cap = |x: f64, y: f64, z0: f64, z1: f64, r: f64| {
+                    (
+                        Isometry3::translation(x * s, y * s, (z0 + z1) / 2.0 * s),
+                        SharedShape::capsule_z(((z1 - z0) / 2.0 * s) as f32, (r * s) as f32),
+                    )
+                };
+                vec![
+                    cap(0.0, 0.10, 0.08, 0.80, 0.08),  // left leg
+                    cap(0.0, -0.10, 0.08, 0.80, 0.08), // right leg
+                    cap(0.0, 0.0, 0.95, 1.30, 0.16),   // torso
+                    cap(0.0, 0.24, 0.85, 1.35, 0.05),  // left arm
+                    cap(0.0, -0.24, 0.85, 1.35, 0.05), // right arm
+                    (
+                        Isometry3::translation(0.0, 0.0, 1.59 * s),
+                        SharedShape::ball((0.11 * s) as f32), // head, top at 1.70 m
+                    ),
+                ]
+            }
+            ShapeSpec::Set { parts } => parts
+                .iter()
+                .flat_map(|p| {
+                    let off = Isometry3::translation(p.offset_m[0], p.offset_m[1], p.offset_m[2]);
+                    p.shape
+                        .parts()
+                        .into_iter()
+                        .map(move |(pose, shape)| (off * pose, shape))
+                })
+                .collect(),
+        }
+    }
+}
+
+impl ObstacleSpec {
+    /// Validates shape and numbers; `field` is the path used in errors.
+    pub fn validate(&self, field: &str) -> Result<(), ShapeError> {
+        self.shape.validate(&format!("{field}.shape"))?;
+        for (name, v) in [
+            ("position_m", self.position_m),
+            ("velocity_mps", self.velocity_mps),
+        ] {
+            if v.iter().any(|x| !x.is_finite()) {
+                return Err(ShapeError {
+                    field: format!("{field}.{name}"),
+                    expected: "three finite numbers".into(),
+                    found: format!("{v:?}"),
+                });
+            }
+        }
+        if !self.yaw_rad.is_finite() {
+            return Err(ShapeError {
+                field: format!("{field}.yaw_rad"),
+                expected: "a finite angle (rad)".into(),
+                found: self.yaw_rad.to_string(),
+            });
+        }
+        Ok(())
+    }
+}
+
+/// The obstacles of a running episode, with their parts in world coordinates.
+#[derive(Clone, Default)]
+pub struct Scene {
+    specs: Vec<ObstacleSpec>,
+    parts: Vec<Vec<(Isometry3<f64>, SharedShape)>>,
+    /// Per obstacle: present now, and its current world parts (parry poses).
+    live: Vec<(bool, Vec<(parry3d::math::Pose, SharedShape)>)>,
+}
+
+/// Ground-truth measurements of one instant.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Measurement {
+    /// Distance from the TCP to the nearest present obstacle surface (m); 0 inside; `absent` when none.
+    pub d_obs_m: f64,
+    /// Whether any link collider intersects any present obstacle.
+    pub contact: bool,
+    /// Smallest distance from any link collider to any present obstacle (m), for analysis.
+    pub min_link_dist_m: f64,
+    /// Number of obstacles present.
+    pub present: usize,
+}
+
+impl Scene {
+    /// Builds a scene from validated specs.
+    pub fn new(specs: Vec<ObstacleSpec>) -> Self {
+        let parts = specs.iter().map(|s| s.shape.parts()).collect();
+        let mut scene = Self {
+            specs,
+            parts,
+            live: Vec::new(),
+        };
+        scene.update(0, 0.0);
+        scene
+    }
+
+    /// The specs of this scene.
+    pub fn specs(&self) -> &[ObstacleSpec] {
+        &self.specs
+    }
+
+    /// Moves obstacles to their pose at `step` (time `step · dt_s`) and updates presence.
+    pub fn update(&mut self, step: u32, dt_s: f64) {
+        let t = step as f64 * dt_s;
+        self.live.clear();
+        for (spec, parts) in self.specs.iter().zip(&self.parts) {
+            let p = Vector3::from(spec.position_m) + Vector3::from(spec.velocity_mps) * t;
+            let pose = Isometry3::from_parts(
+                Translation3::from(p),
+                UnitQuaternion::from_euler_angles(0.0, 0.0, spec.yaw_rad),
+            );
+            let present = step >= spec.appear_step;
+            self.live.push((
+                present,
+                parts
+                    .iter()
+                    .map(|(l, s)| (to_parry(&(pose * l)), s.clone()))
+                    .collect(),
+            ));
+        }
+    }
+
+    /// Whether any obstacle is present now.
+    pub fn any_present(&self) -> bool {
+        self.live.iter().any(|(p, _)| *p)
+    }
+
+    /// Distance from `point` (m) to the nearest present obstacle surface, `None` when none is present.
+    pub fn distance_to_point(&self, point: &Vector3<f64>) -> Option<f64> {
+        let pt = parry3d::math::Vector::new(point.x as f32, point.y as f32, point.z as f32);
+        let mut best: Option<f64> = None;
+        for (present, parts) in &self.live {
+            if !present {
+                continue;
+            }
+            for (pose, shape) in parts {
+                let d = shape.distance_to_point(pose, pt, true) as f64;
+                best = Some(best.map_or(d, |b: f64| b.min(d)));
+            }
+        }
+        best
+    }
+
+    /// Measures `d_obs`, contact and the minimum link clearance for link shapes placed at
+    /// `link_poses` (one parry pose per entry of `links`).
+    pub fn measure(
+        &self,
+        tcp: &Vector3<f64>,
+        links: &[LinkShape],
+        link_poses: &[parry3d::math::Pose],
+        absent_distance_m: f64,
+    ) -> Measurement {
+        let present = self.live.iter().filter(|(p, _)| *p).count();
+        let d_obs = self
+            .distance_to_point(tcp)
+            .map_or(absent_distance_m, |d| d.min(absent_distance_m));
+        let mut min_link = f64::INFINITY;
+        for (present, parts) in &self.live {
+            if !present {
+                continue;
+            }
+            for (opose, oshape) in parts {
+                for (ls, lpose) in links.iter().zip(link_poses) {
+                    let d = parry3d::query::distance(lpose, &*ls.shape, opose, &**oshape)
+                        .map(|d| d.distance as f64)
+                        .unwrap_or(f64::INFINITY);
+                    min_link = min_link.min(d);
+                }
+            }
+        }
+        Measurement {
+            d_obs_m: d_obs,
+            contact: min_link <= 0.0,
+            min_link_dist_m: if min_link.is_finite() {
+                min_link
+            } else {
+                absent_distance_m
+            },
+            present,
+        }
+    }
+}

@@ -1,0 +1,508 @@
+//! The arm as data: a serial chain read from a URDF, forward kinematics, the geometric
+//! Jacobian and damped-least-squares inverse kinematics with joint limits.
+//!
+//! All quantities are SI (m, rad, rad/s) in the robot base frame (x forward, z up). Kinematics
+//! run in `f64`; collision shapes are handed to parry in `f32` at the boundary.
+
+use nalgebra::{Isometry3, Matrix6, Translation3, Unit, UnitQuaternion, Vector3, Vector6};
+use parry3d::shape::SharedShape;
+use rapier3d_urdf::urdf_rs;
+use std::path::{Path, PathBuf};
+
+/// Errors raised while loading a robot description.
+#[derive(Debug, thiserror::Error)]
+pub enum RobotError {
+    /// The URDF file could not be read.
+    #[error("robot file {path}: cannot read: {source}")]
+    Io {
+        /// File path.
+        path: PathBuf,
+        /// Underlying error.
+        source: std::io::Error,
+    },
+    /// The URDF is malformed or describes something this simulator does not support.
+    #[error("robot file {path}: {what}")]
+    Invalid {
+        /// File path (or `<inline>`).
+        path: PathBuf,
+        /// What is wrong, naming the element.
+        what: String,
+    },
+}
+
+/// One actuated revolute joint of the chain.
+#[derive(Debug, Clone)]
+pub struct JointSpec {
+    /// URDF joint name.
+    pub name: String,
+    /// Pose of the joint frame in the previous chain frame (at q = 0).
+    pub origin: Isometry3<f64>,
+    /// Rotation axis in the joint frame (unit).
+    pub axis: Unit<Vector3<f64>>,
+    /// Lower position limit (rad).
+    pub lower: f64,
+    /// Upper position limit (rad).
+    pub upper: f64,
+    /// Speed limit (rad/s); `f64::INFINITY` when the URDF gives none.
+    pub max_velocity: f64,
+    /// Effort limit from the URDF (N·m), used to size physics motors.
+    pub effort: f64,
+}
+
+/// A convex collision proxy rigidly attached to one chain frame.
+#[derive(Clone)]
+pub struct LinkShape {
+    /// URDF link name.
+    pub link: String,
+    /// Index of the chain frame it moves with (0 = base, k = after joint k).
+    pub frame: usize,
+    /// Pose of the shape in that frame (parry's convention: cylinders along local y).
+    pub local: Isometry3<f64>,
+    /// The parry shape (f32, metres).
+    pub shape: SharedShape,
+}
+
+impl std::fmt::Debug for LinkShape {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("LinkShape")
+            .field("link", &self.link)
+            .field("frame", &self.frame)
+            .finish()
+    }
+}
+
+/// A serial arm: revolute joints from the URDF root to the tool-centre-point link.
+#[derive(Debug, Clone)]
+pub struct RobotModel {
+    /// Robot name from the URDF.
+    pub name: String,
+    /// Actuated joints, base to tip.
+    pub joints: Vec<JointSpec>,
+    /// Pose of the TCP in the last chain frame.
+    pub tool: Isometry3<f64>,
+    /// Collision proxies of every link.
+    pub shapes: Vec<LinkShape>,
+    /// Name of the link used as TCP.
+    pub tcp_link: String,
+    /// The parsed URDF, kept so the physics backend builds its multibody from the same data.
+    pub urdf: urdf_rs::Robot,
+}
+
+/// Options of the inverse-kinematics solver.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct IkOptions {
+    /// Maximum Gauss-Newton iterations per solve.
+    pub max_iters: usize,
+    /// Position tolerance (m).
+    pub tol_pos_m: f64,
+    /// Orientation tolerance (rad).
+    pub tol_rot_rad: f64,
+    /// Damping λ of the least-squares step (m); larger is more robust near singularities.
+    pub damping: f64,
+    /// Weight of the orientation error relative to position (m/rad).
+    pub rot_weight_m: f64,
+    /// Extra starts (from the home pose and perturbations of it) when a warm start fails.
+    pub restarts: usize,
+}
+
+impl Default for IkOptions {
+    fn default() -> Self {
+        Self {
+            max_iters: 60,
+            tol_pos_m: 1e-6,
+            tol_rot_rad: 1e-5,
+            damping: 1e-3,
+            rot_weight_m: 0.3,
+            restarts: 4,
+        }
+    }
+}
+
+/// Outcome of an IK solve.
+#[derive(Debug, Clone)]
+pub struct IkSolution {
+    /// Joint angles (rad), within limits.
+    pub q: Vec<f64>,
+    /// Remaining position error (m).
+    pub pos_err_m: f64,
+    /// Remaining orientation error (rad).
+    pub rot_err_rad: f64,
+    /// Iterations used, all starts included.
+    pub iters: usize,
+    /// Whether both tolerances were met.
+    pub converged: bool,
+}
+
+fn vec3(v: &urdf_rs::Vec3) -> Vector3<f64> {
+    Vector3::new(v[0], v[1], v[2])
+}
+
+fn urdf_pose(p: &urdf_rs::Pose) -> Isometry3<f64> {
+    Isometry3::from_parts(
+        Translation3::from(vec3(&p.xyz)),
+        UnitQuaternion::from_euler_angles(p.rpy[0], p.rpy[1], p.rpy[2]),
+    )
+}
+
+/// Converts an nalgebra pose into parry's glam pose (f32).
+pub fn to_parry(p: &Isometry3<f64>) -> parry3d::math::Pose {
+    let t = p.translation.vector;
+    let q = p.rotation.quaternion();
+    parry3d::math::Pose::from_parts(
+        parry3d::math::Vector::new(t.x as f32, t.y as f32, t.z as f32),
+        parry3d::math::Rotation::from_xyzw(q.i as f32, q.j as f32, q.k as f32, q.w as f32)
+            .normalize(),
+    )
+}
+
+impl RobotModel {
+    /// Loads a URDF file; `tcp_link` names the tool-centre-point link.
+    pub fn from_urdf_file(path: &Path, tcp_link: &str) -> Result<Self, RobotError> {
+        let text = std::fs::read_to_string(path).map_err(|source| RobotError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::from_urdf_str(&text, tcp_link, path)
+    }
+
+    /// Parses URDF text; `origin` is only used in error messages.
+    pub fn from_urdf_str(text: &str, tcp_link: &str, origin: &Path) -> Result<Self, RobotError> {
+        let invalid = |what: String| RobotError::Invalid {
+            path: origin.to_path_buf(),
+            what,
+        };
+        let urdf =
+            urdf_rs::read_from_string(text).map_err(|e| invalid(format!("malformed URDF: {e}")))?;
+        if urdf.links.iter().all(|l| l.name != tcp_link) {
+            return Err(invalid(format!(
+                "robot.tcp_link: expected the name of a link, found {tcp_link:?} (links: {})",
+                urdf.links
+                    .iter()
+                    .map(|l| l.name.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )));
+        }
+        // Root = the only link that is nobody's child.
+        let roots: Vec<&str> = urdf
+            .links
+            .iter()
+            .map(|l| l.name.as_str())
+            .filter(|n| urdf.joints.iter().all(|j| j.child.link != *n))
+            .collect();
+        let [root] = roots.as_slice() else {
+            return Err(invalid(format!(
+                "expected exactly one root link, found {roots:?}"
+            )));
+        };
+        // Walk from the TCP up to the root to get the chain's joints.
+        let mut path = Vec::new();
+        let mut cur = tcp_link.to_string();
+        while cur != *root {
+            let j = urdf
+                .joints
+                .iter()
+                .position(|j| j.child.link == cur)
+                .ok_or_else(|| invalid(format!("link {cur:?} has no parent joint")))?;
+            path.push(j);
+            cur = urdf.joints[j].parent.link.clone();
+            if path.len() > urdf.joints.len() {
+                return Err(invalid("joint graph has a cycle".into()));
+            }
+        }
+        path.reverse();
+
+        // Link placement: (chain frame, offset in frame), starting at the root.
+        let mut place: std::collections::HashMap<String, (usize, Isometry3<f64>)> =
+            std::collections::HashMap::new();
+        place.insert(root.to_string(), (0, Isometry3::identity()));
+        let mut joints = Vec::new();
+        for &ji in &path {
+            let j = &urdf.joints[ji];
+            let (frame, off) = place[&j.parent.link];
+            let origin = off * urdf_pose(&j.origin);
+            match j.joint_type {
+                urdf_rs::JointType::Fixed => {
+                    place.insert(j.child.link.clone(), (frame, origin));
+                }
+                urdf_rs::JointType::Revolute | urdf_rs::JointType::Continuous => {
+                    let axis = vec3(&j.axis.xyz);
+                    let axis = Unit::try_new(axis, 1e-9).ok_or_else(|| {
+                        invalid(format!("joint {:?}: axis must be non-zero", j.name))
+                    })?;
+                    let (lower, upper) = if j.joint_type == urdf_rs::JointType::Continuous {
+                        (-std::f64::consts::TAU, std::f64::consts::TAU)
+                    } else {
+                        (j.limit.lower, j.limit.upper)
+                    };
+                    if !(lower < upper) {
+                        return Err(invalid(format!(
+                            "joint {:?}: limit.lower must be below limit.upper, found {lower} >= {upper}",
+                            j.name
+                        )));
+                    }
+                    let vmax = if j.limit.velocity > 0.0 {
+                        j.limit.velocity
+                    } else {
+                        f64::INFINITY
+                    };
+                    joints.push(JointSpec {
+                        name: j.name.clone(),
+                        origin,
+                        axis,
+                        lower,
+                        upper,
+                        max_velocity: vmax,
+                        effort: j.limit.effort,
+                    });
+                    place.insert(j.child.link.clone(), (joints.len(), Isometry3::identity()));
+                }
+                ref other => {
+                    return Err(invalid(format!(
+                        "joint {:?}: type {other:?} is not supported on the chain (revolute, continuous, fixed)",
+                        j.name
+                    )))
+                }
+            }
+        }
+        if joints.is_empty() {
+            return Err(invalid("the chain to the TCP has no revolute joint".into()));
+        }
+        let (last, tool) = place[tcp_link];
+        if last != joints.len() {
+            return Err(invalid("internal: TCP not after the last joint".into()));
+        }
+        // Side branches: attached by fixed joints only.
+        let mut changed = true;
+        while changed {
+            changed = false;
+            for j in &urdf.joints {
+                if place.contains_key(&j.child.link) {
+                    continue;
+                }
+                if let Some(&(frame, off)) = place.get(&j.parent.link) {
+                    if j.joint_type != urdf_rs::JointType::Fixed {
+                        return Err(invalid(format!(
+                            "joint {:?}: movable joint off the base-to-TCP chain is not supported",
+                            j.name
+                        )));
+                    }
+                    place.insert(j.child.link.clone(), (frame, off * urdf_pose(&j.origin)));
+                    changed = true;
+                }
+            }
+        }
+        let mut shapes = Vec::new();
+        for link in &urdf.links {
+            let Some(&(frame, off)) = place.get(&link.name) else {
+                continue;
+            };
+            for c in &link.collision {
+                let base = off * urdf_pose(&c.origin);
+                let (shape, local) = match &c.geometry {
+                    urdf_rs::Geometry::Box { size } => {
+                        let h = vec3(size) / 2.0;
+                        check_positive(&invalid, &link.name, "box size", h.min())?;
+                        (
+                            SharedShape::cuboid(h.x as f32, h.y as f32, h.z as f32),
+                            base,
+                        )
+                    }
+                    urdf_rs::Geometry::Cylinder { radius, length } => {
+                        check_positive(&invalid, &link.name, "cylinder", radius.min(*length))?;
+                        // URDF cylinders are along z, parry's along y.
+                        let rot = UnitQuaternion::from_euler_angles(std::f64::consts::FRAC_PI_2, 0.0, 0.0);
+                        (
+                            SharedShape::cylinder((*length / 2.0) as f32, *radius as f32),
+                            base * rot,
+                        )
+                    }
+                    urdf_rs::Geometry::Capsule { radius, length } => {
+                        check_positive(&invalid, &link.name, "capsule", radius.min(*length))?;
+                        (
+                            SharedShape::capsule_z((*length / 2.0) as f32, *radius as f32),
+                            base,
+                        )
+                    }
+                    urdf_rs::Geometry::Sphere { radius } => {
+                        check_positive(&invalid, &link.name, "sphere", *radius)?;
+                        (SharedShape::ball(*radius as f32), base)
+                    }
+                    urdf_rs::Geometry::Mesh { .. } => {
+                        return Err(invalid(format!(
+                            "link {:?}: mesh colliders are not supported; use box, cylinder, capsule or sphere",
+                            link.name
+                        )))
+                    }
+                };
+                shapes.push(LinkShape {
+                    link: link.name.clone(),
+                    frame,
+                    local,
+                    shape,
+                });
+            }
+        }
+        Ok(Self {
+            name: urdf.name.clone(),
+            joints,
+            tool,
+            shapes,
+            tcp_link: tcp_link.to_string(),
+            urdf,
+        })
+    }
+
+    /// Number of actuated joints.
+    pub fn dof(&self) -> usize {
+        self.joints.len()
+    }
+
+    /// Poses of all chain frames (index 0 = base) for joint angles `q` (rad); `out` is resized.
+    pub fn frames(&self, q: &[f64], out: &mut Vec<Isometry3<f64>>) {
+        out.clear();
+        let mut t = Isometry3::identity();
+        out.push(t);
+        for (j, &qi) in self.joints.iter().zip(q) {
+            t = t * j.origin * UnitQuaternion::from_axis_angle(&j.axis, qi);
+            out.push(t);
+        }
+    }
+
+    /// TCP pose in the base frame for joint angles `q` (rad).
+    pub fn fk(&self, q: &[f64]) -> Isometry3<f64> {
+        let mut t = Isometry3::identity();
+        for (j, &qi) in self.joints.iter().zip(q) {
+            t = t * j.origin * UnitQuaternion::from_axis_angle(&j.axis, qi);
+        }
+        t * self.tool
+    }
+
+    /// Geometric Jacobian (rows: linear xyz, angular xyz) of the TCP and the TCP pose.
+    pub fn jacobian(&self, q: &[f64]) -> (nalgebra::Matrix6xX<f64>, Isometry3<f64>) {
+        let n = self.dof();
+        let mut axes = Vec::with_capacity(n);
+        let mut t = Isometry3::identity();
+        for (j, &qi) in self.joints.iter().zip(q) {
+            let jf = t * j.origin;
+            axes.push((jf.rotation * j.axis.into_inner(), jf.translation.vector));
+            t = jf * UnitQuaternion::from_axis_angle(&j.axis, qi);
+        }
+        let tcp = t * self.tool;
+        let p = tcp.translation.vector;
+        let mut jac = nalgebra::Matrix6xX::zeros(n);
+        for (i, (z, o)) in axes.iter().enumerate() {
+            let v = z.cross(&(p - o));
+            jac.fixed_view_mut::<3, 1>(0, i).copy_from(&v);
+            jac.fixed_view_mut::<3, 1>(3, i).copy_from(z);
+        }
+        (jac, tcp)
+    }
+
+    /// Clamps `q` into the joint limits, in place.
+    pub fn clamp_to_limits(&self, q: &mut [f64]) {
+        for (qi, j) in q.iter_mut().zip(&self.joints) {
+            *qi = qi.clamp(j.lower, j.upper);
+        }
+    }
+
+    /// Damped-least-squares IK for a full TCP pose, starting at `q0`, with joint limits
+    /// enforced by clamping each iterate. Restarts from `home` (and perturbations of it) when the
+    /// warm start does not converge.
+    pub fn ik(
+        &self,
+        target: &Isometry3<f64>,
+        q0: &[f64],
+        home: &[f64],
+        opt: &IkOptions,
+    ) -> IkSolution {
+        let mut best = self.ik_from(target, q0, opt);
+        let mut iters = best.iters;
+        let mut k = 0;
+        while !best.converged && k < opt.restarts {
+            let mut start = home.to_vec();
+            // Deterministic perturbations: alternate signs, growing amplitude.
+            for (i, s) in start.iter_mut().enumerate() {
+                let sign = if (i + k) % 2 == 0 { 1.0 } else { -1.0 };
+                *s += sign * 0.15 * k as f64;
+            }
+            let sol = self.ik_from(target, &start, opt);
+            iters += sol.iters;
+            if sol.pos_err_m + opt.rot_weight_m * sol.rot_err_rad
+                < best.pos_err_m + opt.rot_weight_m * best.rot_err_rad
+            {
+                best = sol;
+            }
+            k += 1;
+        }
+        best.iters = iters;
+        best
+    }
+
+    fn ik_from(&self, target: &Isometry3<f64>, q0: &[f64], opt: &IkOptions) -> IkSolution {
+        let mut q = q0.to_vec();
+        self.clamp_to_limits(&mut q);
+        let w = opt.rot_weight_m;
+        let mut err = (f64::INFINITY, f64::INFINITY);
+        for it in 0..opt.max_iters {
+            let (jac, tcp) = self.jacobian(&q);
+            let ep = target.translation.vector - tcp.translation.vector;
+            let er = (target.rotation * tcp.rotation.inverse()).scaled_axis();
+            err = (ep.norm(), er.norm());
+            if err.0 <= opt.tol_pos_m && err.1 <= opt.tol_rot_rad {
+                return IkSolution {
+                    q,
+                    pos_err_m: err.0,
+                    rot_err_rad: err.1,
+                    iters: it,
+                    converged: true,
+                };
+            }
+            // Weighted task error e = [Δp; w·Δθ], J_w = diag(1, w)·J.
+            let e = Vector6::new(ep.x, ep.y, ep.z, w * er.x, w * er.y, w * er.z);
+            let mut jw = jac;
+            for c in 0..jw.ncols() {
+                for r in 3..6 {
+                    jw[(r, c)] *= w;
+                }
+            }
+            // Δq = Jᵀ (J Jᵀ + λ² I)⁻¹ e
+            let jjt: Matrix6<f64> =
+                &jw * jw.transpose() + Matrix6::identity() * opt.damping.powi(2);
+            let Some(chol) = jjt.cholesky() else { break };
+            let y = chol.solve(&e);
+            let dq = jw.transpose() * y;
+            for (qi, d) in q.iter_mut().zip(dq.iter()) {
+                *qi += d.clamp(-0.5, 0.5);
+            }
+            self.clamp_to_limits(&mut q);
+        }
+        let tcp = self.fk(&q);
+        let ep = (target.translation.vector - tcp.translation.vector).norm();
+        let er = (target.rotation * tcp.rotation.inverse()).angle();
+        let _ = err;
+        IkSolution {
+            q,
+            pos_err_m: ep,
+            rot_err_rad: er,
+            iters: opt.max_iters,
+            converged: ep <= opt.tol_pos_m && er <= opt.tol_rot_rad,
+        }
+    }
+}
+
+fn check_positive(
+    invalid: &dyn Fn(String) -> RobotError,
+    link: &str,
+    what: &str,
+    v: f64,
+) -> Result<(), RobotError> {
+    if v > 0.0 && v.is_finite() {
+        Ok(())
+    } else {
+        Err(invalid(format!(
+            "link {link:?}: {what} dimensions must be positive and finite, found {v}"
+        )))
+    }
+}

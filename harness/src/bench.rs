@@ -54,12 +54,13 @@ fn median(v: &mut [f64]) -> f64 {
 
 /// Runs random actions in the paper scenario with the obstacle always present.
 pub fn bench_env(
+    base: &EnvConfig,
     mode: SimMode,
     steps: u64,
     repeats: usize,
     seed: u64,
 ) -> Result<EnvBench, BenchError> {
-    let mut cfg = EnvConfig::paper();
+    let mut cfg = base.clone();
     cfg.control.mode = mode;
     cfg.episode.p_obs = 1.0;
     let mut env = ReachAvoidEnv::new(cfg, seed)?;

@@ -34,6 +34,7 @@ enum Cmd {
     /// Run the evaluation sweep. Without --env, the embedded defaults: the paper scenario, a
     /// 50-episode Algorithm-1 test set (seed 2022, obstacle appearing at step 5), the scripted
     /// straight-line baseline in kinematic and physics mode; prints a Table-1-style result.
+    /// With --env, the file's environment in its own control.mode.
     Sweep {
         /// Environment TOML (tables robot, control, episode, reward, termination) replacing the defaults.
         #[arg(long)]
@@ -96,6 +97,9 @@ enum BenchCmd {
         /// Simulation mode(s).
         #[arg(long, value_enum, default_value_t = ModeArg::All)]
         mode: ModeArg,
+        /// Environment TOML; defaults to the paper scenario.
+        #[arg(long)]
+        env: Option<PathBuf>,
     },
     /// Our damped-least-squares IK against rapier's multibody IK on random workspace targets.
     Ik {
@@ -152,7 +156,11 @@ fn run(cli: Cli) -> Result<(), Failure> {
                 set.iter().filter(|e| !e.obstacles.is_empty()).count()
             );
             let mut rows = Vec::new();
-            for mode in [SimMode::Kinematic, SimMode::Physics] {
+            let modes = match env {
+                Some(_) => vec![cfg.control.mode],
+                None => vec![SimMode::Kinematic, SimMode::Physics],
+            };
+            for mode in modes {
                 let mut c = cfg.clone();
                 c.control.mode = mode;
                 let mut e = ReachAvoidEnv::new(c.clone(), seed)
@@ -203,7 +211,9 @@ fn run(cli: Cli) -> Result<(), Failure> {
                 steps,
                 repeats,
                 mode,
+                env,
             } => {
+                let base = load_env(&env)?;
                 let modes: Vec<SimMode> = match mode {
                     ModeArg::Kinematic => vec![SimMode::Kinematic],
                     ModeArg::Physics => vec![SimMode::Physics],
@@ -211,7 +221,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
                 };
                 let mut out = Vec::new();
                 for m in modes {
-                    let b = harness::bench::bench_env(m, steps, repeats.max(1), 7)
+                    let b = harness::bench::bench_env(&base, m, steps, repeats.max(1), 7)
                         .map_err(|e| Failure::Run(anyhow::anyhow!("{e}")))?;
                     out.push(b);
                 }

@@ -79,9 +79,17 @@ pub fn sample(
         ]
     };
     let full_y = (ws.min_m[1], ws.max_m[1]);
+    // Presence and side are drawn once per episode, before any rejection, so that rejected
+    // draws cannot bias their frequencies: only positions are re-drawn.
+    // Line 4: the obstacle is hidden when uniform(0,1) > p_obs.
+    let present = rng.random::<f64>() <= e.p_obs;
+    // Lines 10–13: the start's side (sign of y) relative to the goal's.
+    let u = rng.random::<f64>();
+    let same = match e.gptp_reading {
+        GptpReading::Text => u < e.p_gptp,
+        GptpReading::Algorithm => u > e.p_gptp,
+    };
     for _ in 0..e.max_draws {
-        // Line 4: the obstacle is hidden when uniform(0,1) > p_obs.
-        let present = rng.random::<f64>() <= e.p_obs;
         if !present {
             let goal = point(rng, full_y);
             let start = point(rng, full_y);
@@ -116,12 +124,6 @@ pub fn sample(
         if !clear(goal, e.goal_margin_m) {
             continue;
         }
-        // Lines 10–13: the start's side (sign of y) relative to the goal's.
-        let u = rng.random::<f64>();
-        let same = match e.gptp_reading {
-            GptpReading::Text => u < e.p_gptp,
-            GptpReading::Algorithm => u > e.p_gptp,
-        };
         let goal_pos = goal[1] >= 0.0;
         let want_pos = goal_pos == same;
         let y = if want_pos {
@@ -130,11 +132,8 @@ pub fn sample(
             (ws.min_m[1], ws.max_m[1].min(0.0))
         };
         if y.0 >= y.1 {
-            return Err(EnvError::Failed(format!(
-                "episode.workspace: the y range {:?} has no {} side for the start",
-                full_y,
-                if want_pos { "positive" } else { "negative" }
-            )));
+            // The workspace has no such side for this goal: draw another goal.
+            continue;
         }
         let start = point(rng, y);
         if !clear(start, e.start_margin_m) {

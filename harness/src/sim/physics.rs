@@ -12,11 +12,14 @@ use super::robot::RobotModel;
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PhysicsConfig {
-    /// Physics substep (s). Default 1/240 s: 16 substeps per 1/15 s control period.
+    /// Physics substep (s). Default 1/120 s: 8 substeps per 1/15 s control period.
     pub dt_s: f64,
-    /// Motor stiffness (acceleration-based model, 1/s²).
+    /// Motor stiffness (rapier acceleration-based model, 1/s²). The default 1e7 with zero damping
+    /// makes each motor a near-rigid position servo (rapier's soft constraint then corrects the
+    /// whole position error within a substep), as an industrial servo loop is; softer gains lag
+    /// by millimetres at the end of a control period (see `harness bench env`).
     pub stiffness: f64,
-    /// Motor damping (acceleration-based model, 1/s).
+    /// Motor damping (rapier acceleration-based model, 1/s).
     pub damping: f64,
     /// Gravity along −z (m/s²). Default 0: the robot controller compensates gravity.
     pub gravity_mps2: f64,
@@ -27,11 +30,11 @@ pub struct PhysicsConfig {
 impl Default for PhysicsConfig {
     fn default() -> Self {
         Self {
-            dt_s: 1.0 / 240.0,
-            stiffness: 4.0e4,
-            damping: 400.0,
+            dt_s: 1.0 / 120.0,
+            stiffness: 1.0e7,
+            damping: 0.0,
             gravity_mps2: 0.0,
-            solver_iterations: 4,
+            solver_iterations: 3,
         }
     }
 }
@@ -63,6 +66,8 @@ impl PhysicsArm {
         let options = UrdfLoaderOptions {
             create_colliders_from_collision_shapes: false,
             make_roots_fixed: true,
+            // A sleeping island ignores new motor targets (rapier#344): never let the arm sleep.
+            rigid_body_blueprint: RigidBodyBuilder::dynamic().can_sleep(false),
             ..Default::default()
         };
         let robot = UrdfRobot::from_robot(&model.urdf, options, std::path::Path::new("."));
@@ -171,22 +176,20 @@ impl PhysicsArm {
         }
     }
 
-    /// Drives the joints from their current targets to `q_target` (rad) over one control period:
-    /// the motor set-point ramps linearly across the substeps, with the ramp's velocity as
-    /// feed-forward, then holds at `q_target`.
+    /// Drives the joints from their current targets to `q_target` (rad) over one control period.
+    /// The motor set-point follows a smoothstep profile `s(τ) = 3τ² − 2τ³` with its velocity as
+    /// feed-forward, so the set-point starts and ends at rest and the arm does not lag at the end
+    /// of the period as it would behind a linear ramp.
     pub fn drive(&mut self, q_from: &[f64], q_target: &[f64], control_dt_s: f64) {
         let n = self.substeps;
-        let vel: Vec<f64> = q_target
-            .iter()
-            .zip(q_from)
-            .map(|(t, f)| (t - f) / control_dt_s)
-            .collect();
         for k in 0..n {
-            let a = (k + 1) as f64 / n as f64;
-            let last = k + 1 == n;
+            let tau = (k + 1) as f64 / n as f64;
+            let s = tau * tau * (3.0 - 2.0 * tau);
+            let ds = 6.0 * tau * (1.0 - tau) / control_dt_s;
             for (i, &h) in self.handles.iter().enumerate() {
-                let sp = q_from[i] + (q_target[i] - q_from[i]) * a;
-                let v = if last { 0.0 } else { vel[i] };
+                let dq = q_target[i] - q_from[i];
+                let sp = q_from[i] + dq * s;
+                let v = dq * ds;
                 if let Some((mb, link)) = self.world.multibody_joints.get_mut(h) {
                     if let Some(l) = mb.link_mut(link) {
                         l.joint.data.set_motor(

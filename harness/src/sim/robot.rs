@@ -236,7 +236,7 @@ impl RobotModel {
                     } else {
                         (j.limit.lower, j.limit.upper)
                     };
-                    if !(lower < upper) {
+                    if lower.partial_cmp(&upper) != Some(std::cmp::Ordering::Less) {
                         return Err(invalid(format!(
                             "joint {:?}: limit.lower must be below limit.upper, found {lower} >= {upper}",
                             j.name

@@ -1,0 +1,615 @@
+//! The reach-avoid environment: control steps, measurements, rewards, Algorithm 1 statistics,
+//! determinism and input validation.
+
+use agents::{EnvError, GoalEnv};
+use harness::env::config::{EnvConfig, GptpReading, RewardConfig, RewardKind, SimMode};
+use harness::env::reward::{self, INFO_DIM};
+use harness::env::{EpisodeSpec, ReachAvoidEnv};
+use harness::sim::obstacle::{ObstacleSpec, Scene, ShapeSpec};
+use nalgebra::Vector3;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+fn env(mode: SimMode) -> ReachAvoidEnv {
+    let mut cfg = EnvConfig::paper();
+    cfg.control.mode = mode;
+    ReachAvoidEnv::new(cfg, 42).expect("paper env builds")
+}
+
+fn cuboid_at(p: [f64; 3]) -> ObstacleSpec {
+    ObstacleSpec {
+        shape: ShapeSpec::paper_cuboid(),
+        position_m: p,
+        yaw_rad: 0.0,
+        appear_step: 0,
+        velocity_mps: [0.0; 3],
+    }
+}
+
+fn free_episode() -> EpisodeSpec {
+    EpisodeSpec {
+        start_m: [0.85, -0.2, 0.75],
+        goal_m: [0.9, 0.3, 0.7],
+        obstacles: vec![],
+    }
+}
+
+#[test]
+fn one_control_step_in_free_space_moves_the_tcp_by_the_commanded_displacement() {
+    for mode in [SimMode::Kinematic, SimMode::Physics] {
+        let mut e = env(mode);
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        for _ in 0..40 {
+            e.reset_to(free_episode()).unwrap();
+            let p0 = e.record().tcp_m;
+            let a: [f32; 3] = [0, 1, 2].map(|_| rng.random_range(-1.0..1.0));
+            e.step(&a).unwrap();
+            let p1 = e.record().tcp_m;
+            for i in 0..3 {
+                let want = f64::from(a[i]) * 0.05;
+                assert!(
+                    ((p1[i] - p0[i]) - want).abs() < 1e-3,
+                    "{mode:?} axis {i}: moved {} want {want}",
+                    p1[i] - p0[i]
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn targets_are_clipped_to_the_workspace_box() {
+    let mut e = env(SimMode::Kinematic);
+    e.reset_to(EpisodeSpec {
+        start_m: [1.04, 0.44, 0.89],
+        goal_m: [0.9, 0.0, 0.7],
+        obstacles: vec![],
+    })
+    .unwrap();
+    for _ in 0..5 {
+        e.step(&[1.0, 1.0, 1.0]).unwrap();
+    }
+    let p = e.record().tcp_m;
+    assert!(
+        (p[0] - 1.05).abs() < 1e-6 && (p[1] - 0.45).abs() < 1e-6 && (p[2] - 0.9).abs() < 1e-6,
+        "{p:?}"
+    );
+}
+
+#[test]
+fn actions_outside_minus_one_one_are_clipped() {
+    let mut e = env(SimMode::Kinematic);
+    e.reset_to(free_episode()).unwrap();
+    let p0 = e.record().tcp_m;
+    e.step(&[5.0, 0.0, -7.0]).unwrap();
+    let p1 = e.record().tcp_m;
+    assert!((p1[0] - p0[0] - 0.05).abs() < 1e-6 && (p1[2] - p0[2] + 0.05).abs() < 1e-6);
+}
+
+#[test]
+fn joint_speed_limits_are_respected_every_step() {
+    let mut cfg = EnvConfig::paper();
+    cfg.robot.speed_scale = 0.05;
+    let mut e = ReachAvoidEnv::new(cfg, 1).unwrap();
+    let model = e.arm().model().clone();
+    e.reset_to(free_episode()).unwrap();
+    let mut limited = 0;
+    for _ in 0..20 {
+        let q0 = e.arm().q().to_vec();
+        e.step(&[1.0, 1.0, -1.0]).unwrap();
+        let q1 = e.arm().q();
+        for ((a, b), j) in q0.iter().zip(q1).zip(&model.joints) {
+            assert!(
+                (b - a).abs() <= j.max_velocity * 0.05 / 15.0 + 1e-12,
+                "joint {} too fast",
+                j.name
+            );
+        }
+        limited += usize::from(e.record().speed_limited);
+    }
+    assert!(limited > 0, "the slow arm was never speed limited");
+}
+
+#[test]
+fn physics_mode_tracks_within_0_1_mm_at_step_end_and_rapier_agrees_with_our_fk() {
+    let mut e = env(SimMode::Physics);
+    e.reset_to(free_episode()).unwrap();
+    let model = e.arm().model().clone();
+    for a in [[1.0, 0.3, -0.5], [-0.4, 1.0, 0.2], [0.0, -1.0, 1.0]] {
+        e.step(&a).unwrap();
+        let commanded = model.fk(e.arm().q_cmd()).translation.vector;
+        let err = (commanded - e.arm().tcp().translation.vector).norm();
+        assert!(err < 1e-4, "end-of-step tracking error {err} m");
+    }
+    // rapier's pose of the last link equals our FK of the joints read back from rapier.
+    let phys = e.arm().physics().expect("physics mode");
+    let mut frames = Vec::new();
+    model.frames(e.arm().q(), &mut frames);
+    let rp = phys.link_pose(5).unwrap();
+    let theirs = Vector3::new(
+        rp.translation.x as f64,
+        rp.translation.y as f64,
+        rp.translation.z as f64,
+    );
+    assert!(
+        (frames[6].translation.vector - theirs).norm() < 1e-4,
+        "rapier {theirs} vs FK {}",
+        frames[6].translation.vector
+    );
+}
+
+/// Regression: rapier put the resting arm to sleep, after which motor targets were ignored and
+/// the physics-mode sweep ended episodes hundreds of millimetres from the goal.
+#[test]
+fn physics_arm_still_follows_commands_after_resting_for_seconds() {
+    let mut e = env(SimMode::Physics);
+    e.reset_to(free_episode()).unwrap();
+    for _ in 0..45 {
+        e.step(&[0.0, 0.0, 0.0]).unwrap(); // 3 s at rest
+    }
+    let p0 = e.record().tcp_m;
+    e.step(&[0.0, 0.0, 0.0]).unwrap();
+    e.reset_to(free_episode()).unwrap();
+    let p1 = e.record().tcp_m;
+    e.step(&[1.0, 0.0, 0.0]).unwrap();
+    let p2 = e.record().tcp_m;
+    assert!(
+        (p2[0] - p1[0] - 0.05).abs() < 1e-3,
+        "moved {} after resting (was at {p0:?})",
+        p2[0] - p1[0]
+    );
+}
+
+#[test]
+fn physics_mode_holding_a_target_settles_below_0_1_mm() {
+    let mut cfg = EnvConfig::paper();
+    cfg.control.mode = SimMode::Physics;
+    let model = std::sync::Arc::new(harness::env::load_robot(&cfg.robot).unwrap());
+    let mut arm = harness::sim::Arm::new(
+        model.clone(),
+        SimMode::Physics,
+        &cfg.control.physics,
+        cfg.control.control_dt_s,
+    )
+    .unwrap();
+    let home: Vec<f64> = cfg.robot.home_deg.iter().map(|d| d.to_radians()).collect();
+    arm.reset(&home);
+    let target: Vec<f64> = home
+        .iter()
+        .enumerate()
+        .map(|(i, h)| h + 0.05 * (i as f64 + 1.0) * if i % 2 == 0 { 1.0 } else { -1.0 })
+        .collect();
+    arm.drive(&target, cfg.control.control_dt_s);
+    arm.hold(60);
+    let err = (model.fk(&target).translation.vector - arm.tcp().translation.vector).norm();
+    assert!(err < 1e-4, "settled tracking error {err} m");
+}
+
+#[test]
+fn d_obs_matches_analytic_point_box_and_point_cylinder_distances() {
+    let boxs = Scene::new(vec![cuboid_at([0.9, 0.0, 0.6])]);
+    // Half extents 0.035, 0.05, 0.6.
+    let cases = [
+        ([0.9, 0.2, 0.7], 0.15),                                        // face +y
+        ([1.0, 0.0, 0.7], 0.065),                                       // face +x
+        ([1.0, 0.1, 0.7], (0.065f64.powi(2) + 0.05f64.powi(2)).sqrt()), // edge
+        (
+            [1.0, 0.1, 1.3],
+            (0.065f64.powi(2) + 0.05f64.powi(2) + 0.1f64.powi(2)).sqrt(),
+        ), // corner
+        ([0.9, 0.0, 0.7], 0.0),                                         // inside
+    ];
+    for (p, want) in cases {
+        let d = boxs.distance_to_point(&Vector3::from(p)).unwrap();
+        assert!((d - want).abs() < 1e-6, "box {p:?}: {d} vs {want}");
+    }
+    let cyl = Scene::new(vec![ObstacleSpec {
+        shape: ShapeSpec::Cylinder {
+            radius_m: 0.05,
+            height_m: 1.0,
+        },
+        ..cuboid_at([0.9, 0.1, 0.5])
+    }]);
+    let cases = [
+        ([0.9, 0.3, 0.5], 0.15),                                      // side
+        ([1.0, 0.2, 0.5], 2f64.sqrt() * 0.1 - 0.05),                  // side, diagonal
+        ([0.9, 0.1, 1.2], 0.2),                                       // above the top disc
+        ([0.9, 0.25, 1.1], (0.1f64.powi(2) + 0.1f64.powi(2)).sqrt()), // beyond the rim
+    ];
+    for (p, want) in cases {
+        let d = cyl.distance_to_point(&Vector3::from(p)).unwrap();
+        assert!((d - want).abs() < 1e-6, "cylinder {p:?}: {d} vs {want}");
+    }
+}
+
+#[test]
+fn obstacles_appear_at_their_step_and_move_with_their_velocity() {
+    let mut s = Scene::new(vec![ObstacleSpec {
+        appear_step: 3,
+        velocity_mps: [0.0, 1.5, 0.0],
+        ..cuboid_at([0.9, -1.0, 0.6])
+    }]);
+    assert!(!s.any_present());
+    assert!(s.distance_to_point(&Vector3::new(0.9, 0.0, 0.7)).is_none());
+    s.update(3, 0.1);
+    assert!(s.any_present());
+    // Centre now at y = −1.0 + 1.5 · 0.3 = −0.55; face at −0.5.
+    let d = s.distance_to_point(&Vector3::new(0.9, 0.0, 0.7)).unwrap();
+    assert!((d - 0.5).abs() < 1e-6, "{d}");
+}
+
+#[test]
+fn human_and_set_obstacles_have_the_expected_extent() {
+    let h = Scene::new(vec![ObstacleSpec {
+        shape: ShapeSpec::Human { height_m: 1.7 },
+        ..cuboid_at([0.0, 0.0, 0.0])
+    }]);
+    let top = h.distance_to_point(&Vector3::new(0.0, 0.0, 2.0)).unwrap();
+    assert!((top - 0.3).abs() < 1e-5, "head top at 1.7 m: {top}");
+    assert_eq!(
+        h.distance_to_point(&Vector3::new(0.0, 0.0, 1.1)).unwrap(),
+        0.0,
+        "torso solid"
+    );
+    let set = Scene::new(vec![ObstacleSpec {
+        shape: ShapeSpec::Set {
+            parts: vec![
+                harness::sim::obstacle::PartSpec {
+                    offset_m: [0.0, -0.2, 0.0],
+                    shape: ShapeSpec::paper_cuboid(),
+                },
+                harness::sim::obstacle::PartSpec {
+                    offset_m: [0.0, 0.2, 0.0],
+                    shape: ShapeSpec::Cylinder {
+                        radius_m: 0.05,
+                        height_m: 1.2,
+                    },
+                },
+            ],
+        },
+        ..cuboid_at([0.9, 0.0, 0.6])
+    }]);
+    let d = set.distance_to_point(&Vector3::new(0.9, 0.0, 0.6)).unwrap();
+    assert!((d - 0.15).abs() < 1e-6, "between the parts: {d}");
+}
+
+#[test]
+fn contact_is_detected_when_a_link_is_driven_into_an_obstacle_and_not_otherwise() {
+    let mut e = env(SimMode::Kinematic);
+    // Obstacle in the TCP's path along +y.
+    let ep = EpisodeSpec {
+        start_m: [0.9, -0.3, 0.75],
+        goal_m: [0.9, 0.3, 0.75],
+        obstacles: vec![cuboid_at([0.9, 0.0, 0.6])],
+    };
+    e.reset_to(ep.clone()).unwrap();
+    assert!(!e.record().meas.contact, "start is clear");
+    let mut hit = false;
+    for _ in 0..15 {
+        let s = e.step(&[0.0, 1.0, 0.0]).unwrap();
+        hit |= e.record().meas.contact;
+        assert_eq!(
+            s.obs.observation[10],
+            if e.record().meas.contact { 1.0 } else { 0.0 }
+        );
+    }
+    assert!(hit, "driving through the box never registered contact");
+    // Same motion without the obstacle: no contact, and far from the obstacle no contact either.
+    e.reset_to(EpisodeSpec {
+        obstacles: vec![],
+        ..ep.clone()
+    })
+    .unwrap();
+    for _ in 0..15 {
+        e.step(&[0.0, 1.0, 0.0]).unwrap();
+        assert!(!e.record().meas.contact);
+    }
+    e.reset_to(EpisodeSpec {
+        obstacles: vec![cuboid_at([0.9, 2.0, 0.6])],
+        ..ep
+    })
+    .unwrap();
+    for _ in 0..15 {
+        e.step(&[0.0, 1.0, 0.0]).unwrap();
+        assert!(!e.record().meas.contact);
+        assert!(e.record().meas.min_link_dist_m > 0.0);
+    }
+}
+
+#[test]
+fn the_forearm_touching_the_pillar_counts_as_contact_even_with_the_tcp_clear() {
+    let mut e = env(SimMode::Kinematic);
+    // TCP beyond the pillar in x: the forearm, reaching over from the base, crosses the box.
+    e.reset_to(EpisodeSpec {
+        start_m: [1.04, 0.0, 0.75],
+        goal_m: [1.0, 0.3, 0.75],
+        obstacles: vec![cuboid_at([0.85, 0.0, 0.6])],
+    })
+    .unwrap();
+    let m = e.record().meas;
+    assert!(m.d_obs_m > 0.1, "TCP clear: {}", m.d_obs_m);
+    assert!(m.contact, "forearm crosses the pillar");
+}
+
+#[test]
+fn rewards_match_hand_computed_values() {
+    let dobs = RewardConfig::default();
+    let dtr = RewardConfig {
+        kind: RewardKind::Dtr,
+        ..Default::default()
+    };
+    let a = [1.0f32, 0.0, 0.0];
+    let g = [1.0f32, 0.3, 0.4]; // ‖a − g‖ = 0.5
+    let info = |d: f32, c: f32, s: [f32; 3]| [d, c, s[0], s[1], s[2]];
+    let mut r = [0.0f32];
+    reward::compute_reward(&dobs, &a, &g, &info(0.2, 0.0, [0.0; 3]), &mut r);
+    assert!((r[0] - -0.5).abs() < 1e-6, "beyond d_robs: {}", r[0]);
+    reward::compute_reward(&dobs, &a, &g, &info(0.05, 0.0, [0.0; 3]), &mut r);
+    let want = -0.5 + (0.05f32 + 1e-5).ln() * 0.5;
+    assert!((r[0] - want).abs() < 1e-6, "{} vs {want}", r[0]);
+    reward::compute_reward(&dobs, &a, &g, &info(0.0, 1.0, [0.0; 3]), &mut r);
+    assert!((r[0] - (-0.5 + (1e-5f32).ln() * 0.5)).abs() < 1e-5);
+    // d_tr: start (1, 0.3, 0) – goal (1, 0.3, 0.4) is the vertical line x = 1, y = 0.3; a is 0.3 off.
+    reward::compute_reward(&dtr, &a, &g, &info(1.0, 0.0, [1.0, 0.3, 0.0]), &mut r);
+    assert!((r[0] - (-0.5 - 20.0 * 0.3)).abs() < 1e-5, "{}", r[0]);
+    // The contact weight enters only when set.
+    let pen = RewardConfig {
+        w_contact: 2.0,
+        ..Default::default()
+    };
+    reward::compute_reward(&pen, &a, &g, &info(0.5, 1.0, [0.0; 3]), &mut r);
+    assert!((r[0] - -2.5).abs() < 1e-6);
+}
+
+#[test]
+fn step_reward_equals_batched_compute_reward_at_every_step_of_random_episodes() {
+    for kind in [RewardKind::Dobs, RewardKind::Dtr] {
+        let mut cfg = EnvConfig::paper();
+        cfg.reward.kind = kind;
+        cfg.termination.success_m = Some(0.02);
+        cfg.termination.on_contact = true;
+        let mut e = ReachAvoidEnv::new(cfg, 8).unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(8);
+        let (mut ach, mut des, mut inf, mut rew, mut term) =
+            (vec![], vec![], vec![], vec![], vec![]);
+        for ep in 0..40 {
+            e.reset(Some(ep)).unwrap();
+            loop {
+                let a: [f32; 3] = [0, 1, 2].map(|_| rng.random_range(-1.0..1.0));
+                let s = e.step(&a).unwrap();
+                ach.extend_from_slice(&s.obs.achieved_goal);
+                des.extend_from_slice(&s.obs.desired_goal);
+                inf.extend_from_slice(&s.info);
+                rew.push(s.reward);
+                term.push(s.terminated);
+                if s.terminated || s.truncated {
+                    break;
+                }
+            }
+        }
+        let n = rew.len();
+        assert_eq!(inf.len(), n * INFO_DIM);
+        let mut br = vec![0.0; n];
+        let mut bt = vec![false; n];
+        e.compute_reward(&ach, &des, &inf, &mut br).unwrap();
+        e.compute_terminated(&ach, &des, &inf, &mut bt).unwrap();
+        for i in 0..n {
+            assert_eq!(rew[i].to_bits(), br[i].to_bits(), "{kind:?} step {i}");
+        }
+        assert_eq!(term, bt);
+    }
+}
+
+#[test]
+fn batch_shape_mismatches_are_errors_not_panics() {
+    let e = env(SimMode::Kinematic);
+    let mut out = vec![0.0; 2];
+    let r = e.compute_reward(&[0.0; 6], &[0.0; 3], &[0.0; 10], &mut out);
+    assert!(matches!(r, Err(EnvError::Shape(_))));
+}
+
+fn algorithm1_stats(reading: GptpReading) -> (f64, f64) {
+    let mut cfg = EnvConfig::paper();
+    cfg.episode.gptp_reading = reading;
+    let mut e = ReachAvoidEnv::new(cfg.clone(), 2022).unwrap();
+    let (mut present, mut same, mut with) = (0, 0, 0);
+    for _ in 0..10_000 {
+        let ep = e.sample_episode().unwrap();
+        assert!(
+            cfg.episode.workspace.contains(ep.start_m) && cfg.episode.workspace.contains(ep.goal_m)
+        );
+        if let Some(o) = ep.obstacles.first() {
+            present += 1;
+            with += 1;
+            same += usize::from(ep.same_side());
+            assert!(cfg.episode.obstacle_region.contains(o.position_m));
+            let s = Scene::new(ep.obstacles.clone());
+            assert!(
+                s.distance_to_point(&Vector3::from(ep.goal_m)).unwrap() >= 0.05,
+                "goal in the forbidden zone"
+            );
+        }
+    }
+    (present as f64 / 10_000.0, same as f64 / with as f64)
+}
+
+#[test]
+fn algorithm1_obstacle_fraction_and_same_side_fraction_follow_the_text_reading() {
+    let (p_obs, same) = algorithm1_stats(GptpReading::Text);
+    assert!((p_obs - 0.9).abs() < 0.02, "obstacle fraction {p_obs}");
+    assert!((same - 0.1).abs() < 0.02, "same-side fraction {same}");
+}
+
+#[test]
+fn algorithm1_same_side_fraction_follows_the_algorithm_reading() {
+    let (p_obs, same) = algorithm1_stats(GptpReading::Algorithm);
+    assert!((p_obs - 0.9).abs() < 0.02, "obstacle fraction {p_obs}");
+    assert!((same - 0.9).abs() < 0.02, "same-side fraction {same}");
+}
+
+#[test]
+fn two_runs_with_one_seed_are_bitwise_identical_and_another_seed_differs() {
+    for mode in [SimMode::Kinematic, SimMode::Physics] {
+        let run = |seed: u64| {
+            let mut e = env(mode);
+            let mut rng = ChaCha8Rng::seed_from_u64(77);
+            let mut bits = Vec::new();
+            for ep in 0..5 {
+                let o = e.reset(Some(seed + ep)).unwrap();
+                bits.extend(o.observation.iter().map(|v| v.to_bits()));
+                loop {
+                    let a: [f32; 3] = [0, 1, 2].map(|_| rng.random_range(-1.0..1.0));
+                    let s = e.step(&a).unwrap();
+                    bits.extend(s.obs.observation.iter().map(|v| v.to_bits()));
+                    bits.push(s.reward.to_bits());
+                    if s.truncated {
+                        break;
+                    }
+                }
+            }
+            bits
+        };
+        let a = run(5);
+        assert_eq!(a, run(5), "{mode:?}: same seed, different bits");
+        assert_ne!(a, run(6), "{mode:?}: seed ignored");
+    }
+}
+
+#[test]
+fn non_finite_actions_are_rejected_and_leave_the_simulation_untouched() {
+    let mut e = env(SimMode::Kinematic);
+    e.reset_to(free_episode()).unwrap();
+    let before = e.record().clone();
+    for bad in [
+        [f32::NAN, 0.0, 0.0],
+        [0.0, f32::INFINITY, 0.0],
+        [0.0, 0.0, f32::NEG_INFINITY],
+    ] {
+        assert!(matches!(e.step(&bad), Err(EnvError::InvalidAction(_))));
+    }
+    assert!(matches!(
+        e.step(&[0.0, 0.0]),
+        Err(EnvError::InvalidAction(_))
+    ));
+    assert_eq!(e.record(), &before);
+    e.step(&[0.1, 0.1, 0.1]).unwrap();
+}
+
+#[test]
+fn stepping_after_the_time_limit_or_before_reset_is_an_error() {
+    let mut e = env(SimMode::Kinematic);
+    assert!(matches!(e.step(&[0.0; 3]), Err(EnvError::NotRunning(_))));
+    e.reset_to(free_episode()).unwrap();
+    for t in 1..=50 {
+        let s = e.step(&[0.0; 3]).unwrap();
+        assert_eq!(s.truncated, t == 50);
+        assert!(!s.terminated);
+    }
+    assert!(matches!(e.step(&[0.0; 3]), Err(EnvError::NotRunning(_))));
+}
+
+#[test]
+fn observation_has_the_papers_eleven_values_in_order() {
+    let mut e = env(SimMode::Kinematic);
+    let ep = EpisodeSpec {
+        obstacles: vec![cuboid_at([0.9, 0.0, 0.6])],
+        ..free_episode()
+    };
+    let o = e.reset_to(ep).unwrap();
+    assert_eq!(o.observation.len(), 11);
+    let s = e.step(&[1.0, 0.0, 0.0]).unwrap();
+    let ob = &s.obs.observation;
+    let r = e.record();
+    for i in 0..3 {
+        assert_eq!(ob[i], r.tcp_m[i] as f32);
+        assert_eq!(ob[6 + i], [0.9f32, 0.3, 0.7][i]);
+    }
+    assert!(
+        (ob[3] - 0.75).abs() < 1e-3,
+        "vx = 0.05 m / (1/15 s): {}",
+        ob[3]
+    );
+    assert_eq!(ob[9], r.meas.d_obs_m as f32);
+    assert_eq!(s.obs.achieved_goal, ob[0..3].to_vec());
+    // Without an obstacle d_obs reads the absent distance.
+    let o = e.reset_to(free_episode()).unwrap();
+    assert_eq!(o.observation[9], 1.5);
+}
+
+#[test]
+fn invalid_environment_parameters_name_the_field() {
+    type Mutate = Box<dyn Fn(&mut EnvConfig)>;
+    let cases: Vec<(&str, Mutate)> = vec![
+        (
+            "control.max_step_m",
+            Box::new(|c| c.control.max_step_m = -0.05),
+        ),
+        (
+            "control.control_dt_s",
+            Box::new(|c| c.control.control_dt_s = 0.0),
+        ),
+        ("episode.p_obs", Box::new(|c| c.episode.p_obs = 1.5)),
+        (
+            "episode.workspace.min_m[1]",
+            Box::new(|c| c.episode.workspace.min_m[1] = 0.6),
+        ),
+        (
+            "episode.obstacle_shape.size_m[0]",
+            Box::new(|c| {
+                c.episode.obstacle_shape = ShapeSpec::Cuboid {
+                    size_m: [-0.1, 0.1, 1.2],
+                }
+            }),
+        ),
+        ("robot.speed_scale", Box::new(|c| c.robot.speed_scale = 2.0)),
+        (
+            "robot.home_deg",
+            Box::new(|c| c.robot.home_deg = vec![0.0; 5]),
+        ),
+        ("robot.model", Box::new(|c| c.robot.model = "ur5".into())),
+        (
+            "episode.obstacle_region",
+            Box::new(|c| c.episode.obstacle_region.min_m = [5.0, 5.0, 5.0]),
+        ),
+    ];
+    for (field, f) in cases {
+        let mut c = EnvConfig::paper();
+        f(&mut c);
+        let err = match ReachAvoidEnv::new(c, 0) {
+            Ok(_) => panic!("{field}: accepted"),
+            Err(e) => e.to_string(),
+        };
+        assert!(err.contains(field), "{field}: {err}");
+    }
+}
+
+#[test]
+fn toml_config_rejects_unknown_fields_and_wrong_types() {
+    let e = EnvConfig::from_toml("[control]\nmax_stepp_m = 0.1\n").unwrap_err();
+    assert!(e.found.contains("max_stepp_m"), "{e}");
+    let e = EnvConfig::from_toml("[episode]\np_obs = \"high\"\n").unwrap_err();
+    assert!(
+        e.to_string().contains("p_obs") || e.found.contains("invalid type"),
+        "{e}"
+    );
+    let c = EnvConfig::from_toml("[control]\nmode = \"physics\"\nmax_step_m = 0.03\n").unwrap();
+    assert_eq!(c.control.mode, SimMode::Physics);
+    assert_eq!(c.control.max_step_m, 0.03);
+    assert_eq!(
+        c.episode.p_obs, 0.9,
+        "unspecified fields keep the paper defaults"
+    );
+}
+
+#[test]
+fn the_documented_paper_environment_file_equals_the_built_in_defaults() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/env/paper.toml");
+    let mut c = EnvConfig::from_toml(&std::fs::read_to_string(path).unwrap()).unwrap();
+    let d = EnvConfig::paper();
+    // TOML cannot write 1/15 exactly.
+    assert!((c.control.control_dt_s - d.control.control_dt_s).abs() < 1e-12);
+    assert!((c.control.physics.dt_s - d.control.physics.dt_s).abs() < 1e-12);
+    c.control.control_dt_s = d.control.control_dt_s;
+    c.control.physics.dt_s = d.control.physics.dt_s;
+    assert_eq!(c, d);
+}

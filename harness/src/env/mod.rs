@@ -9,7 +9,6 @@ pub mod config;
 pub mod episode;
 pub mod reward;
 
-use agents::env::check_batch;
 use agents::{EnvError, EnvSpec, GoalEnv, GoalObs, StepResult};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use rand::SeedableRng;
@@ -318,6 +317,28 @@ impl ReachAvoidEnv {
     }
 }
 
+/// Batch lengths for goal dimension 3 and [`INFO_DIM`] info columns (no allocation: this runs
+/// at every step and every HER sample).
+fn check_lengths(
+    achieved: &[f32],
+    desired: &[f32],
+    info: &[f32],
+    b: usize,
+) -> Result<(), EnvError> {
+    if achieved.len() != 3 * b || desired.len() != 3 * b || info.len() != INFO_DIM * b {
+        return Err(EnvError::Shape(format!(
+            "B = {b}: expected achieved {}, desired {}, info {} values; found {}, {}, {}",
+            3 * b,
+            3 * b,
+            INFO_DIM * b,
+            achieved.len(),
+            desired.len(),
+            info.len()
+        )));
+    }
+    Ok(())
+}
+
 fn f32x3(v: [f64; 3]) -> [f32; 3] {
     [v[0] as f32, v[1] as f32, v[2] as f32]
 }
@@ -439,7 +460,7 @@ impl GoalEnv for ReachAvoidEnv {
         info: &[f32],
         out: &mut [f32],
     ) -> Result<(), EnvError> {
-        check_batch(&self.spec(), achieved, desired, info, out.len())?;
+        check_lengths(achieved, desired, info, out.len())?;
         reward::compute_reward(&self.cfg.reward, achieved, desired, info, out);
         Ok(())
     }
@@ -451,7 +472,7 @@ impl GoalEnv for ReachAvoidEnv {
         info: &[f32],
         out: &mut [bool],
     ) -> Result<(), EnvError> {
-        check_batch(&self.spec(), achieved, desired, info, out.len())?;
+        check_lengths(achieved, desired, info, out.len())?;
         reward::compute_terminated(&self.cfg.termination, achieved, desired, info, out);
         Ok(())
     }

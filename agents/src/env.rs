@@ -19,6 +19,10 @@ pub struct EnvSpec {
     pub action_dim: usize,
     /// Names of the info columns, in order.
     pub info_names: Vec<&'static str>,
+    /// Where the desired goal sits inside `GoalObs::observation` (the policy input is then the
+    /// observation itself, and relabelling overwrites those entries); `None` when the
+    /// observation does not contain it and the policy input is observation ‖ desired goal.
+    pub desired_goal_offset: Option<usize>,
 }
 
 impl EnvSpec {

@@ -4,7 +4,13 @@
 //! This crate knows nothing of robots: an environment is anything that implements [`GoalEnv`].
 #![warn(missing_docs)]
 
+pub mod checkpoint;
+pub mod ddpg;
 pub mod env;
+pub mod her;
+pub mod nn;
+pub mod noise;
 pub mod seed;
+pub mod train;
 
 pub use env::{EnvError, EnvSpec, GoalEnv, GoalObs, StepResult};

@@ -350,6 +350,7 @@ impl GoalEnv for ReachAvoidEnv {
             goal_dim: 3,
             action_dim: 3,
             info_names: INFO_NAMES.to_vec(),
+            desired_goal_offset: Some(6),
         }
     }
 

@@ -1,0 +1,308 @@
+//! The off-policy training loop (Algorithm 1 lines 3–35, one environment), with
+//! Stable-Baselines3's schedule by default: uniform random actions during warm-up, then one
+//! gradient step per environment step.
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::ddpg::{Batch, Ddpg, DdpgConfig, UpdateStats};
+use crate::env::{EnvError, GoalEnv};
+use crate::her::{policy_input, BufferError, HerBuffer, HerConfig, Transition};
+use crate::noise::{Noise, NoiseConfig};
+use crate::seed::derive_seed;
+
+/// Training settings; defaults: the paper's Table A1 and 5 × 10⁴ steps, Stable-Baselines3's
+/// schedule (100 warm-up steps, one update per step).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrainConfig {
+    /// Environment steps (paper: 5 × 10⁴).
+    pub total_steps: u64,
+    /// Steps of uniform random actions before learning starts.
+    pub learning_starts: u64,
+    /// Update every this many environment steps.
+    pub train_freq: u64,
+    /// Gradient steps per update.
+    pub gradient_steps: u64,
+    /// Minibatch size (Table A1: 256).
+    pub batch_size: usize,
+    /// Steps between training-metric records.
+    pub log_every: u64,
+    /// Steps between deterministic evaluations (0 = only at the end).
+    pub eval_every: u64,
+    /// Episodes per evaluation.
+    pub eval_episodes: usize,
+    /// Learner.
+    pub ddpg: DdpgConfig,
+    /// Replay and relabelling.
+    pub her: HerConfig,
+    /// Exploration noise.
+    pub noise: NoiseConfig,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        Self {
+            total_steps: 50_000,
+            learning_starts: 100,
+            train_freq: 1,
+            gradient_steps: 1,
+            batch_size: 256,
+            log_every: 1_000,
+            eval_every: 5_000,
+            eval_episodes: 10,
+            ddpg: DdpgConfig::default(),
+            her: HerConfig::default(),
+            noise: NoiseConfig::default(),
+        }
+    }
+}
+
+/// Training metrics of one logging interval.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct IntervalMetrics {
+    /// Environment steps at the end of the interval.
+    pub step: u64,
+    /// Episodes finished in the interval.
+    pub episodes: usize,
+    /// Mean undiscounted return of those episodes.
+    pub episode_reward: f64,
+    /// Mean final ‖achieved − desired‖ of those episodes.
+    pub final_distance: f64,
+    /// Mean critic loss of the interval's updates.
+    pub critic_loss: f64,
+    /// Mean actor loss.
+    pub actor_loss: f64,
+    /// Mean Q(s, a) over the sampled batches.
+    pub q_mean: f64,
+    /// Updates in the interval.
+    pub updates: u64,
+}
+
+/// One deterministic evaluation.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EvalMetrics {
+    /// Environment steps when it ran.
+    pub step: u64,
+    /// Mean undiscounted return.
+    pub episode_reward: f64,
+    /// Mean final ‖achieved − desired‖.
+    pub final_distance: f64,
+    /// Per-episode final distances.
+    pub final_distances: Vec<f64>,
+}
+
+/// What training returns.
+#[derive(Debug, Clone)]
+pub struct TrainResult {
+    /// The trained learner.
+    pub ddpg: Ddpg,
+    /// Metrics per logging interval.
+    pub intervals: Vec<IntervalMetrics>,
+    /// Evaluations.
+    pub evals: Vec<EvalMetrics>,
+    /// Environment steps run.
+    pub steps: u64,
+}
+
+/// Why training stopped.
+#[derive(Debug, thiserror::Error)]
+pub enum TrainError {
+    /// The environment failed.
+    #[error("{0}")]
+    Env(#[from] EnvError),
+    /// The buffer failed.
+    #[error("{0}")]
+    Buffer(#[from] BufferError),
+    /// A setting is unusable.
+    #[error("train.{field}: {what}")]
+    Config {
+        /// Field name.
+        field: &'static str,
+        /// What is wrong.
+        what: String,
+    },
+}
+
+fn dist(a: &[f32], b: &[f32]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| f64::from(x - y).powi(2))
+        .sum::<f64>()
+        .sqrt()
+}
+
+/// Runs `cfg.eval_episodes` episodes with the deterministic policy μ(s).
+pub fn evaluate<E: GoalEnv + ?Sized>(
+    ddpg: &mut Ddpg,
+    env: &mut E,
+    episodes: usize,
+    seed: u64,
+    step: u64,
+) -> Result<EvalMetrics, TrainError> {
+    let spec = env.spec();
+    let mut input = Vec::new();
+    let mut action = vec![0.0; spec.action_dim];
+    let mut rewards = 0.0;
+    let mut finals = Vec::with_capacity(episodes);
+    for e in 0..episodes {
+        let mut obs = env.reset(Some(derive_seed(&[
+            &seed.to_string(),
+            "eval",
+            &e.to_string(),
+        ])))?;
+        loop {
+            policy_input(&spec, &obs, &mut input);
+            ddpg.act(&input, &mut action);
+            let s = env.step(&action)?;
+            rewards += f64::from(s.reward);
+            obs = s.obs;
+            if s.terminated || s.truncated {
+                finals.push(dist(&obs.achieved_goal, &obs.desired_goal));
+                break;
+            }
+        }
+    }
+    Ok(EvalMetrics {
+        step,
+        episode_reward: rewards / episodes.max(1) as f64,
+        final_distance: finals.iter().sum::<f64>() / finals.len().max(1) as f64,
+        final_distances: finals,
+    })
+}
+
+/// Trains a fresh learner on `env`, evaluating on `eval_env`. Every random draw comes from a
+/// generator derived from `seed` and its component name ("init", "noise", "sampling", "env",
+/// "eval"), so one seed gives the same bits.
+pub fn train<E: GoalEnv + ?Sized, V: GoalEnv + ?Sized>(
+    env: &mut E,
+    eval_env: &mut V,
+    cfg: &TrainConfig,
+    seed: u64,
+) -> Result<TrainResult, TrainError> {
+    if cfg.batch_size == 0 {
+        return Err(TrainError::Config {
+            field: "batch_size",
+            what: "must be at least 1".into(),
+        });
+    }
+    if cfg.train_freq == 0 {
+        return Err(TrainError::Config {
+            field: "train_freq",
+            what: "must be at least 1".into(),
+        });
+    }
+    let spec = env.spec();
+    let s = seed.to_string();
+    let mut init_rng = ChaCha8Rng::seed_from_u64(derive_seed(&[&s, "init"]));
+    let (in_dim, _) = crate::her::policy_input_layout(&spec);
+    let mut ddpg = Ddpg::new(cfg.ddpg.clone(), in_dim, spec.action_dim, &mut init_rng);
+    let mut noise = Noise::new(
+        cfg.noise,
+        spec.action_dim,
+        ChaCha8Rng::seed_from_u64(derive_seed(&[&s, "noise"])),
+    );
+    let mut sample_rng = ChaCha8Rng::seed_from_u64(derive_seed(&[&s, "sampling"]));
+    let mut buffer = HerBuffer::new(cfg.her, &spec);
+    let mut batch = Batch::default();
+
+    let mut obs = env.reset(Some(derive_seed(&[&s, "env"])))?;
+    let mut input = Vec::with_capacity(in_dim);
+    let mut next_input = Vec::with_capacity(in_dim);
+    let mut action = vec![0.0f32; spec.action_dim];
+    let mut ep_reward = 0.0;
+    let mut intervals = Vec::new();
+    let mut evals = Vec::new();
+    let (mut iv_eps, mut iv_rew, mut iv_fin) = (0usize, 0.0f64, 0.0f64);
+    let mut iv_stats = (0.0f64, 0.0f64, 0.0f64, 0u64);
+    for step in 1..=cfg.total_steps {
+        // Lines 15–17: act with the current policy plus exploration noise.
+        policy_input(&spec, &obs, &mut input);
+        if step <= cfg.learning_starts {
+            noise.uniform(&mut action);
+        } else {
+            ddpg.act(&input, &mut action);
+            noise.perturb(&mut action);
+        }
+        let res = env.step(&action)?;
+        ep_reward += f64::from(res.reward);
+        // Lines 19–20: store the transition with its info columns (d_obs ‖ c …).
+        policy_input(&spec, &res.obs, &mut next_input);
+        buffer.add(Transition {
+            input: &input,
+            action: &action,
+            reward: res.reward,
+            next_input: &next_input,
+            next_achieved: &res.obs.achieved_goal,
+            info: &res.info,
+            terminated: res.terminated,
+        })?;
+        if res.terminated || res.truncated {
+            buffer.end_episode();
+            iv_eps += 1;
+            iv_rew += ep_reward;
+            iv_fin += dist(&res.obs.achieved_goal, &res.obs.desired_goal);
+            ep_reward = 0.0;
+            noise.reset();
+            obs = env.reset(None)?;
+        } else {
+            obs = res.obs;
+        }
+        // Lines 25–35: update from HER-relabelled minibatches (lines 21–24 happen at sample time).
+        if step > cfg.learning_starts && step % cfg.train_freq == 0 && buffer.sampleable() > 0 {
+            for _ in 0..cfg.gradient_steps {
+                buffer.sample(cfg.batch_size, &*env, &mut sample_rng, &mut batch)?;
+                let UpdateStats {
+                    critic_loss,
+                    actor_loss,
+                    q_mean,
+                } = ddpg.update(&batch);
+                iv_stats.0 += f64::from(critic_loss);
+                iv_stats.1 += f64::from(actor_loss);
+                iv_stats.2 += f64::from(q_mean);
+                iv_stats.3 += 1;
+            }
+        }
+        if cfg.log_every > 0 && (step % cfg.log_every == 0 || step == cfg.total_steps) {
+            let u = iv_stats.3.max(1) as f64;
+            let e = iv_eps.max(1) as f64;
+            intervals.push(IntervalMetrics {
+                step,
+                episodes: iv_eps,
+                episode_reward: if iv_eps > 0 { iv_rew / e } else { f64::NAN },
+                final_distance: if iv_eps > 0 { iv_fin / e } else { f64::NAN },
+                critic_loss: iv_stats.0 / u,
+                actor_loss: iv_stats.1 / u,
+                q_mean: iv_stats.2 / u,
+                updates: iv_stats.3,
+            });
+            (iv_eps, iv_rew, iv_fin) = (0, 0.0, 0.0);
+            iv_stats = (0.0, 0.0, 0.0, 0);
+        }
+        if cfg.eval_every > 0 && step % cfg.eval_every == 0 && step != cfg.total_steps {
+            evals.push(evaluate(
+                &mut ddpg,
+                eval_env,
+                cfg.eval_episodes,
+                seed,
+                step,
+            )?);
+        }
+    }
+    if cfg.eval_episodes > 0 {
+        evals.push(evaluate(
+            &mut ddpg,
+            eval_env,
+            cfg.eval_episodes,
+            seed,
+            cfg.total_steps,
+        )?);
+    }
+    Ok(TrainResult {
+        ddpg,
+        intervals,
+        evals,
+        steps: cfg.total_steps,
+    })
+}

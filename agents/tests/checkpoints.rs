@@ -1,0 +1,147 @@
+//! Checkpoints: bitwise round trip, PyTorch layout, clear errors, and determinism of training.
+
+mod common;
+
+use agents::checkpoint::{self, Manifest, FORMAT_VERSION};
+use agents::ddpg::{Ddpg, DdpgConfig};
+use agents::train::{train, TrainConfig};
+use common::PointEnv;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+fn manifest(d: &Ddpg) -> Manifest {
+    Manifest {
+        format_version: FORMAT_VERSION,
+        networks: vec![
+            ("actor".into(), d.actor.spec().clone()),
+            ("critic".into(), d.critic.spec().clone()),
+        ],
+        config: serde_json::json!({"scenario": "test"}),
+        seed: 7,
+        steps: 123,
+        metrics: serde_json::json!({"final_distance": 0.01}),
+    }
+}
+
+fn tmp(name: &str) -> std::path::PathBuf {
+    std::env::temp_dir().join(format!("agents-ckpt-{}-{name}", std::process::id()))
+}
+
+#[test]
+fn checkpoint_round_trip_is_bitwise_and_the_policy_acts_identically() {
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    let mut d = Ddpg::new(DdpgConfig::default(), 11, 3, &mut rng);
+    let path = tmp("rt.safetensors");
+    checkpoint::save(
+        &path,
+        &[("actor", &d.actor), ("critic", &d.critic)],
+        &manifest(&d),
+    )
+    .unwrap();
+    assert!(
+        !path.with_extension("safetensors.tmp").exists(),
+        "temp file left behind"
+    );
+    let (m, nets) = checkpoint::load(&path).unwrap();
+    assert_eq!(m, manifest(&d));
+    assert_eq!(nets[0].1, d.actor);
+    assert_eq!(nets[1].1, d.critic);
+    let mut loaded =
+        Ddpg::from_networks(DdpgConfig::default(), nets[0].1.clone(), nets[1].1.clone());
+    for _ in 0..100 {
+        let obs: Vec<f32> = (0..11).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let (mut a, mut b) = ([0.0; 3], [0.0; 3]);
+        d.act(&obs, &mut a);
+        loaded.act(&obs, &mut b);
+        assert_eq!(a.map(f32::to_bits), b.map(f32::to_bits));
+    }
+    std::fs::remove_file(&path).ok();
+}
+
+#[test]
+fn weights_are_stored_in_pytorch_linear_layout() {
+    let mut rng = ChaCha8Rng::seed_from_u64(2);
+    let d = Ddpg::new(DdpgConfig::default(), 11, 3, &mut rng);
+    let bytes = checkpoint::to_bytes(&[("actor", &d.actor)], &manifest(&d)).unwrap();
+    let st = safetensors::SafeTensors::deserialize(&bytes).unwrap();
+    let w = st.tensor("actor.0.weight").unwrap();
+    assert_eq!(w.shape(), &[256, 11], "[out, in] like nn.Linear");
+    assert_eq!(st.tensor("actor.3.bias").unwrap().shape(), &[3]);
+    // Element (out = 5, in = 2) equals our W[in = 2, out = 5].
+    let v = f32::from_le_bytes(
+        w.data()[(5 * 11 + 2) * 4..(5 * 11 + 3) * 4]
+            .try_into()
+            .unwrap(),
+    );
+    assert_eq!(v, d.actor.layer(0).0[2 * 256 + 5]);
+}
+
+#[test]
+fn corrupt_truncated_or_mismatched_files_give_clear_errors() {
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let d = Ddpg::new(DdpgConfig::default(), 11, 3, &mut rng);
+    let good =
+        checkpoint::to_bytes(&[("actor", &d.actor), ("critic", &d.critic)], &manifest(&d)).unwrap();
+    let e = checkpoint::from_bytes(&good[..good.len() / 2]).unwrap_err();
+    assert!(e.contains("safetensors") || e.contains("tensors"), "{e}");
+    assert!(checkpoint::from_bytes(b"garbage")
+        .unwrap_err()
+        .contains("not a safetensors file"));
+    // A manifest claiming other shapes than the tensors hold.
+    let mut m = manifest(&d);
+    m.networks[0].1.sizes[1] = 128;
+    let bad = checkpoint::to_bytes(&[("actor", &d.actor), ("critic", &d.critic)], &m).unwrap();
+    let e = checkpoint::from_bytes(&bad).unwrap_err();
+    assert!(
+        e.contains("actor.0.weight") && e.contains("expected"),
+        "{e}"
+    );
+    let mut m = manifest(&d);
+    m.format_version = 99;
+    let bad = checkpoint::to_bytes(&[("actor", &d.actor)], &m).unwrap();
+    assert!(checkpoint::from_bytes(&bad)
+        .unwrap_err()
+        .contains("format_version"));
+    let e = checkpoint::load(std::path::Path::new("/nonexistent/x.safetensors")).unwrap_err();
+    assert!(e.to_string().contains("/nonexistent/x.safetensors"));
+}
+
+fn small() -> TrainConfig {
+    let mut c = TrainConfig {
+        total_steps: 600,
+        learning_starts: 100,
+        batch_size: 32,
+        eval_every: 300,
+        eval_episodes: 3,
+        log_every: 200,
+        ..Default::default()
+    };
+    c.ddpg.actor_hidden = vec![32, 32];
+    c.ddpg.critic_hidden = vec![32, 32];
+    c
+}
+
+#[test]
+fn training_with_one_seed_gives_the_same_bits_and_another_seed_differs() {
+    let run = |seed: u64| {
+        let r = train(&mut PointEnv::new(1), &mut PointEnv::new(2), &small(), seed).unwrap();
+        (
+            r.ddpg
+                .actor
+                .params
+                .iter()
+                .map(|v| v.to_bits())
+                .collect::<Vec<_>>(),
+            r.intervals,
+            r.evals,
+        )
+    };
+    let a = run(11);
+    let b = run(11);
+    assert_eq!(a.0, b.0, "weights differ");
+    assert_eq!(format!("{:?}", a.1), format!("{:?}", b.1), "metrics differ");
+    assert_eq!(a.2, b.2);
+    assert_ne!(a.0, run(12).0);
+    assert_eq!(a.1.len(), 3, "one record per 200 steps");
+    assert_eq!(a.2.len(), 2, "evaluation at 300 and at the end");
+}

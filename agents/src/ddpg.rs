@@ -166,12 +166,17 @@ impl Ddpg {
 
     /// Deterministic action μ(s) for one observation, written to `out`.
     pub fn act(&mut self, obs: &[f32], out: &mut [f32]) {
-        self.actor.forward(obs, 1, &mut self.s.actor);
+        crate::nn::kernels::flush_denormals(|| self.actor.forward(obs, 1, &mut self.s.actor));
         out.copy_from_slice(self.s.actor.output());
     }
 
-    /// One DDPG update on `b` (Algorithm 1 lines 26–35).
+    /// One DDPG update on `b` (Algorithm 1 lines 26–35), with denormals flushed to zero (they
+    /// arise in Adam's second moments and cost a microcode assist per operation).
     pub fn update(&mut self, b: &Batch) -> UpdateStats {
+        crate::nn::kernels::flush_denormals(|| self.update_inner(b))
+    }
+
+    fn update_inner(&mut self, b: &Batch) -> UpdateStats {
         let (n, od, ad) = (b.len, self.obs_dim, self.act_dim);
         let s = &mut self.s;
 

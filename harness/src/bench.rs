@@ -203,3 +203,180 @@ pub fn bench_ik(n: usize, seed: u64) -> Result<IkBench, BenchError> {
         rapier_limit_violations: viol,
     })
 }
+
+/// Result of `harness bench learner`.
+#[derive(Debug, Clone, Serialize)]
+pub struct LearnerBench {
+    /// Median DDPG updates per second (Table A1 shapes, batch 256, one thread).
+    pub updates_per_s: f64,
+    /// Updates per second of every round.
+    pub rounds_updates_per_s: Vec<f64>,
+    /// GEMM floating-point operations per update.
+    pub flops_per_update: f64,
+    /// Achieved GFLOP/s of the update (GEMM work only).
+    pub achieved_gflops: f64,
+    /// Single-core sgemm peak measured now: median GFLOP/s of a 1024³ product.
+    pub sgemm_peak_gflops: f64,
+    /// Median GFLOP/s of a 256³ product (the update's dominant shape).
+    pub sgemm_256_gflops: f64,
+    /// `achieved_gflops / sgemm_peak_gflops`.
+    pub fraction_of_peak: f64,
+    /// The PyTorch reference's JSON, when it ran.
+    pub torch: Option<serde_json::Value>,
+    /// Why the reference did not run, when it did not.
+    pub torch_skipped: Option<String>,
+    /// `updates_per_s / torch.updates_per_s`, when the reference ran.
+    pub speedup_vs_torch: Option<f64>,
+}
+
+fn sgemm_gflops(n: usize, reps: usize) -> f64 {
+    let a: Vec<f32> = (0..n * n).map(|i| (i % 7) as f32 * 0.1).collect();
+    let b: Vec<f32> = (0..n * n).map(|i| (i % 5) as f32 * 0.1).collect();
+    let mut c = vec![0.0f32; n * n];
+    let mut rates = Vec::new();
+    for _ in 0..5 {
+        let t = Instant::now();
+        for _ in 0..reps {
+            agents::nn::gemm::matmul(&mut c, &a, false, &b, false, n, n, n, false);
+        }
+        rates.push(2.0 * (n * n * n * reps) as f64 / t.elapsed().as_secs_f64() / 1e9);
+    }
+    median(&mut rates)
+}
+
+/// Random cached batches like the PyTorch reference: s, s' ~ N(0,1), a ~ U(−1,1), r = −Σa².
+fn cached_batches(seed: u64) -> Vec<agents::ddpg::Batch> {
+    use rand_distr::{Distribution, StandardNormal};
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    (0..16)
+        .map(|_| {
+            let n = 256;
+            let mut normal = |k: usize| -> Vec<f32> { (0..k).map(|_| StandardNormal.sample(&mut rng)).collect() };
+            let obs = normal(n * 11);
+            let next_obs = normal(n * 11);
+            let actions: Vec<f32> = (0..n * 3).map(|i| ((i * 7919) % 2000) as f32 / 1000.0 - 1.0).collect();
+            let rewards = actions.chunks(3).map(|a| -a.iter().map(|x| x * x).sum::<f32>()).collect();
+            agents::ddpg::Batch {
+                len: n,
+                obs,
+                actions,
+                rewards,
+                next_obs,
+                terminated: vec![0.0; n],
+            }
+        })
+        .collect()
+}
+
+/// Measures the Table A1 DDPG update and, when PyTorch is importable, the reference script.
+pub fn bench_learner(rounds: usize, iters: usize, torch_script: &std::path::Path) -> LearnerBench {
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    let mut ddpg = agents::ddpg::Ddpg::new(agents::ddpg::DdpgConfig::default(), 11, 3, &mut rng);
+    let batches = cached_batches(5);
+    for b in batches.iter().take(10) {
+        ddpg.update(b);
+    }
+    // Sandwich the reference between two halves of our rounds so that both see the same
+    // machine conditions as far as possible (these machines are noisy).
+    let mut k = 0;
+    let mut timed_round = |ddpg: &mut agents::ddpg::Ddpg| {
+        let t = Instant::now();
+        for _ in 0..iters.max(1) {
+            k += 1;
+            std::hint::black_box(ddpg.update(&batches[k % 16]));
+        }
+        iters.max(1) as f64 / t.elapsed().as_secs_f64()
+    };
+    let rounds = rounds.max(2);
+    let mut rates: Vec<f64> = (0..rounds / 2).map(|_| timed_round(&mut ddpg)).collect();
+    let (torch, torch_skipped) = run_torch(torch_script);
+    rates.extend((rounds / 2..rounds).map(|_| timed_round(&mut ddpg)));
+    let rounds_updates_per_s = rates.clone();
+    let ups = median(&mut rates);
+    let flops = ddpg.flops_per_update(256);
+    let peak = sgemm_gflops(1024, 3);
+    let s256 = sgemm_gflops(256, 100);
+    let speedup = torch
+        .as_ref()
+        .and_then(|t| t["updates_per_s"].as_f64())
+        .map(|t| ups / t);
+    LearnerBench {
+        updates_per_s: ups,
+        rounds_updates_per_s,
+        flops_per_update: flops,
+        achieved_gflops: flops * ups / 1e9,
+        sgemm_peak_gflops: peak,
+        sgemm_256_gflops: s256,
+        fraction_of_peak: flops * ups / 1e9 / peak,
+        torch,
+        torch_skipped,
+        speedup_vs_torch: speedup,
+    }
+}
+
+fn run_torch(script: &std::path::Path) -> (Option<serde_json::Value>, Option<String>) {
+    if !script.exists() {
+        return (None, Some(format!("{} not found", script.display())));
+    }
+    let probe = std::process::Command::new("python3").args(["-c", "import torch"]).output();
+    match probe {
+        Ok(o) if o.status.success() => {}
+        _ => return (None, Some("PyTorch is not installed (python3 -c 'import torch' failed); `pip install torch numpy` to compare".into())),
+    }
+    let out = std::process::Command::new("python3")
+        .arg(script)
+        .args(["--json", "--threads", "1"])
+        .output();
+    match out {
+        Ok(o) if o.status.success() => match serde_json::from_slice(&o.stdout) {
+            Ok(v) => (Some(v), None),
+            Err(e) => (None, Some(format!("reference printed no JSON: {e}"))),
+        },
+        Ok(o) => (None, Some(format!("reference failed: {}", String::from_utf8_lossy(&o.stderr)))),
+        Err(e) => (None, Some(format!("cannot run python3: {e}"))),
+    }
+}
+
+/// Result of `harness bench train`.
+#[derive(Debug, Clone, Serialize)]
+pub struct TrainBench {
+    /// Environment steps run (real training, one update per step after warm-up).
+    pub steps: u64,
+    /// Warm-up steps without updates.
+    pub learning_starts: u64,
+    /// Updates performed.
+    pub updates: u64,
+    /// Environment steps per second, wall clock, training loop only.
+    pub env_steps_per_s: f64,
+    /// Seconds of the run.
+    pub seconds: f64,
+    /// Stable-Baselines3's figure on this machine kind (`../shared/notes/peer-baseline.md`):
+    /// about 50 steps/s; quoted, not measured here.
+    pub sb3_reference_steps_per_s: f64,
+}
+
+/// Trains Agent#1 (R_dobs) on the paper scenario for `steps` environment steps with Table A1
+/// settings and Stable-Baselines3's schedule, and times it.
+pub fn bench_train(steps: u64, seed: u64) -> Result<TrainBench, BenchError> {
+    let cfg = EnvConfig::paper();
+    let mut env = ReachAvoidEnv::new(cfg.clone(), seed)?;
+    let mut eval_env = ReachAvoidEnv::new(cfg, seed + 1)?;
+    let tc = agents::train::TrainConfig {
+        total_steps: steps,
+        eval_every: 0,
+        eval_episodes: 0,
+        log_every: steps,
+        ..Default::default()
+    };
+    let t = Instant::now();
+    let r = agents::train::train(&mut env, &mut eval_env, &tc, seed).map_err(|e| agents::EnvError::Failed(e.to_string()))?;
+    let el = t.elapsed().as_secs_f64();
+    Ok(TrainBench {
+        steps,
+        learning_starts: tc.learning_starts,
+        updates: r.intervals.iter().map(|i| i.updates).sum(),
+        env_steps_per_s: steps as f64 / el,
+        seconds: el,
+        sb3_reference_steps_per_s: 50.0,
+    })
+}

@@ -82,9 +82,7 @@ impl Adam {
 
 /// Polyak averaging `θ' ← ρ θ' + (1 − ρ) θ` (paper §2.2.1, Algorithm 1 lines 34–35).
 pub fn polyak(target: &mut [f32], online: &[f32], rho: f32) {
-    for (t, o) in target.iter_mut().zip(online) {
-        *t = rho * *t + (1.0 - rho) * o;
-    }
+    super::kernels::polyak_update(target, online, rho);
 }
 
 #[cfg(test)]

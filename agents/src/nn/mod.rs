@@ -7,6 +7,7 @@
 
 pub mod adam;
 pub mod gemm;
+pub mod kernels;
 
 use rand::Rng;
 use serde::{Deserialize, Serialize};
@@ -187,9 +188,15 @@ impl Mlp {
             let y = &mut rest[0];
             y.resize(batch * o, 0.0);
             matmul(y, &done[l], false, w, false, batch, i, o, false);
-            for row in y.chunks_exact_mut(o) {
-                for (v, bi) in row.iter_mut().zip(b) {
-                    *v = act.apply(*v + bi);
+            match act {
+                Activation::Relu => kernels::bias_relu(y, b),
+                Activation::Identity => kernels::bias_identity(y, b),
+                Activation::Tanh => {
+                    for row in y.chunks_exact_mut(o) {
+                        for (v, bi) in row.iter_mut().zip(b) {
+                            *v = act.apply(*v + bi);
+                        }
+                    }
                 }
             }
         }
@@ -225,20 +232,21 @@ impl Mlp {
             let (i, o) = (self.spec.sizes[l], self.spec.sizes[l + 1]);
             let act = self.spec.activation(l);
             // δ_l = dL/dy_l ⊙ act'(y_l)
-            for (d, y) in delta.iter_mut().zip(&acts[l + 1]) {
-                *d *= act.grad_from_output(*y);
+            match act {
+                Activation::Relu => kernels::relu_grad(delta, &acts[l + 1]),
+                Activation::Identity => {}
+                Activation::Tanh => {
+                    for (d, y) in delta.iter_mut().zip(&acts[l + 1]) {
+                        *d *= act.grad_from_output(*y);
+                    }
+                }
             }
             if let Some(g) = grads.as_deref_mut() {
                 let off = self.offsets[l];
                 let (gw, gb) = g[off..off + i * o + o].split_at_mut(i * o);
                 // dW_l = x_lᵀ · δ_l ; db_l = Σ_batch δ_l
                 matmul(gw, &acts[l], true, delta, false, i, batch, o, false);
-                gb.fill(0.0);
-                for row in delta.chunks_exact(o) {
-                    for (s, d) in gb.iter_mut().zip(row) {
-                        *s += d;
-                    }
-                }
+                kernels::column_sums(gb, delta);
             }
             if l > 0 {
                 // dL/dx_l = δ_l · W_lᵀ, the next δ before its activation factor.

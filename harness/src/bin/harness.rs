@@ -101,6 +101,31 @@ enum BenchCmd {
         #[arg(long)]
         env: Option<PathBuf>,
     },
+    /// The Table A1 DDPG update (batch 256, one thread) against the PyTorch reference, plus the
+    /// machine's single-core sgemm peak.
+    Learner {
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+        /// Timed rounds (the median is reported).
+        #[arg(long, default_value_t = 7)]
+        rounds: usize,
+        /// Updates per round.
+        #[arg(long, default_value_t = 30)]
+        iters: usize,
+        /// The PyTorch reference script; skipped with a message when PyTorch is missing.
+        #[arg(long, default_value = "../shared/bench/ddpg_update_torch.py")]
+        torch_script: PathBuf,
+    },
+    /// Real training throughput: Agent#1 on the paper scenario, Table A1, one update per step.
+    Train {
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+        /// Environment steps.
+        #[arg(long, default_value_t = 5_000)]
+        steps: u64,
+    },
     /// Our damped-least-squares IK against rapier's multibody IK on random workspace targets.
     Ik {
         /// Print JSON.
@@ -230,6 +255,23 @@ fn run(cli: Cli) -> Result<(), Failure> {
                     "{}",
                     serde_json::to_string_pretty(&j).map_err(|e| Failure::Run(e.into()))?
                 );
+                Ok(())
+            }
+            BenchCmd::Learner {
+                json: _,
+                rounds,
+                iters,
+                torch_script,
+            } => {
+                let b = harness::bench::bench_learner(rounds, iters, &torch_script);
+                let j = serde_json::json!({ "bench": "learner", "threads": 1, "result": b });
+                println!("{}", serde_json::to_string_pretty(&j).map_err(|e| Failure::Run(e.into()))?);
+                Ok(())
+            }
+            BenchCmd::Train { json: _, steps } => {
+                let b = harness::bench::bench_train(steps, 3).map_err(|e| Failure::Run(anyhow::anyhow!("{e}")))?;
+                let j = serde_json::json!({ "bench": "train", "threads": 1, "result": b });
+                println!("{}", serde_json::to_string_pretty(&j).map_err(|e| Failure::Run(e.into()))?);
                 Ok(())
             }
             BenchCmd::Ik { json: _, targets } => {

@@ -154,3 +154,55 @@ fn every_shipped_environment_file_is_valid_and_runs_in_its_own_mode() {
     }
     assert!(n >= 2, "found {n} environment files");
 }
+
+#[test]
+fn bench_learner_reports_updates_gflops_and_skips_a_missing_reference_with_a_message() {
+    let out = harness()
+        .args([
+            "bench",
+            "learner",
+            "--json",
+            "--rounds",
+            "2",
+            "--iters",
+            "2",
+            "--torch-script",
+            "/nonexistent/ddpg_update_torch.py",
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let r = &v["result"];
+    assert!(r["updates_per_s"].as_f64().unwrap() > 0.0);
+    assert!(r["sgemm_peak_gflops"].as_f64().unwrap() > 0.0);
+    assert!(r["fraction_of_peak"].as_f64().unwrap() > 0.0);
+    assert!(r["torch"].is_null());
+    assert!(r["torch_skipped"].as_str().unwrap().contains("not found"));
+}
+
+#[test]
+fn bench_train_runs_real_training_and_reports_env_steps_per_second() {
+    let out = harness()
+        .args(["bench", "train", "--json", "--steps", "150"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let r = &v["result"];
+    assert_eq!(r["steps"].as_u64(), Some(150));
+    assert_eq!(
+        r["updates"].as_u64(),
+        Some(50),
+        "one update per step after 100 warm-up steps"
+    );
+    assert!(r["env_steps_per_s"].as_f64().unwrap() > 0.0);
+}

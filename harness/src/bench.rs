@@ -251,11 +251,18 @@ fn cached_batches(seed: u64) -> Vec<agents::ddpg::Batch> {
     (0..16)
         .map(|_| {
             let n = 256;
-            let mut normal = |k: usize| -> Vec<f32> { (0..k).map(|_| StandardNormal.sample(&mut rng)).collect() };
+            let mut normal = |k: usize| -> Vec<f32> {
+                (0..k).map(|_| StandardNormal.sample(&mut rng)).collect()
+            };
             let obs = normal(n * 11);
             let next_obs = normal(n * 11);
-            let actions: Vec<f32> = (0..n * 3).map(|i| ((i * 7919) % 2000) as f32 / 1000.0 - 1.0).collect();
-            let rewards = actions.chunks(3).map(|a| -a.iter().map(|x| x * x).sum::<f32>()).collect();
+            let actions: Vec<f32> = (0..n * 3)
+                .map(|i| ((i * 7919) % 2000) as f32 / 1000.0 - 1.0)
+                .collect();
+            let rewards = actions
+                .chunks(3)
+                .map(|a| -a.iter().map(|x| x * x).sum::<f32>())
+                .collect();
             agents::ddpg::Batch {
                 len: n,
                 obs,
@@ -318,7 +325,9 @@ fn run_torch(script: &std::path::Path) -> (Option<serde_json::Value>, Option<Str
     if !script.exists() {
         return (None, Some(format!("{} not found", script.display())));
     }
-    let probe = std::process::Command::new("python3").args(["-c", "import torch"]).output();
+    let probe = std::process::Command::new("python3")
+        .args(["-c", "import torch"])
+        .output();
     match probe {
         Ok(o) if o.status.success() => {}
         _ => return (None, Some("PyTorch is not installed (python3 -c 'import torch' failed); `pip install torch numpy` to compare".into())),
@@ -332,7 +341,13 @@ fn run_torch(script: &std::path::Path) -> (Option<serde_json::Value>, Option<Str
             Ok(v) => (Some(v), None),
             Err(e) => (None, Some(format!("reference printed no JSON: {e}"))),
         },
-        Ok(o) => (None, Some(format!("reference failed: {}", String::from_utf8_lossy(&o.stderr)))),
+        Ok(o) => (
+            None,
+            Some(format!(
+                "reference failed: {}",
+                String::from_utf8_lossy(&o.stderr)
+            )),
+        ),
         Err(e) => (None, Some(format!("cannot run python3: {e}"))),
     }
 }
@@ -369,7 +384,8 @@ pub fn bench_train(steps: u64, seed: u64) -> Result<TrainBench, BenchError> {
         ..Default::default()
     };
     let t = Instant::now();
-    let r = agents::train::train(&mut env, &mut eval_env, &tc, seed).map_err(|e| agents::EnvError::Failed(e.to_string()))?;
+    let r = agents::train::train(&mut env, &mut eval_env, &tc, seed)
+        .map_err(|e| agents::EnvError::Failed(e.to_string()))?;
     let el = t.elapsed().as_secs_f64();
     Ok(TrainBench {
         steps,

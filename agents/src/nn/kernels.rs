@@ -33,19 +33,25 @@ macro_rules! multiversion {
     };
 }
 
+/// The scalars of one Adam step.
+#[derive(Debug, Clone, Copy)]
+pub struct AdamScalars {
+    /// β₁.
+    pub beta1: f32,
+    /// β₂.
+    pub beta2: f32,
+    /// α / (1 − β₁ᵗ).
+    pub step_size: f32,
+    /// √(1 − β₂ᵗ).
+    pub bc2_sqrt: f32,
+    /// ε.
+    pub eps: f32,
+}
+
 multiversion! {
     /// Adam's update over flat slices (see [`super::adam::Adam::step`]).
-    pub fn adam_update(
-        params: &mut [f32],
-        grads: &[f32],
-        m: &mut [f32],
-        v: &mut [f32],
-        beta1: f32,
-        beta2: f32,
-        step_size: f32,
-        bc2_sqrt: f32,
-        eps: f32,
-    ) {
+    pub fn adam_update(params: &mut [f32], grads: &[f32], m: &mut [f32], v: &mut [f32], k: AdamScalars) {
+        let AdamScalars { beta1, beta2, step_size, bc2_sqrt, eps } = k;
         let n = params.len().min(grads.len()).min(m.len()).min(v.len());
         let (params, grads, m, v) = (&mut params[..n], &grads[..n], &mut m[..n], &mut v[..n]);
         for i in 0..n {
@@ -150,7 +156,10 @@ mod tests {
         let outside = std::hint::black_box(tiny) * std::hint::black_box(1e-3f32);
         #[cfg(target_arch = "x86_64")]
         assert_eq!(inside, 0.0);
-        assert!(outside > 0.0 && outside < f32::MIN_POSITIVE, "denormal outside the scope");
+        assert!(
+            outside > 0.0 && outside < f32::MIN_POSITIVE,
+            "denormal outside the scope"
+        );
     }
 
     #[test]

@@ -62,8 +62,8 @@ impl GoalEnv for PointEnv {
             return Err(EnvError::InvalidAction(format!("{a:?}")));
         }
         let h = self.half;
-        for i in 0..3 {
-            self.p[i] = (self.p[i] + 0.05 * a[i].clamp(-1.0, 1.0)).clamp(-h, h);
+        for (p, a) in self.p.iter_mut().zip(a) {
+            *p = (*p + 0.05 * a.clamp(-1.0, 1.0)).clamp(-h, h);
         }
         self.t += 1;
         let obs = self.obs();

@@ -265,13 +265,20 @@ fn run(cli: Cli) -> Result<(), Failure> {
             } => {
                 let b = harness::bench::bench_learner(rounds, iters, &torch_script);
                 let j = serde_json::json!({ "bench": "learner", "threads": 1, "result": b });
-                println!("{}", serde_json::to_string_pretty(&j).map_err(|e| Failure::Run(e.into()))?);
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(&j).map_err(|e| Failure::Run(e.into()))?
+                );
                 Ok(())
             }
             BenchCmd::Train { json: _, steps } => {
-                let b = harness::bench::bench_train(steps, 3).map_err(|e| Failure::Run(anyhow::anyhow!("{e}")))?;
+                let b = harness::bench::bench_train(steps, 3)
+                    .map_err(|e| Failure::Run(anyhow::anyhow!("{e}")))?;
                 let j = serde_json::json!({ "bench": "train", "threads": 1, "result": b });
-                println!("{}", serde_json::to_string_pretty(&j).map_err(|e| Failure::Run(e.into()))?);
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(&j).map_err(|e| Failure::Run(e.into()))?
+                );
                 Ok(())
             }
             BenchCmd::Ik { json: _, targets } => {

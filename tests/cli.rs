@@ -34,64 +34,6 @@ fn bench_env_json_reports_steps_per_second_for_both_modes() {
 }
 
 #[test]
-fn sweep_on_embedded_defaults_prints_a_table1_style_result() {
-    let out = harness()
-        .args(["sweep", "--episodes", "6"])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let s = String::from_utf8(out.stdout).unwrap();
-    assert!(s.contains("paper Table 1"), "{s}");
-    assert!(
-        s.contains("| 3.84 ± 1.83 | 8.39 |"),
-        "paper numbers side by side: {s}"
-    );
-    assert!(
-        s.contains("scripted straight line, kinematic mode | 6 |"),
-        "{s}"
-    );
-    assert!(
-        s.contains("scripted straight line, physics mode | 6 |"),
-        "{s}"
-    );
-}
-
-#[test]
-fn a_bad_environment_file_exits_96_naming_file_and_field() {
-    let d = tmpdir("badenv");
-    let p = d.join("env.toml");
-    std::fs::write(&p, "[episode]\np_obs = 1.7\n").unwrap();
-    let out = harness()
-        .args(["sweep", "--episodes", "2", "--env"])
-        .arg(&p)
-        .output()
-        .unwrap();
-    assert_eq!(out.status.code(), Some(96));
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        err.contains("env.toml") && err.contains("episode.p_obs"),
-        "{err}"
-    );
-    std::fs::write(&p, "[episode]\np_obs = 0.5\nbogus = 1\n").unwrap();
-    let out = harness()
-        .args(["sweep", "--episodes", "2", "--env"])
-        .arg(&p)
-        .output()
-        .unwrap();
-    assert_eq!(out.status.code(), Some(96));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("bogus"));
-    let out = harness()
-        .args(["sweep", "--env", "/nonexistent/env.toml"])
-        .output()
-        .unwrap();
-    assert_eq!(out.status.code(), Some(96));
-}
-
-#[test]
 fn testset_writes_a_csv_with_the_documented_columns_deterministically() {
     let d = tmpdir("testset");
     let p = d.join("set.csv");
@@ -116,43 +58,6 @@ fn testset_writes_a_csv_with_the_documented_columns_deterministically() {
         "id,start_x,start_y,start_z,goal_x,goal_y,goal_z,obstacle_x,obstacle_y,obstacle_z,obstacle_present,appear_step"
     );
     assert_eq!(lines.count(), 50);
-}
-
-#[test]
-fn every_shipped_environment_file_is_valid_and_runs_in_its_own_mode() {
-    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/env");
-    let mut n = 0;
-    for f in std::fs::read_dir(&dir).unwrap() {
-        let p = f.unwrap().path();
-        if p.extension().is_none_or(|e| e != "toml") {
-            continue;
-        }
-        let text = std::fs::read_to_string(&p).unwrap();
-        let mode = if text.contains("mode = \"physics\"") {
-            "physics"
-        } else {
-            "kinematic"
-        };
-        let out = harness()
-            .args(["sweep", "--episodes", "2", "--env"])
-            .arg(&p)
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "{}: {}",
-            p.display(),
-            String::from_utf8_lossy(&out.stderr)
-        );
-        let s = String::from_utf8(out.stdout).unwrap();
-        assert!(
-            s.contains(&format!("{mode} mode | 2 |")),
-            "{}: {s}",
-            p.display()
-        );
-        n += 1;
-    }
-    assert!(n >= 2, "found {n} environment files");
 }
 
 #[test]
@@ -205,4 +110,412 @@ fn bench_train_runs_real_training_and_reports_env_steps_per_second() {
         "one update per step after 100 warm-up steps"
     );
     assert!(r["env_steps_per_s"].as_f64().unwrap() > 0.0);
+}
+
+fn repo() -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+/// A scenario small enough for tests: two tiny agents, 6 test episodes.
+const SMOKE: &str = r#"
+schema = 1
+name = "smoke"
+[testset]
+generate = { n = 6, seed = 1, appear_step = 2 }
+[[agents]]
+name = "reach"
+env = { reward = { kind = "dtr" }, episode = { p_obs = 0.0 } }
+train = { total_steps = 400, learning_starts = 50, batch_size = 32, eval_every = 0, eval_episodes = 1, log_every = 200, ddpg = { actor_hidden = [32, 32], critic_hidden = [32, 32] } }
+[eval]
+controllers = ["straight_line", "agent:reach"]
+[sweep]
+seeds = [0, 1]
+grid = { "env.control.max_step_m" = [0.05, 0.04] }
+[[regress]]
+controller = "straight_line"
+metric = "collision"
+stat = "mean"
+direction = "lower_is_better"
+tolerance = { abs = 0.0 }
+[[regress]]
+controller = "agent:reach"
+metric = "e_mm"
+stat = "mean"
+direction = "lower_is_better"
+tolerance = { rel = 0.01 }
+"#;
+
+fn write_smoke(dir: &std::path::Path) -> std::path::PathBuf {
+    let p = dir.join("smoke.toml");
+    std::fs::write(&p, SMOKE).unwrap();
+    p
+}
+
+fn files_named(dir: &std::path::Path, name: &str) -> Vec<std::path::PathBuf> {
+    let mut out = Vec::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).into_iter().flatten().flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                stack.push(p);
+            } else if p.file_name().is_some_and(|n| n == name) {
+                out.push(p);
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+#[test]
+fn the_shipped_scenarios_validate() {
+    let out = harness()
+        .arg("validate")
+        .arg(repo().join("scenarios"))
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let s = String::from_utf8(out.stdout).unwrap();
+    assert!(
+        s.contains("quickstart.toml (1 cells × 2 seeds, 1 agents, 50 test episodes)"),
+        "{s}"
+    );
+}
+
+#[test]
+fn every_class_of_bad_input_is_rejected_naming_the_field_without_a_panic() {
+    let d = tmpdir("bad");
+    let base = SMOKE.to_string();
+    let csv_ok = "id,start_x,start_y,start_z,goal_x,goal_y,goal_z,obstacle_x,obstacle_y,obstacle_z,obstacle_present,appear_step\n0,0.8,-0.2,0.7,0.9,0.2,0.7,0.9,0.0,0.6,1,0\n";
+    std::fs::write(d.join("wrongcols.csv"), "id,start_x\n0,0.8\n").unwrap();
+    std::fs::write(d.join("short.csv"), format!("{csv_ok}1,0.8,0.1\n")).unwrap();
+    std::fs::write(
+        d.join("nan.csv"),
+        csv_ok.replace("0.9,0.2,0.7", "0.9,abc,0.7"),
+    )
+    .unwrap();
+    std::fs::write(
+        d.join("outside.csv"),
+        csv_ok.replace("0.9,0.2,0.7", "2.9,0.2,0.7"),
+    )
+    .unwrap();
+    let file_ts = |f: &str| {
+        base.replace(
+            "generate = { n = 6, seed = 1, appear_step = 2 }",
+            &format!("file = \"{f}\""),
+        )
+    };
+    let cases: Vec<(&str, String, &str)> = vec![
+        ("unknown field", base.replace("name = \"smoke\"", "name = \"smoke\"\ncolour = 3"), "colour"),
+        ("wrong type", base.replace("seeds = [0, 1]", "seeds = \"many\""), "sweep.seeds"),
+        ("negative size", format!("{base}\n[env.episode]\nobstacle_shape = {{ kind = \"cuboid\", size_m = [-0.07, 0.1, 1.2] }}\n"), "env.episode.obstacle_shape.size_m[0]"),
+        ("min > max", format!("{base}\n[env.episode]\nworkspace = {{ min_m = [1.1, -0.45, 0.6], max_m = [1.05, 0.45, 0.9] }}\n"), "env.episode.workspace.min_m[0]"),
+        ("obstacle never in the workspace", format!("{base}\n[env.episode]\nobstacle_region = {{ min_m = [5.0, 5.0, 5.0], max_m = [6.0, 6.0, 6.0] }}\n"), "env.episode.obstacle_region"),
+        ("out of range", format!("{base}\n[env.episode]\np_obs = 1.5\n"), "env.episode.p_obs"),
+        ("unknown controller", base.replace("\"agent:reach\"]", "\"agent:nobody\"]"), "eval.controllers[1]"),
+        ("bad schema", base.replace("schema = 1", "schema = 2"), "schema"),
+        ("csv wrong columns", file_ts("wrongcols.csv"), "header"),
+        ("csv wrong count", file_ts("short.csv"), "row"),
+        ("csv malformed number", file_ts("nan.csv"), "goal_y"),
+        ("csv goal outside workspace", file_ts("outside.csv"), "goal_x/y/z"),
+        ("csv unreadable", file_ts("missing.csv"), "testset.file"),
+        ("toml syntax", base.replace("[eval]", "[eval"), "smoke.toml:"),
+    ];
+    for (what, text, field) in cases {
+        let p = d.join("smoke.toml");
+        std::fs::write(&p, text).unwrap();
+        for cmd in ["validate", "sweep"] {
+            let out = harness()
+                .arg(cmd)
+                .arg(&p)
+                .args(["--out"].iter().filter(|_| cmd == "sweep"))
+                .args([d.join("runs")].iter().filter(|_| cmd == "sweep"))
+                .output()
+                .unwrap();
+            let err = String::from_utf8_lossy(&out.stderr);
+            assert_eq!(out.status.code(), Some(96), "{what} ({cmd}): {err}");
+            assert!(
+                err.contains(field),
+                "{what} ({cmd}): message does not name {field}: {err}"
+            );
+            assert!(
+                err.contains("smoke.toml") || err.contains(".csv"),
+                "{what}: no file named: {err}"
+            );
+            assert!(!err.contains("panicked"), "{what}: {err}");
+        }
+    }
+    assert!(!d.join("runs").exists(), "a rejected sweep started work");
+}
+
+#[test]
+fn a_smoke_sweep_with_two_seeds_and_a_two_value_grid_writes_every_job_and_a_report() {
+    let d = tmpdir("smoke");
+    let sc = write_smoke(&d);
+    let dry = harness()
+        .arg("sweep")
+        .arg(&sc)
+        .arg("--dry-run")
+        .arg("--out")
+        .arg(d.join("runs"))
+        .output()
+        .unwrap();
+    assert!(dry.status.success());
+    let s = String::from_utf8(dry.stdout).unwrap();
+    assert!(
+        s.contains("8 jobs (dry run"),
+        "2 cells × 2 seeds × (1 train + 1 eval): {s}"
+    );
+    assert!(s.contains("env.control.max_step_m=0.04"), "{s}");
+    assert!(!d.join("runs").exists(), "--dry-run did work");
+    let out = harness()
+        .arg("sweep")
+        .arg(&sc)
+        .args(["--jobs", "2", "--out"])
+        .arg(d.join("runs"))
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let run = d.join("runs/smoke");
+    assert_eq!(files_named(&run, "episodes.csv").len(), 4);
+    assert_eq!(files_named(&run, "steps.csv").len(), 4);
+    assert_eq!(files_named(&run, "agent-reach.safetensors").len(), 4);
+    assert_eq!(files_named(&run, "config.toml").len(), 4);
+    let status = std::fs::read_to_string(run.join("smoke/cell-1/seed-0/job-eval.json")).unwrap();
+    assert!(
+        status.contains("\"status\": \"done\"") && status.contains("git_commit"),
+        "{status}"
+    );
+    let ep = std::fs::read_to_string(run.join("smoke/cell-0/seed-1/episodes.csv")).unwrap();
+    assert_eq!(
+        ep.lines().count(),
+        1 + 2 * 6,
+        "two controllers × six episodes"
+    );
+    let report = std::fs::read_to_string(run.join("report.md")).unwrap();
+    assert!(
+        report.contains(
+            "| smoke | cell-1 (env.control.max_step_m=0.04) | agent:reach | as_given | 12 (2) |"
+        ),
+        "{report}"
+    );
+    assert!(report.contains("paper Table 1"));
+    // The report is byte-stable for the same data.
+    let again = harness().arg("report").arg(&run).output().unwrap();
+    assert!(again.status.success());
+    assert_eq!(
+        std::fs::read_to_string(run.join("report.md")).unwrap(),
+        report
+    );
+}
+
+fn without_wall_time(csv: &str) -> String {
+    csv.lines()
+        .map(|l| l.rsplit_once(',').map_or(l, |(a, _)| a))
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+#[test]
+fn a_killed_sweep_resumes_without_redoing_finished_jobs_and_ends_identical() {
+    let d = tmpdir("resume");
+    let sc = write_smoke(&d);
+    let bigger = SMOKE.replace("total_steps = 400", "total_steps = 1500");
+    std::fs::write(&sc, &bigger).unwrap();
+    // Reference: an uninterrupted run.
+    let r = harness()
+        .arg("sweep")
+        .arg(&sc)
+        .args(["--jobs", "1", "--out"])
+        .arg(d.join("ref"))
+        .output()
+        .unwrap();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    // Interrupted run: kill it once some but not all train jobs are done.
+    let mut child = harness()
+        .arg("sweep")
+        .arg(&sc)
+        .args(["--jobs", "1", "--out"])
+        .arg(d.join("cut"))
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let t0 = std::time::Instant::now();
+    loop {
+        let done = files_named(&d.join("cut"), "agent-reach.safetensors").len();
+        if done >= 1 {
+            break;
+        }
+        assert!(t0.elapsed().as_secs() < 120, "no job finished");
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let finished_before = files_named(&d.join("cut"), "agent-reach.safetensors").len();
+    assert!(
+        finished_before < 4,
+        "the sweep finished before it could be killed"
+    );
+    let r2 = harness()
+        .arg("sweep")
+        .arg(&sc)
+        .args(["--jobs", "1", "--out"])
+        .arg(d.join("cut"))
+        .output()
+        .unwrap();
+    let log = String::from_utf8_lossy(&r2.stderr);
+    assert!(r2.status.success(), "{log}");
+    assert!(
+        log.contains(&format!("{finished_before} skipped"))
+            || log.matches("skipped (already done)").count() >= finished_before,
+        "{log}"
+    );
+    for (a, b) in files_named(&d.join("ref"), "episodes.csv")
+        .iter()
+        .zip(files_named(&d.join("cut"), "episodes.csv"))
+    {
+        let (x, y) = (
+            std::fs::read_to_string(a).unwrap(),
+            std::fs::read_to_string(&b).unwrap(),
+        );
+        assert_eq!(
+            without_wall_time(&x),
+            without_wall_time(&y),
+            "{} differs after resume",
+            b.display()
+        );
+    }
+    // A changed configuration is refused, not mixed in.
+    let changed = harness()
+        .arg("sweep")
+        .arg(&sc)
+        .args([
+            "--jobs",
+            "1",
+            "-s",
+            "agents.reach.train.batch_size=16",
+            "--out",
+        ])
+        .arg(d.join("cut"))
+        .output()
+        .unwrap();
+    assert_eq!(changed.status.code(), Some(96));
+    assert!(String::from_utf8_lossy(&changed.stderr).contains("different configuration"));
+}
+
+#[test]
+fn check_passes_against_its_own_baseline_and_exits_100_against_a_doctored_one() {
+    let d = tmpdir("check");
+    let sc = write_smoke(&d);
+    let out = harness()
+        .arg("sweep")
+        .arg(&sc)
+        .args(["-s", "sweep.seeds=[0]", "-s", "sweep.grid={}", "--out"])
+        .arg(d.join("runs"))
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let run = d.join("runs/smoke");
+    let base = d.join("baseline");
+    assert!(harness()
+        .arg("baseline")
+        .arg(&run)
+        .arg("--to")
+        .arg(&base)
+        .status()
+        .unwrap()
+        .success());
+    let ok = harness()
+        .arg("check")
+        .arg(&run)
+        .arg("--baseline")
+        .arg(&base)
+        .output()
+        .unwrap();
+    assert!(
+        ok.status.success(),
+        "{}",
+        String::from_utf8_lossy(&ok.stdout)
+    );
+    assert!(String::from_utf8_lossy(&ok.stdout).contains("| ok |"));
+    // Doctor the baseline: claim the agent was 10× more accurate.
+    let text = std::fs::read_to_string(base.join("summary.json")).unwrap();
+    let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    for g in v.as_array_mut().unwrap() {
+        if g["key"]["controller"] == "agent:reach" {
+            let m = g["e_mean_mm"].as_f64().unwrap();
+            g["e_mean_mm"] = serde_json::json!(m / 10.0);
+        }
+    }
+    std::fs::write(
+        base.join("summary.json"),
+        serde_json::to_string(&v).unwrap(),
+    )
+    .unwrap();
+    let bad = harness()
+        .arg("check")
+        .arg(&run)
+        .arg("--baseline")
+        .arg(&base)
+        .output()
+        .unwrap();
+    assert_eq!(
+        bad.status.code(),
+        Some(100),
+        "{}",
+        String::from_utf8_lossy(&bad.stdout)
+    );
+    assert!(String::from_utf8_lossy(&bad.stdout).contains("REGRESSION"));
+}
+
+#[test]
+fn the_embedded_default_sweep_runs_and_prints_a_table1_style_result() {
+    let d = tmpdir("embedded");
+    let out = harness()
+        .args([
+            "sweep",
+            "-s",
+            "agents.reach.train.total_steps=200",
+            "-s",
+            "agents.reach.train.ddpg.actor_hidden=[32,32]",
+            "-s",
+            "agents.reach.train.ddpg.critic_hidden=[32,32]",
+            "--out",
+        ])
+        .arg(d.join("runs"))
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let s = String::from_utf8(out.stdout).unwrap();
+    assert!(
+        s.contains("| quickstart | cell-0 | straight_line | with_obstacle | 100 (2) |"),
+        "{s}"
+    );
+    assert!(
+        s.contains("| quickstart | cell-0 | agent:reach | without_obstacle | 100 (2) |"),
+        "{s}"
+    );
+    assert!(
+        s.contains("paper Table 1 (simulation)") && s.contains("3.84 ± 1.83"),
+        "{s}"
+    );
 }

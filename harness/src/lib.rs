@@ -8,5 +8,7 @@
 pub mod bench;
 pub mod env;
 pub mod eval;
+pub mod report;
+pub mod runner;
+pub mod scenario;
 pub mod sim;
-pub mod table;

@@ -603,8 +603,11 @@ fn toml_config_rejects_unknown_fields_and_wrong_types() {
 
 #[test]
 fn the_documented_paper_environment_file_equals_the_built_in_defaults() {
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/env/paper.toml");
-    let mut c = EnvConfig::from_toml(&std::fs::read_to_string(path).unwrap()).unwrap();
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/base/paper-env.toml");
+    let doc: toml::Table = toml::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    let env = toml::to_string(&doc["env"]).unwrap();
+    let mut c = EnvConfig::from_toml(&env).unwrap();
     let d = EnvConfig::paper();
     // TOML cannot write 1/15 exactly.
     assert!((c.control.control_dt_s - d.control.control_dt_s).abs() < 1e-12);

@@ -1,20 +1,23 @@
 //! `harness`: the command-line front end. A thin layer over the library.
 //!
-//! Exit codes: 0 ok; 96 configuration error (bad file, field or value); 101 a job failed while
-//! running; 2 bad command line (clap); 1 anything else.
+//! Exit codes: 0 ok; 96 configuration error (bad file, field or value); 100 regression found by
+//! `check`; 101 a job failed while running; 2 bad command line (clap); 1 anything else.
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use clap::{Parser, Subcommand, ValueEnum};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
 use harness::env::config::{EnvConfig, SimMode};
-use harness::env::ReachAvoidEnv;
-use harness::eval::{evaluate, generate_testset, StraightLine};
-use harness::table::{markdown, ErrorStats, Row};
+use harness::eval::generate_testset;
+use harness::{runner, scenario};
+use std::io::IsTerminal;
+use std::path::Path;
 
 /// Exit code for configuration errors.
 const EXIT_CONFIG: u8 = 96;
+/// Exit code for a regression found by `check`.
+const EXIT_REGRESSION: u8 = 100;
 /// Exit code for a job that failed while running.
 const EXIT_RUN: u8 = 101;
 
@@ -31,24 +34,45 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Cmd {
-    /// Run the evaluation sweep. Without --env, the embedded defaults: the paper scenario, a
-    /// 50-episode Algorithm-1 test set (seed 2022, obstacle appearing at step 5), the scripted
-    /// straight-line baseline in kinematic and physics mode; prints a Table-1-style result.
-    /// With --env, the file's environment in its own control.mode.
-    Sweep {
-        /// Environment TOML (tables robot, control, episode, reward, termination) replacing the defaults.
-        #[arg(long)]
-        env: Option<PathBuf>,
-        /// Test-set seed.
-        #[arg(long, default_value_t = 2022)]
-        seed: u64,
-        /// Episodes in the test set.
-        #[arg(long, default_value_t = 50)]
-        episodes: usize,
-        /// Step at which the test obstacle appears.
-        #[arg(long, default_value_t = 5)]
-        appear_step: u32,
+    /// Check scenario files or folders without running anything.
+    Validate {
+        /// Files or folders (searched recursively for *.toml).
+        #[arg(required = true)]
+        paths: Vec<PathBuf>,
+        /// Overrides `key.path=value` (after `extends` and the file; before sweep cells).
+        #[arg(short = 's', long = "set")]
+        set: Vec<String>,
     },
+    /// Run every train and eval job of the scenarios (train jobs first), then print the report.
+    /// Without paths: the embedded quick-start scenario (a small real sweep).
+    Sweep(SweepArgs),
+    /// Run only the train jobs of the scenarios.
+    Train(SweepArgs),
+    /// Run only the eval jobs (checkpoints of finished train jobs are reused).
+    Eval(SweepArgs),
+    /// Aggregate a run directory into report.md, summary.csv and summary.json.
+    Report {
+        /// Run directory (e.g. runs/quickstart).
+        run_dir: PathBuf,
+    },
+    /// Compare a run with a baseline using the scenarios' [[regress]] rules; exit 100 on a regression.
+    Check {
+        /// Run directory.
+        run_dir: PathBuf,
+        /// Baseline directory (holding summary.json).
+        #[arg(long)]
+        baseline: PathBuf,
+    },
+    /// Save a run's statistics as a baseline (explicit; `check` never writes one).
+    Baseline {
+        /// Run directory.
+        run_dir: PathBuf,
+        /// Baseline directory to write.
+        #[arg(long)]
+        to: PathBuf,
+    },
+    /// Print the scenario file reference (the same text as docs/scenario.md).
+    Explain,
     /// Benchmarks (JSON on stdout).
     Bench {
         #[command(subcommand)]
@@ -56,9 +80,8 @@ enum Cmd {
     },
     /// Generate a fixed test set with Algorithm 1 as CSV (metres).
     Testset {
-        /// Environment TOML; defaults to the paper scenario.
-        #[arg(long)]
-        env: Option<PathBuf>,
+        /// Scenario whose env.episode rules are used; the paper defaults when absent.
+        scenario: Option<PathBuf>,
         /// Seed of the generator.
         #[arg(long, default_value_t = 2022)]
         seed: u64,
@@ -72,6 +95,28 @@ enum Cmd {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+}
+
+#[derive(clap::Args, Clone)]
+struct SweepArgs {
+    /// Scenario files or folders; none = the embedded quick-start scenario.
+    paths: Vec<PathBuf>,
+    /// Overrides `key.path=value` (after `extends` and the file; before sweep cells).
+    /// `agents.NAME.key` addresses the agent called NAME.
+    #[arg(short = 's', long = "set")]
+    set: Vec<String>,
+    /// List the jobs with their resolved configuration and do nothing else.
+    #[arg(long)]
+    dry_run: bool,
+    /// Parallel jobs (each single-threaded); default = the number of cores.
+    #[arg(long)]
+    jobs: Option<usize>,
+    /// Sweep name: results go to OUT/NAME (default: the single scenario's name, else "sweep").
+    #[arg(long)]
+    name: Option<String>,
+    /// Results root.
+    #[arg(long, default_value = "runs")]
+    out: PathBuf,
 }
 
 #[derive(Clone, Copy, ValueEnum, PartialEq)]
@@ -97,9 +142,9 @@ enum BenchCmd {
         /// Simulation mode(s).
         #[arg(long, value_enum, default_value_t = ModeArg::All)]
         mode: ModeArg,
-        /// Environment TOML; defaults to the paper scenario.
+        /// Scenario whose `env` is benchmarked; defaults to the paper environment.
         #[arg(long)]
-        env: Option<PathBuf>,
+        scenario: Option<PathBuf>,
     },
     /// The Table A1 DDPG update (batch 256, one thread) against the PyTorch reference, plus the
     /// machine's single-core sgemm peak.
@@ -140,94 +185,38 @@ enum BenchCmd {
 enum Failure {
     Config(anyhow::Error),
     Run(anyhow::Error),
+    Regression,
 }
 
-fn load_env(path: &Option<PathBuf>) -> Result<EnvConfig, Failure> {
-    match path {
-        None => Ok(EnvConfig::paper()),
-        Some(p) => {
-            let text = std::fs::read_to_string(p)
-                .with_context(|| format!("{}: cannot read", p.display()))
-                .map_err(Failure::Config)?;
-            EnvConfig::from_toml(&text)
-                .map_err(|e| Failure::Config(anyhow::anyhow!("{}: {e}", p.display())))
-        }
-    }
-}
-
-fn write_atomic(path: &PathBuf, data: &str) -> Result<()> {
-    let tmp = path.with_extension("tmp");
-    std::fs::write(&tmp, data).with_context(|| format!("{}: cannot write", tmp.display()))?;
-    std::fs::rename(&tmp, path)
-        .with_context(|| format!("{}: cannot rename into place", path.display()))?;
-    Ok(())
+fn write_atomic(path: &Path, data: &str) -> Result<()> {
+    harness::runner::results::write_atomic(path, data).map_err(|e| anyhow::anyhow!(e))
 }
 
 fn run(cli: Cli) -> Result<(), Failure> {
     match cli.cmd {
-        Cmd::Sweep {
-            env,
-            seed,
-            episodes,
-            appear_step,
-        } => {
-            let mut cfg = load_env(&env)?;
-            cfg.episode.appear_step = appear_step;
-            let set = generate_testset(&cfg, episodes, seed)
-                .map_err(|e| Failure::Config(anyhow::anyhow!("test set: {e}")))?;
-            println!(
-                "test set: {} episodes from Algorithm 1 (seed {seed}), {} with the obstacle (appears at step {appear_step})",
-                set.len(),
-                set.iter().filter(|e| !e.obstacles.is_empty()).count()
+        Cmd::Validate { paths, set } => validate(&paths, &set),
+        Cmd::Sweep(a) => sweep(a, None),
+        Cmd::Train(a) => sweep(a, Some(true)),
+        Cmd::Eval(a) => sweep(a, Some(false)),
+        Cmd::Report { run_dir } => {
+            let md =
+                harness::report::write_report(&run_dir).map_err(|e| Failure::Config(e.into()))?;
+            print!("{md}");
+            eprintln!(
+                "wrote {}/report.md, summary.csv, summary.json",
+                run_dir.display()
             );
-            let mut rows = Vec::new();
-            let modes = match env {
-                Some(_) => vec![cfg.control.mode],
-                None => vec![SimMode::Kinematic, SimMode::Physics],
-            };
-            for mode in modes {
-                let mut c = cfg.clone();
-                c.control.mode = mode;
-                let mut e = ReachAvoidEnv::new(c.clone(), seed)
-                    .map_err(|e| Failure::Config(anyhow::anyhow!("{e}")))?;
-                let t0 = std::time::Instant::now();
-                let res = evaluate(
-                    &mut e,
-                    &set,
-                    &mut StraightLine {
-                        max_step_m: c.control.max_step_m as f32,
-                    },
-                )
-                .map_err(|e| Failure::Run(anyhow::anyhow!("evaluation ({mode:?}): {e}")))?;
-                let offs: Vec<[f64; 3]> = res.iter().map(|r| r.final_offset_m).collect();
-                let Some(stats) = ErrorStats::from_offsets(&offs) else {
-                    return Err(Failure::Config(anyhow::anyhow!(
-                        "--episodes must be at least 1"
-                    )));
-                };
-                let with_obs = res.iter().filter(|r| r.obstacle).count();
-                eprintln!(
-                    "{:?}: {} episodes in {:.2} s",
-                    mode,
-                    res.len(),
-                    t0.elapsed().as_secs_f64()
-                );
-                rows.push(Row {
-                    label: format!(
-                        "scripted straight line, {} mode",
-                        format!("{mode:?}").to_lowercase()
-                    ),
-                    stats,
-                    success: Some(
-                        res.iter().filter(|r| r.final_error_m < 0.01).count() as f64
-                            / res.len() as f64,
-                    ),
-                    collisions: Some(res.iter().filter(|r| r.contact).count()),
-                });
-                let _ = with_obs;
-            }
-            println!("{}", markdown(&rows));
-            println!("The learned two-agent system (DDPG + HER) replaces the scripted baseline once the learner lands; the baseline shows what avoidance must fix: its collisions.");
+            Ok(())
+        }
+        Cmd::Check { run_dir, baseline } => check(&run_dir, &baseline),
+        Cmd::Baseline { run_dir, to } => {
+            let n = harness::report::save_baseline(&run_dir, &to)
+                .map_err(|e| Failure::Config(e.into()))?;
+            println!("saved {n} groups to {}/summary.json", to.display());
+            Ok(())
+        }
+        Cmd::Explain => {
+            print!("{}", include_str!("../../../docs/scenario.md"));
             Ok(())
         }
         Cmd::Bench { what } => match what {
@@ -236,9 +225,16 @@ fn run(cli: Cli) -> Result<(), Failure> {
                 steps,
                 repeats,
                 mode,
-                env,
+                scenario,
             } => {
-                let base = load_env(&env)?;
+                let base = match &scenario {
+                    Some(p) => {
+                        scenario::load(p, &[])
+                            .map_err(|e| Failure::Config(e.into()))?
+                            .env
+                    }
+                    None => EnvConfig::paper(),
+                };
                 let modes: Vec<SimMode> = match mode {
                     ModeArg::Kinematic => vec![SimMode::Kinematic],
                     ModeArg::Physics => vec![SimMode::Physics],
@@ -293,27 +289,24 @@ fn run(cli: Cli) -> Result<(), Failure> {
             }
         },
         Cmd::Testset {
-            env,
+            scenario,
             seed,
             n,
             appear_step,
             out,
         } => {
-            let mut cfg = load_env(&env)?;
+            let mut cfg = match &scenario {
+                Some(p) => {
+                    scenario::load(p, &[])
+                        .map_err(|e| Failure::Config(e.into()))?
+                        .env
+                }
+                None => EnvConfig::paper(),
+            };
             cfg.episode.appear_step = appear_step;
             let set = generate_testset(&cfg, n, seed)
                 .map_err(|e| Failure::Config(anyhow::anyhow!("{e}")))?;
-            let mut csv = String::from("id,start_x,start_y,start_z,goal_x,goal_y,goal_z,obstacle_x,obstacle_y,obstacle_z,obstacle_present,appear_step\n");
-            for (i, e) in set.iter().enumerate() {
-                let (o, present, appear) = match e.obstacles.first() {
-                    Some(o) => (o.position_m, 1, o.appear_step),
-                    None => (cfg.episode.obstacle_region.min_m, 0, 0),
-                };
-                csv.push_str(&format!(
-                    "{i},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{present},{appear}\n",
-                    e.start_m[0], e.start_m[1], e.start_m[2], e.goal_m[0], e.goal_m[1], e.goal_m[2], o[0], o[1], o[2]
-                ));
-            }
+            let csv = harness::scenario::testset::to_csv(&set);
             match out {
                 Some(p) => write_atomic(&p, &csv).map_err(Failure::Run)?,
                 None => print!("{csv}"),
@@ -321,6 +314,220 @@ fn run(cli: Cli) -> Result<(), Failure> {
             Ok(())
         }
     }
+}
+
+fn parse_sets(set: &[String]) -> Result<Vec<(String, toml::Value)>, Failure> {
+    set.iter()
+        .map(|kv| {
+            let (k, v) = kv.split_once('=').ok_or_else(|| {
+                Failure::Config(anyhow::anyhow!("-s {kv}: expected key.path=value"))
+            })?;
+            Ok((k.trim().to_string(), scenario::parse_value(v.trim())))
+        })
+        .collect()
+}
+
+fn validate(paths: &[PathBuf], set: &[String]) -> Result<(), Failure> {
+    let overrides = parse_sets(set)?;
+    let files = runner::scenario_files(paths).map_err(|e| Failure::Config(e.into()))?;
+    if files.is_empty() {
+        return Err(Failure::Config(anyhow::anyhow!(
+            "no *.toml files under the given paths"
+        )));
+    }
+    let mut bad = 0;
+    for f in &files {
+        let v = match scenario::load_value(f) {
+            Ok(v) => v,
+            Err(e) => {
+                eprintln!("error: {e}");
+                bad += 1;
+                continue;
+            }
+        };
+        if v.get("schema").is_none() {
+            println!(
+                "ok   {} (fragment: used through extends, not run)",
+                f.display()
+            );
+            continue;
+        }
+        match scenario::load(f, &overrides).and_then(|sc| sc.episodes(f).map(|e| (sc, e))) {
+            Ok((sc, eps)) => {
+                let cells = runner::cells(&sc.sweep).len();
+                println!(
+                    "ok   {} ({} cells × {} seeds, {} agents, {} test episodes)",
+                    f.display(),
+                    cells,
+                    sc.sweep.seeds.len(),
+                    sc.agents.len(),
+                    eps.len()
+                );
+            }
+            Err(e) => {
+                eprintln!("error: {e}");
+                bad += 1;
+            }
+        }
+    }
+    if bad > 0 {
+        return Err(Failure::Config(anyhow::anyhow!(
+            "{bad} of {} files invalid",
+            files.len()
+        )));
+    }
+    Ok(())
+}
+
+const QUICKSTART: &str = include_str!("../../../scenarios/quickstart.toml");
+
+fn sweep(a: SweepArgs, only_train: Option<bool>) -> Result<(), Failure> {
+    let overrides = parse_sets(&a.set)?;
+    let mut paths = a.paths.clone();
+    let name = match (&a.name, paths.as_slice()) {
+        (Some(n), _) => n.clone(),
+        (None, []) => "quickstart".into(),
+        (None, [p]) if p.is_file() => p
+            .file_stem()
+            .map_or("sweep".into(), |s| s.to_string_lossy().into_owned()),
+        _ => "sweep".into(),
+    };
+    if paths.is_empty() {
+        let p = a.out.join(&name).join("quickstart.toml");
+        write_atomic(&p, QUICKSTART).map_err(Failure::Run)?;
+        paths.push(p);
+    }
+    let mut jobs =
+        runner::plan(&paths, &overrides, &a.out, &name).map_err(|e| Failure::Config(e.into()))?;
+    if let Some(train) = only_train {
+        jobs.retain(|j| matches!(j.kind, runner::JobKind::Train { .. }) == train);
+    }
+    if jobs.is_empty() {
+        return Err(Failure::Config(anyhow::anyhow!(
+            "no jobs: the paths hold no scenario (files with `schema = 1`)"
+        )));
+    }
+    if a.dry_run {
+        for j in &jobs {
+            println!("{}  [{}]  -> {}", j.name(), j.cell.label, j.dir.display());
+        }
+        println!("{} jobs (dry run: nothing was run)", jobs.len());
+        if let Some(j) = jobs.first() {
+            println!(
+                "\nresolved configuration of {}:\n{}",
+                j.name(),
+                toml::to_string(&j.scenario).unwrap_or_default()
+            );
+        }
+        return Ok(());
+    }
+    let threads = a
+        .jobs
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let plain = std::env::var("CI").is_ok_and(|v| v == "true") || !std::io::stderr().is_terminal();
+    let bar = if plain {
+        indicatif::ProgressBar::hidden()
+    } else {
+        let b = indicatif::ProgressBar::new(jobs.len() as u64);
+        b.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{bar:30} {pos}/{len} jobs, {elapsed} elapsed, ETA {eta} {msg}",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        );
+        b
+    };
+    eprintln!(
+        "sweep {name}: {} jobs on {threads} threads -> {}",
+        jobs.len(),
+        a.out.join(&name).display()
+    );
+    let progress = |n: usize, total: usize, job: &str, what: &str| {
+        if plain {
+            eprintln!("[{n}/{total}] {job}: {what}");
+        } else {
+            bar.set_position(n as u64);
+            bar.set_message(format!("{job}: {what}"));
+        }
+    };
+    let t0 = std::time::Instant::now();
+    let summary = runner::run(&jobs, threads, &progress).map_err(|e| match e {
+        runner::RunError::Changed { .. } | runner::RunError::Scenario(_) => {
+            Failure::Config(e.into())
+        }
+        other => Failure::Run(other.into()),
+    })?;
+    bar.finish_and_clear();
+    eprintln!(
+        "sweep {name}: {} run, {} skipped (already done), {} failed in {:.1} s",
+        summary.done,
+        summary.skipped,
+        summary.failed.len(),
+        t0.elapsed().as_secs_f64()
+    );
+    for f in &summary.failed {
+        eprintln!("  {f}");
+    }
+    if only_train != Some(true) {
+        let run_dir = a.out.join(&name);
+        match harness::report::write_report(&run_dir) {
+            Ok(md) => print!("{md}"),
+            Err(e) => eprintln!("no report: {e}"),
+        }
+    }
+    if !summary.failed.is_empty() {
+        return Err(Failure::Run(anyhow::anyhow!(
+            "{} jobs failed",
+            summary.failed.len()
+        )));
+    }
+    Ok(())
+}
+
+fn check(run_dir: &Path, baseline: &Path) -> Result<(), Failure> {
+    // The rules come from the frozen configurations of the run's jobs.
+    let mut rules: Vec<harness::scenario::RegressRule> = Vec::new();
+    let mut stack = vec![run_dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        let Ok(rd) = std::fs::read_dir(&d) else {
+            continue;
+        };
+        for e in rd.flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                stack.push(p);
+            } else if p.file_name().is_some_and(|n| n == "config.toml") {
+                if let Ok(sc) = std::fs::read_to_string(&p)
+                    .map_err(|e| e.to_string())
+                    .and_then(|t| {
+                        toml::from_str::<harness::scenario::Scenario>(&t).map_err(|e| e.to_string())
+                    })
+                {
+                    for r in sc.regress {
+                        if !rules.contains(&r) {
+                            rules.push(r);
+                        }
+                    }
+                }
+            }
+        }
+    }
+    if rules.is_empty() {
+        return Err(Failure::Config(anyhow::anyhow!(
+            "{}: no [[regress]] rules in the run's configurations",
+            run_dir.display()
+        )));
+    }
+    let v =
+        harness::report::check(run_dir, baseline, &rules).map_err(|e| Failure::Config(e.into()))?;
+    print!("{}", harness::report::verdict_table(&v));
+    let bad = v.iter().filter(|x| !x.ok).count();
+    if bad > 0 {
+        eprintln!("{bad} of {} checks regressed", v.len());
+        return Err(Failure::Regression);
+    }
+    eprintln!("all {} checks passed", v.len());
+    Ok(())
 }
 
 fn main() -> ExitCode {
@@ -335,5 +542,6 @@ fn main() -> ExitCode {
             eprintln!("job failed: {e:#}");
             ExitCode::from(EXIT_RUN)
         }
+        Err(Failure::Regression) => ExitCode::from(EXIT_REGRESSION),
     }
 }

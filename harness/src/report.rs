@@ -1,0 +1,464 @@
+//! Reports: read the `episodes.csv` files of a run directory (never the simulator), aggregate
+//! per (scenario, cell, controller, variant) across episodes and seeds, and write Table 1/2-style
+//! Markdown and CSV with the paper's numbers alongside; `check` compares against a baseline.
+//!
+//! Statistics (all over the episodes of a group, pooled across seeds):
+//! - `e` = ‖p_T − g‖ at the last step, in mm; mean, sample standard deviation σ (n − 1), max;
+//! - `|ex|, |ey|, |ez|` = absolute per-axis final offsets, mean ± σ, mm;
+//! - 95 % CI of mean e: percentile bootstrap, 2,000 resamples, fixed seed (byte-stable);
+//! - success = share of episodes with e < 10 mm; collisions = episodes with any link contact;
+//! - min clearance = smallest link–obstacle distance over the episodes with an obstacle, mm.
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use crate::runner::results::{write_atomic, EPISODE_COLUMNS};
+use crate::scenario::{Direction, RegressRule};
+
+/// Errors of reading results.
+#[derive(Debug, thiserror::Error)]
+pub enum ReportError {
+    /// A results file is unreadable or malformed.
+    #[error("{file}:{line}: {what}")]
+    Bad {
+        /// File.
+        file: PathBuf,
+        /// Line.
+        line: usize,
+        /// What is wrong.
+        what: String,
+    },
+    /// Nothing to report.
+    #[error("{0}: no episodes.csv below this directory")]
+    Empty(PathBuf),
+    /// File system.
+    #[error("{0}")]
+    Io(String),
+}
+
+/// The columns a report needs from one episode row.
+#[derive(Debug, Clone)]
+struct Ep {
+    seed: u64,
+    obstacle: bool,
+    e: f64,
+    ax: [f64; 3],
+    success: bool,
+    collision: bool,
+    clearance: f64,
+}
+
+/// Group key.
+#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+pub struct GroupKey {
+    /// Scenario.
+    pub scenario: String,
+    /// Cell id.
+    pub cell: String,
+    /// Cell assignments.
+    pub cell_label: String,
+    /// Controller.
+    pub controller: String,
+    /// Variant.
+    pub variant: String,
+}
+
+/// Aggregated statistics of one group (mm where named so).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GroupStats {
+    /// Key.
+    pub key: GroupKey,
+    /// Episodes.
+    pub n: usize,
+    /// Distinct seeds.
+    pub seeds: usize,
+    /// Mean e (mm).
+    pub e_mean_mm: f64,
+    /// σ of e (mm).
+    pub e_std_mm: f64,
+    /// Max e (mm).
+    pub e_max_mm: f64,
+    /// 95 % bootstrap interval of mean e (mm).
+    pub e_ci95_mm: (f64, f64),
+    /// Mean and σ of |ex|, |ey|, |ez| (mm).
+    pub axis_mm: [(f64, f64); 3],
+    /// Share of episodes with e < 10 mm.
+    pub success: f64,
+    /// Episodes with contact.
+    pub collisions: usize,
+    /// Share of episodes with contact.
+    pub collision_rate: f64,
+    /// Smallest link clearance over obstacle episodes (mm); NaN when none had an obstacle.
+    pub min_clearance_mm: f64,
+}
+
+fn mean_std(v: &[f64]) -> (f64, f64) {
+    let n = v.len() as f64;
+    let m = v.iter().sum::<f64>() / n;
+    let var = if v.len() > 1 {
+        v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0)
+    } else {
+        0.0
+    };
+    (m, var.sqrt())
+}
+
+fn bootstrap_ci(v: &[f64]) -> (f64, f64) {
+    let mut rng = ChaCha8Rng::seed_from_u64(0x7ab1e1);
+    let mut means: Vec<f64> = (0..2000)
+        .map(|_| {
+            (0..v.len())
+                .map(|_| v[rng.random_range(0..v.len())])
+                .sum::<f64>()
+                / v.len() as f64
+        })
+        .collect();
+    means.sort_by(f64::total_cmp);
+    (means[49], means[1949])
+}
+
+fn find_csvs(dir: &Path, out: &mut Vec<PathBuf>) -> std::io::Result<()> {
+    let mut entries: Vec<_> = std::fs::read_dir(dir)?.collect::<Result<_, _>>()?;
+    entries.sort_by_key(|e| e.path());
+    for e in entries {
+        let p = e.path();
+        if p.is_dir() {
+            find_csvs(&p, out)?;
+        } else if p.file_name().is_some_and(|n| n == "episodes.csv") {
+            out.push(p);
+        }
+    }
+    Ok(())
+}
+
+fn split_csv(line: &str) -> Vec<String> {
+    let mut out = Vec::new();
+    let mut cur = String::new();
+    let mut q = false;
+    let mut chars = line.chars().peekable();
+    while let Some(c) = chars.next() {
+        match (c, q) {
+            ('"', true) if chars.peek() == Some(&'"') => {
+                cur.push('"');
+                chars.next();
+            }
+            ('"', _) => q = !q,
+            (',', false) => out.push(std::mem::take(&mut cur)),
+            _ => cur.push(c),
+        }
+    }
+    out.push(cur);
+    out
+}
+
+fn read_groups(run_dir: &Path) -> Result<BTreeMap<GroupKey, Vec<Ep>>, ReportError> {
+    let mut files = Vec::new();
+    find_csvs(run_dir, &mut files)
+        .map_err(|e| ReportError::Io(format!("{}: {e}", run_dir.display())))?;
+    if files.is_empty() {
+        return Err(ReportError::Empty(run_dir.to_path_buf()));
+    }
+    let cols: Vec<&str> = EPISODE_COLUMNS.split(',').collect();
+    let idx = |name: &str| cols.iter().position(|c| *c == name).unwrap_or(usize::MAX);
+    let mut groups: BTreeMap<GroupKey, Vec<Ep>> = BTreeMap::new();
+    for f in files {
+        let text = std::fs::read_to_string(&f)
+            .map_err(|e| ReportError::Io(format!("{}: {e}", f.display())))?;
+        let mut lines = text.lines();
+        if lines.next() != Some(EPISODE_COLUMNS) {
+            return Err(ReportError::Bad {
+                file: f,
+                line: 1,
+                what: "header differs from this harness's episodes.csv".into(),
+            });
+        }
+        for (i, line) in lines.enumerate() {
+            let v = split_csv(line);
+            let bad = |what: String| ReportError::Bad {
+                file: f.clone(),
+                line: i + 2,
+                what,
+            };
+            if v.len() != cols.len() {
+                return Err(bad(format!("{} fields, expected {}", v.len(), cols.len())));
+            }
+            let num = |name: &str| -> Result<f64, ReportError> {
+                v[idx(name)]
+                    .parse::<f64>()
+                    .map_err(|_| bad(format!("{name}: not a number: {:?}", v[idx(name)])))
+            };
+            let flag = |name: &str| v[idx(name)] == "true";
+            let key = GroupKey {
+                scenario: v[idx("scenario")].clone(),
+                cell: v[idx("cell")].clone(),
+                cell_label: v[idx("cell_label")].clone(),
+                controller: v[idx("controller")].clone(),
+                variant: v[idx("variant")].clone(),
+            };
+            groups.entry(key).or_default().push(Ep {
+                seed: num("seed")? as u64,
+                obstacle: flag("obstacle"),
+                e: num("e_m")? * 1e3,
+                ax: [num("ex_m")? * 1e3, num("ey_m")? * 1e3, num("ez_m")? * 1e3],
+                success: flag("success"),
+                collision: flag("collision"),
+                clearance: num("min_clearance_m")? * 1e3,
+            });
+        }
+    }
+    Ok(groups)
+}
+
+/// Aggregates every group of a run directory.
+pub fn summarize(run_dir: &Path) -> Result<Vec<GroupStats>, ReportError> {
+    let groups = read_groups(run_dir)?;
+    Ok(groups
+        .into_iter()
+        .map(|(key, eps)| {
+            let e: Vec<f64> = eps.iter().map(|x| x.e).collect();
+            let (m, s) = mean_std(&e);
+            let axis_mm =
+                [0, 1, 2].map(|i| mean_std(&eps.iter().map(|x| x.ax[i]).collect::<Vec<_>>()));
+            let seeds = eps
+                .iter()
+                .map(|x| x.seed)
+                .collect::<std::collections::BTreeSet<_>>()
+                .len();
+            let collisions = eps.iter().filter(|x| x.collision).count();
+            let clear = eps
+                .iter()
+                .filter(|x| x.obstacle)
+                .map(|x| x.clearance)
+                .fold(f64::INFINITY, f64::min);
+            GroupStats {
+                n: eps.len(),
+                seeds,
+                e_mean_mm: m,
+                e_std_mm: s,
+                e_max_mm: e.iter().cloned().fold(0.0, f64::max),
+                e_ci95_mm: bootstrap_ci(&e),
+                axis_mm,
+                success: eps.iter().filter(|x| x.success).count() as f64 / eps.len() as f64,
+                collisions,
+                collision_rate: collisions as f64 / eps.len() as f64,
+                min_clearance_mm: if clear.is_finite() { clear } else { f64::NAN },
+                key,
+            }
+        })
+        .collect())
+}
+
+/// One of the paper's reported tables: (label, e mean, σ, max, |ex|, |ey|, |ez| as (mean, σ)), mm.
+pub type PaperRow = (&'static str, f64, f64, f64, [(f64, f64); 3]);
+
+/// The paper's Tables 1 and 2.
+pub const PAPER: [PaperRow; 2] = [
+    (
+        "Table 1 (simulation)",
+        3.84,
+        1.83,
+        8.39,
+        [(1.67, 1.32), (2.58, 1.73), (1.43, 1.12)],
+    ),
+    (
+        "Table 2 (real robot)",
+        3.91,
+        2.51,
+        8.74,
+        [(1.93, 1.41), (2.69, 2.20), (1.48, 1.25)],
+    ),
+];
+
+/// Markdown report, Table 1 layout, with the paper's Table 1 beside every row.
+pub fn markdown(stats: &[GroupStats]) -> String {
+    let p = PAPER[0];
+    let mut s = String::new();
+    s.push_str("Statistics over the final step of each episode, pooled across seeds: e = ‖p_T − g‖; mean ± sample σ; max; |ex|, |ey|, |ez| mean ± σ; 95 % CI of mean e by percentile bootstrap (2,000 resamples); success = e < 10 mm; collisions = episodes with any link–obstacle contact; min clearance = smallest link–obstacle distance in obstacle episodes. All in mm. Δ = ours − paper Table 1 (3.84 ± 1.83, max 8.39).\n\n");
+    s.push_str("| scenario | cell | controller | variant | n (seeds) | e mean ± σ | 95 % CI | max e | \\|ex\\| | \\|ey\\| | \\|ez\\| | success | collisions | min clearance | Δ mean e | Δ max e |\n");
+    s.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+    for g in stats {
+        let k = &g.key;
+        s.push_str(&format!(
+            "| {} | {} | {} | {} | {} ({}) | {:.2} ± {:.2} | {:.2}–{:.2} | {:.2} | {:.2} ± {:.2} | {:.2} ± {:.2} | {:.2} ± {:.2} | {:.0} % | {} | {} | {:+.2} | {:+.2} |\n",
+            k.scenario,
+            if k.cell_label.is_empty() { k.cell.clone() } else { format!("{} ({})", k.cell, k.cell_label) },
+            k.controller,
+            k.variant,
+            g.n,
+            g.seeds,
+            g.e_mean_mm,
+            g.e_std_mm,
+            g.e_ci95_mm.0,
+            g.e_ci95_mm.1,
+            g.e_max_mm,
+            g.axis_mm[0].0,
+            g.axis_mm[0].1,
+            g.axis_mm[1].0,
+            g.axis_mm[1].1,
+            g.axis_mm[2].0,
+            g.axis_mm[2].1,
+            g.success * 100.0,
+            g.collisions,
+            if g.min_clearance_mm.is_nan() { "–".to_string() } else { format!("{:.1}", g.min_clearance_mm) },
+            g.e_mean_mm - p.1,
+            g.e_max_mm - p.3,
+        ));
+    }
+    for (label, m, sd, mx, ax) in PAPER {
+        s.push_str(&format!(
+            "| paper {label} | | two agents | with obstacle | 50 | {m:.2} ± {sd:.2} | | {mx:.2} | {:.2} ± {:.2} | {:.2} ± {:.2} | {:.2} ± {:.2} | | 0 | | | |\n",
+            ax[0].0, ax[0].1, ax[1].0, ax[1].1, ax[2].0, ax[2].1
+        ));
+    }
+    s
+}
+
+/// CSV of the same statistics.
+pub fn csv(stats: &[GroupStats]) -> String {
+    let mut s = String::from("scenario,cell,cell_label,controller,variant,n,seeds,e_mean_mm,e_std_mm,e_ci95_lo_mm,e_ci95_hi_mm,e_max_mm,ex_mean_mm,ex_std_mm,ey_mean_mm,ey_std_mm,ez_mean_mm,ez_std_mm,success,collisions,min_clearance_mm\n");
+    for g in stats {
+        let k = &g.key;
+        s.push_str(&format!(
+            "{},{},\"{}\",{},{},{},{},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{},{:.4}\n",
+            k.scenario, k.cell, k.cell_label.replace('"', "\"\""), k.controller, k.variant, g.n, g.seeds,
+            g.e_mean_mm, g.e_std_mm, g.e_ci95_mm.0, g.e_ci95_mm.1, g.e_max_mm,
+            g.axis_mm[0].0, g.axis_mm[0].1, g.axis_mm[1].0, g.axis_mm[1].1, g.axis_mm[2].0, g.axis_mm[2].1,
+            g.success, g.collisions, g.min_clearance_mm
+        ));
+    }
+    s
+}
+
+/// Writes `report.md`, `summary.csv` and `summary.json` into the run directory and returns the
+/// Markdown.
+pub fn write_report(run_dir: &Path) -> Result<String, ReportError> {
+    let stats = summarize(run_dir)?;
+    let md = markdown(&stats);
+    write_atomic(&run_dir.join("report.md"), &md).map_err(ReportError::Io)?;
+    write_atomic(&run_dir.join("summary.csv"), &csv(&stats)).map_err(ReportError::Io)?;
+    let json = serde_json::to_string_pretty(&stats).map_err(|e| ReportError::Io(e.to_string()))?;
+    write_atomic(&run_dir.join("summary.json"), &json).map_err(ReportError::Io)?;
+    Ok(md)
+}
+
+/// Saves the run's statistics as a baseline directory (`summary.json`).
+pub fn save_baseline(run_dir: &Path, baseline_dir: &Path) -> Result<usize, ReportError> {
+    let stats = summarize(run_dir)?;
+    let json = serde_json::to_string_pretty(&stats).map_err(|e| ReportError::Io(e.to_string()))?;
+    write_atomic(&baseline_dir.join("summary.json"), &json).map_err(ReportError::Io)?;
+    Ok(stats.len())
+}
+
+/// One line of a check.
+#[derive(Debug, Clone, Serialize)]
+pub struct Verdict {
+    /// Group.
+    pub key: GroupKey,
+    /// `metric.stat`.
+    pub metric: String,
+    /// Baseline value.
+    pub baseline: f64,
+    /// Current value.
+    pub now: f64,
+    /// Allowed change in the bad direction.
+    pub allowed: f64,
+    /// Passed.
+    pub ok: bool,
+}
+
+fn value(g: &GroupStats, metric: &str, stat: &str) -> Option<f64> {
+    Some(match (metric, stat) {
+        ("e_mm", "mean") => g.e_mean_mm,
+        ("e_mm", "std") => g.e_std_mm,
+        ("e_mm", "max") => g.e_max_mm,
+        ("ex_mm", "mean") => g.axis_mm[0].0,
+        ("ey_mm", "mean") => g.axis_mm[1].0,
+        ("ez_mm", "mean") => g.axis_mm[2].0,
+        ("ex_mm", "std") => g.axis_mm[0].1,
+        ("ey_mm", "std") => g.axis_mm[1].1,
+        ("ez_mm", "std") => g.axis_mm[2].1,
+        ("success", "mean") => g.success,
+        ("collision", "mean") => g.collision_rate,
+        ("min_clearance_mm", "min") => g.min_clearance_mm,
+        _ => return None,
+    })
+}
+
+/// Compares a run with a baseline under the given rules (each rule applies to every group of
+/// its controller). Groups missing from the baseline fail.
+pub fn check(
+    run_dir: &Path,
+    baseline_dir: &Path,
+    rules: &[RegressRule],
+) -> Result<Vec<Verdict>, ReportError> {
+    let now = summarize(run_dir)?;
+    let bpath = baseline_dir.join("summary.json");
+    let text = std::fs::read_to_string(&bpath)
+        .map_err(|e| ReportError::Io(format!("{}: {e}", bpath.display())))?;
+    let base: Vec<GroupStats> = serde_json::from_str(&text).map_err(|e| ReportError::Bad {
+        file: bpath.clone(),
+        line: e.line(),
+        what: e.to_string(),
+    })?;
+    let mut out = Vec::new();
+    for r in rules {
+        for g in now.iter().filter(|g| g.key.controller == r.controller) {
+            let metric = format!("{}.{}", r.metric, r.stat);
+            let Some(v) = value(g, &r.metric, &r.stat) else {
+                continue;
+            };
+            let b = base
+                .iter()
+                .find(|b| b.key == g.key)
+                .and_then(|b| value(b, &r.metric, &r.stat));
+            let Some(bv) = b else {
+                out.push(Verdict {
+                    key: g.key.clone(),
+                    metric,
+                    baseline: f64::NAN,
+                    now: v,
+                    allowed: 0.0,
+                    ok: false,
+                });
+                continue;
+            };
+            let allowed = r.tolerance.abs + r.tolerance.rel * bv.abs();
+            let worse = match r.direction {
+                Direction::LowerIsBetter => v - bv,
+                Direction::HigherIsBetter => bv - v,
+            };
+            out.push(Verdict {
+                key: g.key.clone(),
+                metric,
+                baseline: bv,
+                now: v,
+                allowed,
+                ok: worse <= allowed || (v.is_nan() && bv.is_nan()),
+            });
+        }
+    }
+    Ok(out)
+}
+
+/// Formats verdicts as a Markdown table.
+pub fn verdict_table(v: &[Verdict]) -> String {
+    let mut s = String::from("| scenario | cell | controller | variant | metric | baseline | now | tolerance | verdict |\n|---|---|---|---|---|---|---|---|---|\n");
+    for x in v {
+        s.push_str(&format!(
+            "| {} | {} | {} | {} | {} | {:.4} | {:.4} | {:.4} | {} |\n",
+            x.key.scenario,
+            x.key.cell,
+            x.key.controller,
+            x.key.variant,
+            x.metric,
+            x.baseline,
+            x.now,
+            x.allowed,
+            if x.ok { "ok" } else { "REGRESSION" }
+        ));
+    }
+    s
+}

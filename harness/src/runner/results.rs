@@ -1,0 +1,208 @@
+//! Result files of a job: per-episode and per-step rows (SI units), written atomically.
+
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+use super::Job;
+use crate::env::EpisodeSpec;
+use crate::eval::{EpisodeResult, StepRow};
+
+/// Writes `data` to `path` through a temporary file and a rename, so that readers never see a
+/// partial file.
+pub fn write_atomic(path: &Path, data: &str) -> Result<(), String> {
+    write_atomic_bytes(path, data.as_bytes())
+}
+
+/// Byte version of [`write_atomic`].
+pub fn write_atomic_bytes(path: &Path, data: &[u8]) -> Result<(), String> {
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    }
+    let tmp = path.with_extension(format!(
+        "{}.tmp",
+        path.extension().and_then(|e| e.to_str()).unwrap_or("")
+    ));
+    std::fs::write(&tmp, data).map_err(|e| format!("{}: {e}", tmp.display()))?;
+    std::fs::rename(&tmp, path).map_err(|e| format!("{}: {e}", path.display()))
+}
+
+/// One evaluation episode, as stored in `episodes.csv` (metres, seconds).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeRow {
+    /// Scenario name.
+    pub scenario: String,
+    /// Cell id.
+    pub cell: String,
+    /// Cell assignments.
+    pub cell_label: String,
+    /// Controller (`straight_line`, `agent:<name>`).
+    pub controller: String,
+    /// `as_given`, `with_obstacle` or `without_obstacle`.
+    pub variant: String,
+    /// Seed.
+    pub seed: u64,
+    /// Episode id in the test set.
+    pub episode: usize,
+    /// Whether the episode had an obstacle.
+    pub obstacle: bool,
+    /// Start (m).
+    pub start_x: f64,
+    /// Start (m).
+    pub start_y: f64,
+    /// Start (m).
+    pub start_z: f64,
+    /// Goal (m).
+    pub goal_x: f64,
+    /// Goal (m).
+    pub goal_y: f64,
+    /// Goal (m).
+    pub goal_z: f64,
+    /// Obstacle reference point (m); 0 without obstacle.
+    pub obstacle_x: f64,
+    /// Obstacle reference point (m).
+    pub obstacle_y: f64,
+    /// Obstacle reference point (m).
+    pub obstacle_z: f64,
+    /// Final TCP (m).
+    pub final_x: f64,
+    /// Final TCP (m).
+    pub final_y: f64,
+    /// Final TCP (m).
+    pub final_z: f64,
+    /// Final error e (m).
+    pub e_m: f64,
+    /// |Δx| at the end (m).
+    pub ex_m: f64,
+    /// |Δy| at the end (m).
+    pub ey_m: f64,
+    /// |Δz| at the end (m).
+    pub ez_m: f64,
+    /// e < 10 mm.
+    pub success: bool,
+    /// Any link contact.
+    pub collision: bool,
+    /// Smallest link–obstacle distance (m).
+    pub min_clearance_m: f64,
+    /// Smallest TCP–obstacle distance (m).
+    pub min_d_obs_m: f64,
+    /// TCP path length (m).
+    pub path_length_m: f64,
+    /// Steps run.
+    pub steps: u32,
+    /// Simulation diverged.
+    pub diverged: bool,
+    /// Wall time (s).
+    pub wall_s: f64,
+}
+
+/// Success threshold on e (m) used in the results (the paper's "over 8 mm" worst case sits
+/// under it).
+pub const SUCCESS_M: f64 = 0.01;
+
+impl EpisodeRow {
+    /// Builds a row.
+    pub fn new(
+        job: &Job,
+        controller: &str,
+        variant: &str,
+        ep: &EpisodeSpec,
+        r: &EpisodeResult,
+    ) -> Self {
+        let o = ep.obstacles.first().map_or([0.0; 3], |o| o.position_m);
+        Self {
+            scenario: job.scenario.name.clone(),
+            cell: job.cell.id.clone(),
+            cell_label: job.cell.label.clone(),
+            controller: controller.into(),
+            variant: variant.into(),
+            seed: job.seed,
+            episode: r.id,
+            obstacle: r.obstacle,
+            start_x: ep.start_m[0],
+            start_y: ep.start_m[1],
+            start_z: ep.start_m[2],
+            goal_x: ep.goal_m[0],
+            goal_y: ep.goal_m[1],
+            goal_z: ep.goal_m[2],
+            obstacle_x: o[0],
+            obstacle_y: o[1],
+            obstacle_z: o[2],
+            final_x: r.final_tcp_m[0],
+            final_y: r.final_tcp_m[1],
+            final_z: r.final_tcp_m[2],
+            e_m: r.final_error_m,
+            ex_m: r.final_offset_m[0].abs(),
+            ey_m: r.final_offset_m[1].abs(),
+            ez_m: r.final_offset_m[2].abs(),
+            success: r.final_error_m < SUCCESS_M,
+            collision: r.contact,
+            min_clearance_m: r.min_link_dist_m,
+            min_d_obs_m: r.min_d_obs_m,
+            path_length_m: r.path_length_m,
+            steps: r.steps,
+            diverged: r.diverged,
+            wall_s: r.wall_s,
+        }
+    }
+}
+
+/// CSV header of `episodes.csv`.
+pub const EPISODE_COLUMNS: &str = "scenario,cell,cell_label,controller,variant,seed,episode,obstacle,start_x,start_y,start_z,goal_x,goal_y,goal_z,obstacle_x,obstacle_y,obstacle_z,final_x,final_y,final_z,e_m,ex_m,ey_m,ez_m,success,collision,min_clearance_m,min_d_obs_m,path_length_m,steps,diverged,wall_s";
+
+fn quote(s: &str) -> String {
+    if s.contains([',', '"', '\n']) {
+        format!("\"{}\"", s.replace('"', "\"\""))
+    } else {
+        s.to_string()
+    }
+}
+
+/// Writes `episodes.csv` (full precision, `{:?}` float formatting so values round-trip).
+pub fn write_episodes(dir: &Path, rows: &[EpisodeRow]) -> Result<(), String> {
+    let mut s = String::from(EPISODE_COLUMNS);
+    s.push('\n');
+    for r in rows {
+        s.push_str(&format!(
+            "{},{},{},{},{},{},{},{},{:?},{:?},{:?},{:?},{:?},{:?},{:?},{:?},{:?},{:?},{:?},{:?},{:?},{:?},{:?},{:?},{},{},{:?},{:?},{:?},{},{},{:?}\n",
+            quote(&r.scenario), quote(&r.cell), quote(&r.cell_label), quote(&r.controller), quote(&r.variant),
+            r.seed, r.episode, r.obstacle,
+            r.start_x, r.start_y, r.start_z, r.goal_x, r.goal_y, r.goal_z,
+            r.obstacle_x, r.obstacle_y, r.obstacle_z, r.final_x, r.final_y, r.final_z,
+            r.e_m, r.ex_m, r.ey_m, r.ez_m, r.success, r.collision,
+            r.min_clearance_m, r.min_d_obs_m, r.path_length_m, r.steps, r.diverged, r.wall_s
+        ));
+    }
+    write_atomic(&dir.join("episodes.csv"), &s)
+}
+
+/// Writes `steps.csv`.
+pub fn write_steps(
+    dir: &Path,
+    job: &Job,
+    steps: &[(String, String, StepRow)],
+) -> Result<(), String> {
+    let mut s = String::from("scenario,cell,controller,variant,seed,episode,t,action_x,action_y,action_z,tcp_x,tcp_y,tcp_z,d_obs_m,contact,min_link_dist_m,reward\n");
+    for (c, v, r) in steps {
+        s.push_str(&format!(
+            "{},{},{},{},{},{},{},{:?},{:?},{:?},{:?},{:?},{:?},{:?},{},{:?},{:?}\n",
+            quote(&job.scenario.name),
+            job.cell.id,
+            quote(c),
+            v,
+            job.seed,
+            r.episode,
+            r.t,
+            r.action[0],
+            r.action[1],
+            r.action[2],
+            r.tcp_m[0],
+            r.tcp_m[1],
+            r.tcp_m[2],
+            r.d_obs_m,
+            r.contact,
+            r.min_link_dist_m,
+            r.reward
+        ));
+    }
+    write_atomic(&dir.join("steps.csv"), &s)
+}

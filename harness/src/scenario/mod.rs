@@ -1,0 +1,650 @@
+//! Scenario files: the declarative description of an experiment (TOML, `schema = 1`).
+//!
+//! Resolution order (later wins): the `extends` chain (base first), the file itself, then
+//! command-line overrides `-s key.path=value`, then the sweep cell's grid/zip assignments.
+//! Each agent's `env` table is merged onto the scenario's `env` to give that agent's training
+//! environment. Unknown fields and wrong types are rejected with file, line and column; values
+//! are validated with the field path.
+
+pub mod testset;
+
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use crate::env::config::{ConfigError, EnvConfig};
+use crate::env::EpisodeSpec;
+use agents::train::TrainConfig;
+
+/// Schema version this harness reads.
+pub const SCHEMA_VERSION: u32 = 1;
+
+/// A bad scenario: file, location where known, field path, expected, found.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{file}{loc}: {field}: expected {expected}, found {found}", loc = .line.map_or(String::new(), |(l, c)| format!(":{l}:{c}")))]
+pub struct ScenarioError {
+    /// File the error is in.
+    pub file: PathBuf,
+    /// 1-based line and column, when known.
+    pub line: Option<(usize, usize)>,
+    /// Dotted field path.
+    pub field: String,
+    /// What was expected.
+    pub expected: String,
+    /// What was found.
+    pub found: String,
+}
+
+impl ScenarioError {
+    fn new(
+        file: &Path,
+        field: impl Into<String>,
+        expected: impl Into<String>,
+        found: impl ToString,
+    ) -> Self {
+        Self {
+            file: file.to_path_buf(),
+            line: None,
+            field: field.into(),
+            expected: expected.into(),
+            found: found.to_string(),
+        }
+    }
+
+    fn from_config(file: &Path, prefix: &str, e: ConfigError) -> Self {
+        Self::new(file, format!("{prefix}{}", e.field), e.expected, e.found)
+    }
+}
+
+/// Where the fixed evaluation episodes come from (exactly one of the three).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct TestsetSpec {
+    /// CSV file (relative to the scenario file) with the columns of [`testset::COLUMNS`].
+    pub file: Option<PathBuf>,
+    /// Generate with Algorithm 1 from the scenario's `env.episode` rules.
+    pub generate: Option<GenerateSpec>,
+    /// Inline episodes.
+    pub episodes: Option<Vec<EpisodeSpec>>,
+}
+
+/// Test-set generation settings.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GenerateSpec {
+    /// Episodes.
+    pub n: usize,
+    /// Generator seed.
+    pub seed: u64,
+    /// Step at which the obstacle appears (0 = from the start).
+    #[serde(default)]
+    pub appear_step: u32,
+}
+
+/// One learned agent.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AgentSpec {
+    /// Name, used as `agent:<name>` in `eval.controllers` (letters, digits, `-`, `_`).
+    pub name: String,
+    /// The agent's training environment: the scenario's `env` with this table merged on top
+    /// (e.g. `env.reward.kind = "dtr"`).
+    #[serde(default)]
+    pub env: EnvConfig,
+    /// Training settings (Table A1 and 5 × 10⁴ steps by default).
+    #[serde(default)]
+    pub train: TrainConfig,
+}
+
+/// What is evaluated on the test set.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EvalSpec {
+    /// Controllers: `straight_line` (scripted baseline) or `agent:<name>`.
+    pub controllers: Vec<String>,
+    /// Also run every controller with the obstacles removed (same starts and goals).
+    pub without_obstacle: bool,
+    /// Record per-step trajectories.
+    pub record_steps: bool,
+}
+
+impl Default for EvalSpec {
+    fn default() -> Self {
+        Self {
+            controllers: vec!["straight_line".into()],
+            without_obstacle: false,
+            record_steps: true,
+        }
+    }
+}
+
+/// The sweep axes.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SweepSpec {
+    /// Seeds (always their own axis).
+    pub seeds: Vec<u64>,
+    /// Cartesian axes: dotted field path → values.
+    pub grid: BTreeMap<String, Vec<toml::Value>>,
+    /// Named paired axes: name → (dotted path → values, all lists of one length).
+    pub zip: BTreeMap<String, BTreeMap<String, Vec<toml::Value>>>,
+}
+
+impl Default for SweepSpec {
+    fn default() -> Self {
+        Self {
+            seeds: vec![0],
+            grid: BTreeMap::new(),
+            zip: BTreeMap::new(),
+        }
+    }
+}
+
+/// Direction of a regression rule.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Direction {
+    /// Smaller is better (errors, collisions).
+    LowerIsBetter,
+    /// Larger is better (success rate).
+    HigherIsBetter,
+}
+
+/// Allowed change before a rule fails: `|now − baseline| ≤ abs + rel · |baseline|` in the bad
+/// direction.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct Tolerance {
+    /// Relative part.
+    pub rel: f64,
+    /// Absolute part (in the metric's unit).
+    pub abs: f64,
+}
+
+/// A regression rule checked by `harness check`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RegressRule {
+    /// Controller the rule is about (as in `eval.controllers`).
+    pub controller: String,
+    /// Metric: `e_mm`, `ex_mm`, `ey_mm`, `ez_mm`, `success`, `collision`, `min_clearance_mm`.
+    pub metric: String,
+    /// Statistic: `mean`, `std`, `max`, `min`.
+    pub stat: String,
+    /// Which way is better.
+    pub direction: Direction,
+    /// Allowed change.
+    #[serde(default)]
+    pub tolerance: Tolerance,
+}
+
+/// A fully resolved scenario.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// Schema version (1).
+    pub schema: u32,
+    /// Name (default: the file stem).
+    #[serde(default)]
+    pub name: String,
+    /// Free text.
+    #[serde(default)]
+    pub description: String,
+    /// Base file this one extends (already applied in a resolved scenario).
+    #[serde(default)]
+    pub extends: Option<String>,
+    /// Environment of evaluation and the base of every agent's training environment.
+    #[serde(default)]
+    pub env: EnvConfig,
+    /// Evaluation episodes.
+    #[serde(default)]
+    pub testset: TestsetSpec,
+    /// Learned agents.
+    #[serde(default)]
+    pub agents: Vec<AgentSpec>,
+    /// Evaluation.
+    #[serde(default)]
+    pub eval: EvalSpec,
+    /// Sweep axes.
+    #[serde(default)]
+    pub sweep: SweepSpec,
+    /// Regression rules.
+    #[serde(default)]
+    pub regress: Vec<RegressRule>,
+}
+
+/// Metrics a regression rule may name.
+pub const METRICS: [&str; 7] = [
+    "e_mm",
+    "ex_mm",
+    "ey_mm",
+    "ez_mm",
+    "success",
+    "collision",
+    "min_clearance_mm",
+];
+/// Statistics a regression rule may name.
+pub const STATS: [&str; 4] = ["mean", "std", "max", "min"];
+
+/// Converts a toml error on `text` of `file` into a located error.
+fn toml_error(file: &Path, text: &str, e: &toml::de::Error) -> ScenarioError {
+    let line = e.span().map(|s| {
+        let before = &text[..s.start.min(text.len())];
+        let l = before.matches('\n').count() + 1;
+        let c = before.rsplit('\n').next().map_or(0, |x| x.chars().count()) + 1;
+        (l, c)
+    });
+    let msg = e.message().to_string();
+    let unknown = msg
+        .split('`')
+        .nth(1)
+        .filter(|_| msg.starts_with("unknown field"));
+    let at_line = line.and_then(|(l, _)| key_path_at(text, l));
+    let field = match (unknown, at_line) {
+        (Some(u), Some(p)) if p.ends_with(u) => p,
+        (Some(u), _) => u.to_string(),
+        (None, Some(p)) => p,
+        (None, None) => "<toml>".to_string(),
+    };
+    ScenarioError {
+        file: file.to_path_buf(),
+        line,
+        field,
+        expected: "a valid scenario (see `harness explain`)".into(),
+        found: msg.replace('\n', " "),
+    }
+}
+
+/// The dotted key path defined on 1-based `line` of a TOML document: the table header in
+/// effect there plus the line's key (best effort; used only to name fields in errors).
+fn key_path_at(text: &str, line: usize) -> Option<String> {
+    let mut header = String::new();
+    for (i, l) in text.lines().enumerate() {
+        let t = l.trim();
+        if i + 1 == line {
+            if t.starts_with('[') {
+                return Some(t.trim_matches(|c| c == '[' || c == ']').trim().to_string());
+            }
+            let key = t.split('=').next()?.trim().trim_matches('"');
+            if key.is_empty() {
+                return None;
+            }
+            return Some(if header.is_empty() {
+                key.to_string()
+            } else {
+                format!("{header}.{key}")
+            });
+        }
+        if t.starts_with('[') && !t.starts_with("[[") || t.starts_with("[[") {
+            header = t.trim_matches(|c| c == '[' || c == ']').trim().to_string();
+        }
+    }
+    None
+}
+
+/// Merges `over` into `base` (tables recursively, everything else replaced).
+pub fn merge(base: &mut toml::Value, over: toml::Value) {
+    match (base, over) {
+        (toml::Value::Table(b), toml::Value::Table(o)) => {
+            for (k, v) in o {
+                match b.get_mut(&k) {
+                    Some(bv) if bv.is_table() && v.is_table() => merge(bv, v),
+                    _ => {
+                        b.insert(k, v);
+                    }
+                }
+            }
+        }
+        (b, o) => *b = o,
+    }
+}
+
+/// Sets `path` (dotted; `agents.NAME.x` addresses the agent named NAME) to `value`.
+pub fn set_path(root: &mut toml::Value, path: &str, value: toml::Value) -> Result<(), String> {
+    let parts: Vec<&str> = path.split('.').collect();
+    if parts.iter().any(|p| p.is_empty()) {
+        return Err(format!("`{path}` is not a dotted field path"));
+    }
+    let mut cur = root;
+    let mut i = 0;
+    while i < parts.len() {
+        let key = parts[i];
+        let last = i + 1 == parts.len();
+        if key == "agents" && !last {
+            let name = parts[i + 1];
+            let list = cur
+                .as_table_mut()
+                .ok_or("not a table")?
+                .entry("agents")
+                .or_insert_with(|| toml::Value::Array(vec![]));
+            let arr = list
+                .as_array_mut()
+                .ok_or("`agents` must be an array of tables")?;
+            let Some(agent) = arr
+                .iter_mut()
+                .find(|a| a.get("name").and_then(|n| n.as_str()) == Some(name))
+            else {
+                return Err(format!("`{path}`: no agent named {name:?}"));
+            };
+            if i + 2 == parts.len() {
+                *agent = value;
+                return Ok(());
+            }
+            cur = agent;
+            i += 2;
+            continue;
+        }
+        let t = cur
+            .as_table_mut()
+            .ok_or_else(|| format!("`{path}`: {key:?} is inside a non-table"))?;
+        if last {
+            t.insert(key.to_string(), value);
+            return Ok(());
+        }
+        cur = t
+            .entry(key.to_string())
+            .or_insert_with(|| toml::Value::Table(Default::default()));
+        i += 1;
+    }
+    Ok(())
+}
+
+/// Parses the right-hand side of `-s key=value` as a TOML value (bare words become strings).
+pub fn parse_value(s: &str) -> toml::Value {
+    let doc = format!("v = {s}");
+    match toml::from_str::<toml::Table>(&doc) {
+        Ok(mut t) => t.remove("v").unwrap_or(toml::Value::String(s.into())),
+        Err(_) => toml::Value::String(s.to_string()),
+    }
+}
+
+/// Reads a file and its `extends` chain into one merged value (base first).
+pub fn load_value(path: &Path) -> Result<toml::Value, ScenarioError> {
+    load_value_depth(path, 0)
+}
+
+fn load_value_depth(path: &Path, depth: usize) -> Result<toml::Value, ScenarioError> {
+    if depth > 16 {
+        return Err(ScenarioError::new(
+            path,
+            "extends",
+            "a chain of at most 16 files",
+            "a longer chain (a cycle?)",
+        ));
+    }
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| ScenarioError::new(path, "<file>", "a readable TOML file", e))?;
+    // Typed parse of this file alone: unknown fields and wrong types, with line and column.
+    let check: Result<Scenario, _> = toml::from_str(&text);
+    if let Err(e) = &check {
+        // A file that is only a fragment of a chain may lack required fields such as `schema`;
+        // report only unknown-field and type errors here.
+        let msg = e.message();
+        if !msg.starts_with("missing field") {
+            return Err(toml_error(path, &text, e));
+        }
+    }
+    let value: toml::Value = toml::from_str(&text).map_err(|e| toml_error(path, &text, &e))?;
+    let mut base = match value.get("extends").and_then(|v| v.as_str()) {
+        Some(rel) => {
+            let p = path.parent().unwrap_or(Path::new(".")).join(rel);
+            load_value_depth(&p, depth + 1)?
+        }
+        None => toml::Value::Table(Default::default()),
+    };
+    // Relative test-set files are relative to the file that names them.
+    let mut value = value;
+    if let Some(f) = value
+        .get("testset")
+        .and_then(|t| t.get("file"))
+        .and_then(|f| f.as_str())
+    {
+        let abs = path.parent().unwrap_or(Path::new(".")).join(f);
+        let _ = set_path(
+            &mut value,
+            "testset.file",
+            toml::Value::String(abs.to_string_lossy().into_owned()),
+        );
+    }
+    if let Some(t) = value.as_table_mut() {
+        t.remove("extends");
+    }
+    merge(&mut base, value);
+    Ok(base)
+}
+
+/// Turns a merged value into a typed, validated scenario. `file` is used in errors and for the
+/// default name.
+pub fn resolve(file: &Path, mut value: toml::Value) -> Result<Scenario, ScenarioError> {
+    // Each agent's env = scenario env ⊕ agent env.
+    let env = value
+        .get("env")
+        .cloned()
+        .unwrap_or(toml::Value::Table(Default::default()));
+    if let Some(list) = value.get_mut("agents").and_then(|a| a.as_array_mut()) {
+        for a in list.iter_mut() {
+            let mut e = env.clone();
+            if let Some(own) = a.get("env").cloned() {
+                merge(&mut e, own);
+            }
+            if let Some(t) = a.as_table_mut() {
+                t.insert("env".into(), e);
+            }
+        }
+    }
+    let text = toml::to_string(&value)
+        .map_err(|e| ScenarioError::new(file, "<toml>", "serialisable values", e))?;
+    let mut sc: Scenario = toml::from_str(&text).map_err(|e| {
+        let mut err = toml_error(file, &text, &e);
+        err.line = None; // positions refer to the merged document, not the file
+        err
+    })?;
+    // Fill the env defaults that serde's per-table defaults cannot know about.
+    if sc.name.is_empty() {
+        sc.name = file
+            .file_stem()
+            .map_or("scenario".into(), |s| s.to_string_lossy().into_owned());
+    }
+    sc.validate(file)?;
+    Ok(sc)
+}
+
+/// Loads, overrides and validates one scenario file.
+pub fn load(path: &Path, overrides: &[(String, toml::Value)]) -> Result<Scenario, ScenarioError> {
+    let mut v = load_value(path)?;
+    for (k, val) in overrides {
+        set_path(&mut v, k, val.clone())
+            .map_err(|e| ScenarioError::new(path, k.clone(), "an existing field path", e))?;
+    }
+    resolve(path, v)
+}
+
+fn valid_name(s: &str) -> bool {
+    !s.is_empty()
+        && s.chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
+}
+
+impl Scenario {
+    /// Checks values that types alone cannot.
+    pub fn validate(&self, file: &Path) -> Result<(), ScenarioError> {
+        let err = |field: &str, expected: &str, found: &dyn std::fmt::Display| {
+            Err(ScenarioError::new(file, field, expected, found))
+        };
+        if self.schema != SCHEMA_VERSION {
+            return err("schema", "1", &self.schema);
+        }
+        if !valid_name(&self.name) {
+            return err(
+                "name",
+                "letters, digits, '-' or '_'",
+                &format!("{:?}", self.name),
+            );
+        }
+        self.env
+            .validate()
+            .map_err(|e| ScenarioError::from_config(file, "env.", e))?;
+        let ts = &self.testset;
+        let sources = usize::from(ts.file.is_some())
+            + usize::from(ts.generate.is_some())
+            + usize::from(ts.episodes.is_some());
+        if sources != 1 {
+            return err(
+                "testset",
+                "exactly one of file, generate, episodes",
+                &format!("{sources} given"),
+            );
+        }
+        if let Some(g) = &ts.generate {
+            if g.n == 0 {
+                return err("testset.generate.n", "at least 1", &0);
+            }
+        }
+        if let Some(eps) = &ts.episodes {
+            for (i, e) in eps.iter().enumerate() {
+                e.validate().map_err(|s| {
+                    ScenarioError::new(
+                        file,
+                        format!("testset.episodes[{i}].{}", s.field),
+                        s.expected,
+                        s.found,
+                    )
+                })?;
+            }
+        }
+        let mut names = std::collections::BTreeSet::new();
+        for (i, a) in self.agents.iter().enumerate() {
+            if !valid_name(&a.name) {
+                return err(
+                    &format!("agents[{i}].name"),
+                    "letters, digits, '-' or '_'",
+                    &format!("{:?}", a.name),
+                );
+            }
+            if !names.insert(a.name.clone()) {
+                return err(
+                    &format!("agents[{i}].name"),
+                    "a unique name",
+                    &format!("{:?} twice", a.name),
+                );
+            }
+            a.env
+                .validate()
+                .map_err(|e| ScenarioError::from_config(file, &format!("agents[{i}].env."), e))?;
+            let t = &a.train;
+            if t.total_steps == 0 {
+                return err(&format!("agents[{i}].train.total_steps"), "at least 1", &0);
+            }
+            if t.batch_size == 0 || t.train_freq == 0 {
+                return err(
+                    &format!("agents[{i}].train"),
+                    "batch_size and train_freq of at least 1",
+                    &format!("{} and {}", t.batch_size, t.train_freq),
+                );
+            }
+            if t.her.buffer_size <= a.env.episode.max_steps as usize {
+                return err(
+                    &format!("agents[{i}].train.her.buffer_size"),
+                    &format!(
+                        "more than env.episode.max_steps = {}",
+                        a.env.episode.max_steps
+                    ),
+                    &t.her.buffer_size,
+                );
+            }
+        }
+        if self.eval.controllers.is_empty() {
+            return err(
+                "eval.controllers",
+                "at least one controller",
+                &"an empty list",
+            );
+        }
+        for (i, c) in self.eval.controllers.iter().enumerate() {
+            let ok =
+                c == "straight_line" || c.strip_prefix("agent:").is_some_and(|n| names.contains(n));
+            if !ok {
+                return err(
+                    &format!("eval.controllers[{i}]"),
+                    "straight_line or agent:<name of an [[agents]] entry>",
+                    &format!("{c:?}"),
+                );
+            }
+        }
+        if self.sweep.seeds.is_empty() {
+            return err("sweep.seeds", "at least one seed", &"an empty list");
+        }
+        for (k, v) in &self.sweep.grid {
+            if v.is_empty() {
+                return err(
+                    &format!("sweep.grid.{k}"),
+                    "at least one value",
+                    &"an empty list",
+                );
+            }
+        }
+        for (name, axes) in &self.sweep.zip {
+            let lens: Vec<usize> = axes.values().map(|v| v.len()).collect();
+            if lens.is_empty() || lens.iter().any(|l| *l != lens[0]) || lens[0] == 0 {
+                return err(
+                    &format!("sweep.zip.{name}"),
+                    "paths with value lists of one common, non-zero length",
+                    &format!("lengths {lens:?}"),
+                );
+            }
+        }
+        for (i, r) in self.regress.iter().enumerate() {
+            if !self.eval.controllers.contains(&r.controller) {
+                return err(
+                    &format!("regress[{i}].controller"),
+                    "one of eval.controllers",
+                    &format!("{:?}", r.controller),
+                );
+            }
+            if !METRICS.contains(&r.metric.as_str()) {
+                return err(
+                    &format!("regress[{i}].metric"),
+                    &format!("one of {METRICS:?}"),
+                    &format!("{:?}", r.metric),
+                );
+            }
+            if !STATS.contains(&r.stat.as_str()) {
+                return err(
+                    &format!("regress[{i}].stat"),
+                    &format!("one of {STATS:?}"),
+                    &format!("{:?}", r.stat),
+                );
+            }
+            if !(r.tolerance.rel >= 0.0 && r.tolerance.abs >= 0.0) {
+                return err(
+                    &format!("regress[{i}].tolerance"),
+                    "non-negative rel and abs",
+                    &format!("{:?}", r.tolerance),
+                );
+            }
+        }
+        // The evaluation workspace must contain the test episodes' goals.
+        Ok(())
+    }
+
+    /// The evaluation episodes (loading a CSV or generating as configured).
+    pub fn episodes(&self, file: &Path) -> Result<Vec<EpisodeSpec>, ScenarioError> {
+        let ts = &self.testset;
+        if let Some(f) = &ts.file {
+            return testset::read_csv(f, &self.env);
+        }
+        if let Some(g) = &ts.generate {
+            let mut cfg = self.env.clone();
+            cfg.episode.appear_step = g.appear_step;
+            return crate::eval::generate_testset(&cfg, g.n, g.seed).map_err(|e| {
+                ScenarioError::new(
+                    file,
+                    "testset.generate",
+                    "a generator that finds valid episodes",
+                    e,
+                )
+            });
+        }
+        Ok(ts.episodes.clone().unwrap_or_default())
+    }
+}

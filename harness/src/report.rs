@@ -91,8 +91,8 @@ pub struct GroupStats {
     pub collisions: usize,
     /// Share of episodes with contact.
     pub collision_rate: f64,
-    /// Smallest link clearance over obstacle episodes (mm); NaN when none had an obstacle.
-    pub min_clearance_mm: f64,
+    /// Smallest link clearance over obstacle episodes (mm); `None` when none had an obstacle.
+    pub min_clearance_mm: Option<f64>,
 }
 
 fn mean_std(v: &[f64]) -> (f64, f64) {
@@ -244,7 +244,7 @@ pub fn summarize(run_dir: &Path) -> Result<Vec<GroupStats>, ReportError> {
                 success: eps.iter().filter(|x| x.success).count() as f64 / eps.len() as f64,
                 collisions,
                 collision_rate: collisions as f64 / eps.len() as f64,
-                min_clearance_mm: if clear.is_finite() { clear } else { f64::NAN },
+                min_clearance_mm: clear.is_finite().then_some(clear),
                 key,
             }
         })
@@ -302,7 +302,7 @@ pub fn markdown(stats: &[GroupStats]) -> String {
             g.axis_mm[2].1,
             g.success * 100.0,
             g.collisions,
-            if g.min_clearance_mm.is_nan() { "–".to_string() } else { format!("{:.1}", g.min_clearance_mm) },
+            g.min_clearance_mm.map_or("–".to_string(), |c| format!("{c:.1}")),
             g.e_mean_mm - p.1,
             g.e_max_mm - p.3,
         ));
@@ -322,11 +322,11 @@ pub fn csv(stats: &[GroupStats]) -> String {
     for g in stats {
         let k = &g.key;
         s.push_str(&format!(
-            "{},{},\"{}\",{},{},{},{},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{},{:.4}\n",
+            "{},{},\"{}\",{},{},{},{},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{},{}\n",
             k.scenario, k.cell, k.cell_label.replace('"', "\"\""), k.controller, k.variant, g.n, g.seeds,
             g.e_mean_mm, g.e_std_mm, g.e_ci95_mm.0, g.e_ci95_mm.1, g.e_max_mm,
             g.axis_mm[0].0, g.axis_mm[0].1, g.axis_mm[1].0, g.axis_mm[1].1, g.axis_mm[2].0, g.axis_mm[2].1,
-            g.success, g.collisions, g.min_clearance_mm
+            g.success, g.collisions, g.min_clearance_mm.map_or(String::new(), |c| format!("{c:.4}"))
         ));
     }
     s
@@ -382,7 +382,7 @@ fn value(g: &GroupStats, metric: &str, stat: &str) -> Option<f64> {
         ("ez_mm", "std") => g.axis_mm[2].1,
         ("success", "mean") => g.success,
         ("collision", "mean") => g.collision_rate,
-        ("min_clearance_mm", "min") => g.min_clearance_mm,
+        ("min_clearance_mm", "min") => g.min_clearance_mm?,
         _ => return None,
     })
 }

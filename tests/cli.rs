@@ -289,6 +289,8 @@ fn a_smoke_sweep_with_two_seeds_and_a_two_value_grid_writes_every_job_and_a_repo
     let run = d.join("runs/smoke");
     assert_eq!(files_named(&run, "episodes.csv").len(), 4);
     assert_eq!(files_named(&run, "steps.csv").len(), 4);
+    assert_eq!(files_named(&run, "episodes.parquet").len(), 4);
+    assert_eq!(files_named(&run, "steps.parquet").len(), 4);
     assert_eq!(files_named(&run, "agent-reach.safetensors").len(), 4);
     assert_eq!(files_named(&run, "config.toml").len(), 4);
     let status = std::fs::read_to_string(run.join("smoke/cell-1/seed-0/job-eval.json")).unwrap();

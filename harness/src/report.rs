@@ -1,4 +1,5 @@
-//! Reports: read the `episodes.csv` files of a run directory (never the simulator), aggregate
+//! Reports: read the `episodes.parquet` files of a run directory with polars (never the
+//! simulator), aggregate
 //! per (scenario, cell, controller, variant) across episodes and seeds, and write Table 1/2-style
 //! Markdown and CSV with the paper's numbers alongside; `check` compares against a baseline.
 //!
@@ -15,7 +16,7 @@ use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use crate::runner::results::{write_atomic, EPISODE_COLUMNS};
+use crate::runner::results::write_atomic;
 use crate::scenario::{Direction, RegressRule};
 
 /// Errors of reading results.
@@ -120,94 +121,115 @@ fn bootstrap_ci(v: &[f64]) -> (f64, f64) {
     (means[49], means[1949])
 }
 
-fn find_csvs(dir: &Path, out: &mut Vec<PathBuf>) -> std::io::Result<()> {
+fn find_results(dir: &Path, out: &mut Vec<PathBuf>) -> std::io::Result<()> {
     let mut entries: Vec<_> = std::fs::read_dir(dir)?.collect::<Result<_, _>>()?;
     entries.sort_by_key(|e| e.path());
     for e in entries {
         let p = e.path();
         if p.is_dir() {
-            find_csvs(&p, out)?;
-        } else if p.file_name().is_some_and(|n| n == "episodes.csv") {
+            find_results(&p, out)?;
+        } else if p.file_name().is_some_and(|n| n == "episodes.parquet") {
             out.push(p);
         }
     }
     Ok(())
 }
 
-fn split_csv(line: &str) -> Vec<String> {
-    let mut out = Vec::new();
-    let mut cur = String::new();
-    let mut q = false;
-    let mut chars = line.chars().peekable();
-    while let Some(c) = chars.next() {
-        match (c, q) {
-            ('"', true) if chars.peek() == Some(&'"') => {
-                cur.push('"');
-                chars.next();
+/// Reads every `episodes.parquet` below `run_dir` into one polars DataFrame.
+pub fn read_episodes(run_dir: &Path) -> Result<polars::prelude::DataFrame, ReportError> {
+    use polars::prelude::{ParquetReader, SerReader};
+    let mut files = Vec::new();
+    find_results(run_dir, &mut files)
+        .map_err(|e| ReportError::Io(format!("{}: {e}", run_dir.display())))?;
+    let mut all: Option<polars::prelude::DataFrame> = None;
+    for f in files {
+        let bad = |what: String| ReportError::Bad {
+            file: f.clone(),
+            line: 0,
+            what,
+        };
+        let file = std::fs::File::open(&f).map_err(|e| bad(e.to_string()))?;
+        let df = ParquetReader::new(file)
+            .finish()
+            .map_err(|e| bad(format!("not a readable Parquet file: {e}")))?;
+        match &mut all {
+            None => all = Some(df),
+            Some(a) => {
+                a.vstack_mut(&df)
+                    .map_err(|e| bad(format!("columns differ from the other result files: {e}")))?;
             }
-            ('"', _) => q = !q,
-            (',', false) => out.push(std::mem::take(&mut cur)),
-            _ => cur.push(c),
         }
     }
-    out.push(cur);
-    out
+    all.ok_or_else(|| ReportError::Empty(run_dir.to_path_buf()))
 }
 
 fn read_groups(run_dir: &Path) -> Result<BTreeMap<GroupKey, Vec<Ep>>, ReportError> {
-    let mut files = Vec::new();
-    find_csvs(run_dir, &mut files)
-        .map_err(|e| ReportError::Io(format!("{}: {e}", run_dir.display())))?;
-    if files.is_empty() {
-        return Err(ReportError::Empty(run_dir.to_path_buf()));
-    }
-    let cols: Vec<&str> = EPISODE_COLUMNS.split(',').collect();
-    let idx = |name: &str| cols.iter().position(|c| *c == name).unwrap_or(usize::MAX);
-    let mut groups: BTreeMap<GroupKey, Vec<Ep>> = BTreeMap::new();
-    for f in files {
-        let text = std::fs::read_to_string(&f)
-            .map_err(|e| ReportError::Io(format!("{}: {e}", f.display())))?;
-        let mut lines = text.lines();
-        if lines.next() != Some(EPISODE_COLUMNS) {
-            return Err(ReportError::Bad {
-                file: f,
-                line: 1,
-                what: "header differs from this harness's episodes.csv".into(),
-            });
-        }
-        for (i, line) in lines.enumerate() {
-            let v = split_csv(line);
-            let bad = |what: String| ReportError::Bad {
-                file: f.clone(),
-                line: i + 2,
-                what,
-            };
-            if v.len() != cols.len() {
-                return Err(bad(format!("{} fields, expected {}", v.len(), cols.len())));
-            }
-            let num = |name: &str| -> Result<f64, ReportError> {
-                v[idx(name)]
-                    .parse::<f64>()
-                    .map_err(|_| bad(format!("{name}: not a number: {:?}", v[idx(name)])))
-            };
-            let flag = |name: &str| v[idx(name)] == "true";
-            let key = GroupKey {
-                scenario: v[idx("scenario")].clone(),
-                cell: v[idx("cell")].clone(),
-                cell_label: v[idx("cell_label")].clone(),
-                controller: v[idx("controller")].clone(),
-                variant: v[idx("variant")].clone(),
-            };
-            groups.entry(key).or_default().push(Ep {
-                seed: num("seed")? as u64,
-                obstacle: flag("obstacle"),
-                e: num("e_m")? * 1e3,
-                ax: [num("ex_m")? * 1e3, num("ey_m")? * 1e3, num("ez_m")? * 1e3],
-                success: flag("success"),
-                collision: flag("collision"),
-                clearance: num("min_clearance_m")? * 1e3,
-            });
-        }
+    let df = read_episodes(run_dir)?;
+    let bad = |what: String| ReportError::Bad {
+        file: run_dir.join("episodes.parquet"),
+        line: 0,
+        what,
+    };
+    let keys = ["scenario", "cell", "cell_label", "controller", "variant"];
+    let parts = df
+        .partition_by_stable(keys, true)
+        .map_err(|e| bad(e.to_string()))?;
+    let mut groups = BTreeMap::new();
+    for part in parts {
+        let series = |name: &str| -> Result<polars::prelude::Series, ReportError> {
+            Ok(part
+                .column(name)
+                .map_err(|e| bad(e.to_string()))?
+                .as_materialized_series()
+                .clone())
+        };
+        let s = |name: &str| -> Result<String, ReportError> {
+            let v = series(name)?;
+            let ca = v.str().map_err(|e| bad(format!("{name}: {e}")))?;
+            Ok(ca.get(0).unwrap_or("").to_string())
+        };
+        let f = |name: &str| -> Result<Vec<f64>, ReportError> {
+            let v = series(name)?;
+            let ca = v.f64().map_err(|e| bad(format!("{name}: {e}")))?;
+            Ok(ca.into_iter().map(|v| v.unwrap_or(f64::NAN)).collect())
+        };
+        let b = |name: &str| -> Result<Vec<bool>, ReportError> {
+            let v = series(name)?;
+            let ca = v.bool().map_err(|e| bad(format!("{name}: {e}")))?;
+            Ok(ca.into_iter().map(|v| v.unwrap_or(false)).collect())
+        };
+        let seeds: Vec<u64> = {
+            let v = series("seed")?;
+            let ca = v.u64().map_err(|e| bad(format!("seed: {e}")))?;
+            ca.into_iter().map(|v| v.unwrap_or(0)).collect()
+        };
+        let key = GroupKey {
+            scenario: s("scenario")?,
+            cell: s("cell")?,
+            cell_label: s("cell_label")?,
+            controller: s("controller")?,
+            variant: s("variant")?,
+        };
+        let (e, ex, ey, ez, clear) = (
+            f("e_m")?,
+            f("ex_m")?,
+            f("ey_m")?,
+            f("ez_m")?,
+            f("min_clearance_m")?,
+        );
+        let (obstacle, success, collision) = (b("obstacle")?, b("success")?, b("collision")?);
+        let eps = (0..part.height())
+            .map(|i| Ep {
+                seed: seeds[i],
+                obstacle: obstacle[i],
+                e: e[i] * 1e3,
+                ax: [ex[i] * 1e3, ey[i] * 1e3, ez[i] * 1e3],
+                success: success[i],
+                collision: collision[i],
+                clearance: clear[i] * 1e3,
+            })
+            .collect();
+        groups.insert(key, eps);
     }
     Ok(groups)
 }

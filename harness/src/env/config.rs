@@ -401,15 +401,17 @@ impl EnvConfig {
             .validate("episode.obstacle_shape")
             .map_err(|s| ConfigError::new(s.field, s.expected, s.found))?;
         if e.p_obs > 0.0 {
-            // The obstacle must be able to matter: its region has to reach the workspace box.
+            // The obstacle must be able to matter: the region swept by its reference point,
+            // grown by the shape's extent, has to overlap the workspace box.
+            let (lo, hi) = e.obstacle_shape.local_bounds();
             let overlaps = (0..3).all(|i| {
-                e.obstacle_region.max_m[i] >= e.workspace.min_m[i] - 1.0
-                    && e.obstacle_region.min_m[i] <= e.workspace.max_m[i] + 1.0
+                e.obstacle_region.max_m[i] + hi[i] >= e.workspace.min_m[i]
+                    && e.obstacle_region.min_m[i] + lo[i] <= e.workspace.max_m[i]
             });
             if !overlaps {
                 return Err(ConfigError::new(
                     "episode.obstacle_region",
-                    "a region within 1 m of the workspace box",
+                    "a region where the obstacle reaches into episode.workspace",
                     format!(
                         "{:?}..{:?}",
                         e.obstacle_region.min_m, e.obstacle_region.max_m

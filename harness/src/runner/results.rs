@@ -157,8 +157,66 @@ fn quote(s: &str) -> String {
     }
 }
 
-/// Writes `episodes.csv` (full precision, `{:?}` float formatting so values round-trip).
+/// Writes a DataFrame as Parquet, atomically.
+fn write_parquet(path: &Path, mut df: polars::prelude::DataFrame) -> Result<(), String> {
+    use polars::prelude::ParquetWriter;
+    let tmp = path.with_extension("parquet.tmp");
+    let f = std::fs::File::create(&tmp).map_err(|e| format!("{}: {e}", tmp.display()))?;
+    ParquetWriter::new(f)
+        .finish(&mut df)
+        .map_err(|e| format!("{}: {e}", tmp.display()))?;
+    std::fs::rename(&tmp, path).map_err(|e| format!("{}: {e}", path.display()))
+}
+
+macro_rules! col {
+    ($rows:expr, $name:literal, $f:expr) => {
+        polars::prelude::Column::new($name.into(), $rows.iter().map($f).collect::<Vec<_>>())
+    };
+}
+
+/// `episodes.parquet`: the same rows and columns as `episodes.csv`.
+pub fn episodes_frame(rows: &[EpisodeRow]) -> Result<polars::prelude::DataFrame, String> {
+    polars::prelude::DataFrame::new_infer_height(vec![
+        col!(rows, "scenario", |r| r.scenario.clone()),
+        col!(rows, "cell", |r| r.cell.clone()),
+        col!(rows, "cell_label", |r| r.cell_label.clone()),
+        col!(rows, "controller", |r| r.controller.clone()),
+        col!(rows, "variant", |r| r.variant.clone()),
+        col!(rows, "seed", |r| r.seed),
+        col!(rows, "episode", |r| r.episode as u64),
+        col!(rows, "obstacle", |r| r.obstacle),
+        col!(rows, "start_x", |r| r.start_x),
+        col!(rows, "start_y", |r| r.start_y),
+        col!(rows, "start_z", |r| r.start_z),
+        col!(rows, "goal_x", |r| r.goal_x),
+        col!(rows, "goal_y", |r| r.goal_y),
+        col!(rows, "goal_z", |r| r.goal_z),
+        col!(rows, "obstacle_x", |r| r.obstacle_x),
+        col!(rows, "obstacle_y", |r| r.obstacle_y),
+        col!(rows, "obstacle_z", |r| r.obstacle_z),
+        col!(rows, "final_x", |r| r.final_x),
+        col!(rows, "final_y", |r| r.final_y),
+        col!(rows, "final_z", |r| r.final_z),
+        col!(rows, "e_m", |r| r.e_m),
+        col!(rows, "ex_m", |r| r.ex_m),
+        col!(rows, "ey_m", |r| r.ey_m),
+        col!(rows, "ez_m", |r| r.ez_m),
+        col!(rows, "success", |r| r.success),
+        col!(rows, "collision", |r| r.collision),
+        col!(rows, "min_clearance_m", |r| r.min_clearance_m),
+        col!(rows, "min_d_obs_m", |r| r.min_d_obs_m),
+        col!(rows, "path_length_m", |r| r.path_length_m),
+        col!(rows, "steps", |r| r.steps),
+        col!(rows, "diverged", |r| r.diverged),
+        col!(rows, "wall_s", |r| r.wall_s),
+    ])
+    .map_err(|e| e.to_string())
+}
+
+/// Writes `episodes.csv` (full precision, `{:?}` float formatting so values round-trip) and
+/// `episodes.parquet`.
 pub fn write_episodes(dir: &Path, rows: &[EpisodeRow]) -> Result<(), String> {
+    write_parquet(&dir.join("episodes.parquet"), episodes_frame(rows)?)?;
     let mut s = String::from(EPISODE_COLUMNS);
     s.push('\n');
     for r in rows {
@@ -175,12 +233,33 @@ pub fn write_episodes(dir: &Path, rows: &[EpisodeRow]) -> Result<(), String> {
     write_atomic(&dir.join("episodes.csv"), &s)
 }
 
-/// Writes `steps.csv`.
+/// Writes `steps.csv` and `steps.parquet`.
 pub fn write_steps(
     dir: &Path,
     job: &Job,
     steps: &[(String, String, StepRow)],
 ) -> Result<(), String> {
+    let df = polars::prelude::DataFrame::new_infer_height(vec![
+        col!(steps, "scenario", |_| job.scenario.name.clone()),
+        col!(steps, "cell", |_| job.cell.id.clone()),
+        col!(steps, "controller", |s| s.0.clone()),
+        col!(steps, "variant", |s| s.1.clone()),
+        col!(steps, "seed", |_| job.seed),
+        col!(steps, "episode", |s| s.2.episode as u64),
+        col!(steps, "t", |s| s.2.t),
+        col!(steps, "action_x", |s| s.2.action[0]),
+        col!(steps, "action_y", |s| s.2.action[1]),
+        col!(steps, "action_z", |s| s.2.action[2]),
+        col!(steps, "tcp_x", |s| s.2.tcp_m[0]),
+        col!(steps, "tcp_y", |s| s.2.tcp_m[1]),
+        col!(steps, "tcp_z", |s| s.2.tcp_m[2]),
+        col!(steps, "d_obs_m", |s| s.2.d_obs_m),
+        col!(steps, "contact", |s| s.2.contact),
+        col!(steps, "min_link_dist_m", |s| s.2.min_link_dist_m),
+        col!(steps, "reward", |s| s.2.reward),
+    ])
+    .map_err(|e| e.to_string())?;
+    write_parquet(&dir.join("steps.parquet"), df)?;
     let mut s = String::from("scenario,cell,controller,variant,seed,episode,t,action_x,action_y,action_z,tcp_x,tcp_y,tcp_z,d_obs_m,contact,min_link_dist_m,reward\n");
     for (c, v, r) in steps {
         s.push_str(&format!(

@@ -147,6 +147,21 @@ impl ShapeSpec {
         Ok(())
     }
 
+    /// Half extents (m) of the axis-aligned box around the shape at zero yaw, relative to its
+    /// reference point: (min corner, max corner).
+    pub fn local_bounds(&self) -> ([f64; 3], [f64; 3]) {
+        let mut lo = [f64::INFINITY; 3];
+        let mut hi = [f64::NEG_INFINITY; 3];
+        for (pose, shape) in self.parts() {
+            let bb = shape.compute_aabb(&to_parry(&pose));
+            for i in 0..3 {
+                lo[i] = lo[i].min(f64::from(bb.mins[i]));
+                hi[i] = hi[i].max(f64::from(bb.maxs[i]));
+            }
+        }
+        (lo, hi)
+    }
+
     /// Convex parts (local pose relative to the obstacle reference point, shape).
     pub fn parts(&self) -> Vec<(Isometry3<f64>, SharedShape)> {
         // parry cylinders and `capsule_y` are along local y; rotate them to stand along z.

@@ -1,0 +1,132 @@
+//! Scenario resolution: `extends`, overrides and their precedence, sweep-cell expansion.
+
+use harness::runner::cells;
+use harness::scenario::{self, parse_value};
+
+fn tmp(name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("harness-scn-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+const BASE: &str = r#"
+[env.control]
+max_step_m = 0.03
+control_dt_s = 0.1
+"#;
+
+const CHILD: &str = r#"
+schema = 1
+extends = "base.toml"
+[env.control]
+max_step_m = 0.04
+[testset]
+generate = { n = 3, seed = 1 }
+[[agents]]
+name = "a"
+env = { reward = { kind = "dtr" } }
+train = { total_steps = 10 }
+[eval]
+controllers = ["straight_line", "agent:a"]
+[sweep]
+seeds = [1, 2, 3]
+grid = { "env.control.max_step_m" = [0.01, 0.02], "env.episode.p_obs" = [0.5, 0.6, 0.7] }
+zip = { budget = { "agents.a.train.total_steps" = [10, 20], "agents.a.train.learning_starts" = [1, 2] } }
+"#;
+
+/// Writes the pair into a directory of its own (tests run in parallel).
+fn files(name: &str) -> std::path::PathBuf {
+    let d = tmp(name);
+    std::fs::write(d.join("base.toml"), BASE).unwrap();
+    std::fs::write(d.join("child.toml"), CHILD).unwrap();
+    d.join("child.toml")
+}
+
+#[test]
+fn extends_then_file_then_overrides_then_cells_take_precedence_in_that_order() {
+    let f = files("precedence");
+    let sc = scenario::load(&f, &[]).unwrap();
+    assert_eq!(sc.env.control.max_step_m, 0.04, "the file beats its base");
+    assert_eq!(
+        sc.env.control.control_dt_s, 0.1,
+        "the base fills what the file leaves out"
+    );
+    assert_eq!(
+        sc.env.episode.p_obs, 0.9,
+        "untouched fields keep the paper default"
+    );
+    let o = vec![("env.control.max_step_m".to_string(), parse_value("0.045"))];
+    assert_eq!(
+        scenario::load(&f, &o).unwrap().env.control.max_step_m,
+        0.045,
+        "-s beats the file"
+    );
+    // A cell assignment is applied after the overrides (the runner appends it).
+    let mut both = o.clone();
+    both.push(("env.control.max_step_m".into(), parse_value("0.02")));
+    assert_eq!(
+        scenario::load(&f, &both).unwrap().env.control.max_step_m,
+        0.02
+    );
+}
+
+#[test]
+fn agent_env_is_merged_onto_the_scenario_env_and_agents_are_addressed_by_name() {
+    let f = files("agents");
+    let o = vec![("agents.a.train.total_steps".to_string(), parse_value("77"))];
+    let sc = scenario::load(&f, &o).unwrap();
+    let a = &sc.agents[0];
+    assert_eq!(a.train.total_steps, 77);
+    assert_eq!(a.env.reward.kind, harness::env::config::RewardKind::Dtr);
+    assert_eq!(a.env.control.max_step_m, 0.04, "inherits the scenario env");
+    let bad = vec![(
+        "agents.nobody.train.total_steps".to_string(),
+        parse_value("1"),
+    )];
+    let e = scenario::load(&f, &bad).unwrap_err();
+    assert!(e.to_string().contains("agents.nobody"), "{e}");
+}
+
+#[test]
+fn grid_is_cartesian_and_zip_moves_its_paths_together() {
+    let sc = scenario::load(&files("cells"), &[]).unwrap();
+    let c = cells(&sc.sweep);
+    assert_eq!(c.len(), 2 * 3 * 2, "grid 2 × 3, zip of 2");
+    for cell in &c {
+        let get = |k: &str| {
+            cell.assignments
+                .iter()
+                .find(|(p, _)| p == k)
+                .map(|(_, v)| v.as_integer().unwrap())
+        };
+        let (steps, starts) = (
+            get("agents.a.train.total_steps").unwrap(),
+            get("agents.a.train.learning_starts").unwrap(),
+        );
+        assert_eq!(
+            steps / 10,
+            starts,
+            "zip pairs (10, 1) and (20, 2), never mixed"
+        );
+    }
+    let labels: std::collections::BTreeSet<_> = c.iter().map(|x| x.label.clone()).collect();
+    assert_eq!(labels.len(), c.len(), "every cell is distinct");
+}
+
+#[test]
+fn errors_name_file_line_and_field() {
+    let d = tmp("err");
+    std::fs::write(d.join("base.toml"), BASE).unwrap();
+    std::fs::write(
+        d.join("x.toml"),
+        CHILD.replace("max_step_m = 0.04", "max_stepp_m = 0.04"),
+    )
+    .unwrap();
+    let e = scenario::load(&d.join("x.toml"), &[]).unwrap_err();
+    assert!(e.file.ends_with("x.toml"));
+    assert_eq!(e.line.map(|l| l.0), Some(5), "{e}");
+    assert!(e.field.contains("max_stepp_m"), "{e}");
+    std::fs::write(d.join("y.toml"), CHILD.replace("seed = 1 }", "seed = -1 }")).unwrap();
+    let e = scenario::load(&d.join("y.toml"), &[]).unwrap_err();
+    assert!(e.to_string().contains("y.toml:"), "{e}");
+}

@@ -6,6 +6,7 @@
 
 pub mod checkpoint;
 pub mod ddpg;
+pub mod decision;
 pub mod env;
 pub mod her;
 pub mod nn;

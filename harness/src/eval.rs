@@ -11,6 +11,65 @@ use crate::env::{BuildError, EpisodeSpec, ReachAvoidEnv};
 pub trait Controller {
     /// Chooses the action for observation `obs` (the environment's 11 values).
     fn act(&mut self, obs: &[f32]) -> [f32; 3];
+
+    /// Called at every episode start.
+    fn reset(&mut self) {}
+
+    /// Which agent produced the last action (1 = Agent#1, 2 = Agent#2), for combinators.
+    fn acting(&self) -> Option<u8> {
+        None
+    }
+}
+
+/// Index of `d_obs` in the observation (the decision block's signal).
+pub const OBS_D_OBS: usize = 9;
+
+/// The paper's two-agent system: Agent#1 (avoider) below the decision threshold on `d_obs`,
+/// Agent#2 otherwise.
+pub struct TwoAgent {
+    block: agents::decision::DecisionBlock<
+        agents::decision::ActorPolicy,
+        agents::decision::ActorPolicy,
+    >,
+}
+
+impl TwoAgent {
+    /// Combines the avoider and the reacher.
+    pub fn new(
+        cfg: agents::decision::DecisionConfig,
+        avoider: agents::nn::Mlp,
+        reacher: agents::nn::Mlp,
+    ) -> Self {
+        use agents::decision::{ActorPolicy, DecisionBlock};
+        Self {
+            block: DecisionBlock::new(
+                cfg,
+                OBS_D_OBS,
+                ActorPolicy::new(avoider),
+                ActorPolicy::new(reacher),
+            ),
+        }
+    }
+}
+
+impl Controller for TwoAgent {
+    fn act(&mut self, obs: &[f32]) -> [f32; 3] {
+        use agents::decision::Policy;
+        let mut a = [0.0; 3];
+        self.block.act(obs, &mut a);
+        a
+    }
+
+    fn reset(&mut self) {
+        self.block.reset();
+    }
+
+    fn acting(&self) -> Option<u8> {
+        self.block.last_choice().map(|c| match c {
+            agents::decision::Choice::First => 1,
+            agents::decision::Choice::Second => 2,
+        })
+    }
 }
 
 /// Scripted baseline: straight at the goal, full speed until close, no avoidance.
@@ -77,6 +136,12 @@ pub struct EpisodeResult {
     pub diverged: bool,
     /// Wall time of the episode (s).
     pub wall_s: f64,
+    /// Steps taken by Agent#1 / Agent#2 (two-agent controllers only).
+    pub agent_steps: [u32; 2],
+    /// Mean distance of the TCP from the start–goal line over the steps (m).
+    pub mean_d_tr_m: f64,
+    /// First step with ‖p − g‖ < 10 mm, if any.
+    pub steps_to_goal: Option<u32>,
 }
 
 /// One recorded step of an evaluation episode.
@@ -98,6 +163,8 @@ pub struct StepRow {
     pub min_link_dist_m: f64,
     /// Reward of the step.
     pub reward: f32,
+    /// Agent that acted (1 or 2; 0 for single controllers).
+    pub acting: u8,
 }
 
 /// Runs `ctrl` on every episode; per-step rows are appended to `steps` when given.
@@ -127,8 +194,17 @@ pub fn evaluate_recording(
         let mut prev = env.record().tcp_m;
         let mut steps = 0;
         let mut diverged = false;
+        let mut agent_steps = [0u32; 2];
+        let mut d_tr_sum = 0.0;
+        let mut steps_to_goal = None;
+        let start = env.record().tcp_m;
+        ctrl.reset();
         loop {
             let a = ctrl.act(&obs.observation);
+            let acting = ctrl.acting().unwrap_or(0);
+            if (1..=2).contains(&acting) {
+                agent_steps[acting as usize - 1] += 1;
+            }
             let s = match env.step(&a) {
                 Ok(s) => s,
                 Err(EnvError::Failed(_)) | Err(EnvError::InvalidAction(_)) => {
@@ -148,6 +224,19 @@ pub fn evaluate_recording(
                 .sum::<f64>()
                 .sqrt();
             prev = r.tcp_m;
+            let f = |v: [f64; 3]| v.map(|x| x as f32);
+            d_tr_sum += f64::from(crate::env::reward::d_tr(
+                &f(start),
+                &f(ep.goal_m),
+                &f(r.tcp_m),
+            ));
+            let dist = (0..3)
+                .map(|i| (r.tcp_m[i] - ep.goal_m[i]).powi(2))
+                .sum::<f64>()
+                .sqrt();
+            if steps_to_goal.is_none() && dist < 0.01 {
+                steps_to_goal = Some(r.t);
+            }
             if let Some(rows) = steps_out.as_deref_mut() {
                 rows.push(StepRow {
                     episode: id,
@@ -158,6 +247,7 @@ pub fn evaluate_recording(
                     contact: r.meas.contact,
                     min_link_dist_m: r.meas.min_link_dist_m,
                     reward: s.reward,
+                    acting,
                 });
             }
             obs = s.obs;
@@ -180,6 +270,9 @@ pub fn evaluate_recording(
             steps,
             diverged,
             wall_s: t0.elapsed().as_secs_f64(),
+            agent_steps,
+            mean_d_tr_m: d_tr_sum / f64::from(steps.max(1)),
+            steps_to_goal,
         });
     }
     Ok(out)

@@ -44,6 +44,10 @@ pub enum ReportError {
 #[derive(Debug, Clone)]
 struct Ep {
     seed: u64,
+    d_tr: f64,
+    path: f64,
+    to_goal: i64,
+    agent_steps: [u32; 2],
     obstacle: bool,
     e: f64,
     ax: [f64; 3],
@@ -94,6 +98,18 @@ pub struct GroupStats {
     pub collision_rate: f64,
     /// Smallest link clearance over obstacle episodes (mm); `None` when none had an obstacle.
     pub min_clearance_mm: Option<f64>,
+    /// Mean over episodes of the mean TCP distance from the start–goal line (mm).
+    #[serde(default)]
+    pub mean_d_tr_mm: f64,
+    /// Mean TCP path length (mm).
+    #[serde(default)]
+    pub path_length_mm: f64,
+    /// Mean first step within 10 mm of the goal, over the episodes that got there.
+    #[serde(default)]
+    pub steps_to_goal: Option<f64>,
+    /// Share of steps taken by Agent#1 (two-agent controllers; 0 otherwise).
+    #[serde(default)]
+    pub agent1_share: f64,
 }
 
 fn mean_std(v: &[f64]) -> (f64, f64) {
@@ -203,6 +219,18 @@ fn read_groups(run_dir: &Path) -> Result<BTreeMap<GroupKey, Vec<Ep>>, ReportErro
             let ca = v.u64().map_err(|e| bad(format!("seed: {e}")))?;
             ca.into_iter().map(|v| v.unwrap_or(0)).collect()
         };
+        let u32s = |name: &str| -> Result<Vec<u32>, ReportError> {
+            let v = series(name)?;
+            let ca = v.u32().map_err(|e| bad(format!("{name}: {e}")))?;
+            Ok(ca.into_iter().map(|v| v.unwrap_or(0)).collect())
+        };
+        let to_goal: Vec<i64> = {
+            let v = series("steps_to_goal")?;
+            let ca = v.i64().map_err(|e| bad(format!("steps_to_goal: {e}")))?;
+            ca.into_iter().map(|v| v.unwrap_or(-1)).collect()
+        };
+        let (a1, a2) = (u32s("agent1_steps")?, u32s("agent2_steps")?);
+        let (d_tr, path) = (f("mean_d_tr_m")?, f("path_length_m")?);
         let key = GroupKey {
             scenario: s("scenario")?,
             cell: s("cell")?,
@@ -221,6 +249,10 @@ fn read_groups(run_dir: &Path) -> Result<BTreeMap<GroupKey, Vec<Ep>>, ReportErro
         let eps = (0..part.height())
             .map(|i| Ep {
                 seed: seeds[i],
+                d_tr: d_tr[i] * 1e3,
+                path: path[i] * 1e3,
+                to_goal: to_goal[i],
+                agent_steps: [a1[i], a2[i]],
                 obstacle: obstacle[i],
                 e: e[i] * 1e3,
                 ax: [ex[i] * 1e3, ey[i] * 1e3, ez[i] * 1e3],
@@ -267,6 +299,29 @@ pub fn summarize(run_dir: &Path) -> Result<Vec<GroupStats>, ReportError> {
                 collisions,
                 collision_rate: collisions as f64 / eps.len() as f64,
                 min_clearance_mm: clear.is_finite().then_some(clear),
+                mean_d_tr_mm: eps.iter().map(|x| x.d_tr).sum::<f64>() / eps.len() as f64,
+                path_length_mm: eps.iter().map(|x| x.path).sum::<f64>() / eps.len() as f64,
+                steps_to_goal: {
+                    let r: Vec<f64> = eps
+                        .iter()
+                        .filter(|x| x.to_goal >= 0)
+                        .map(|x| x.to_goal as f64)
+                        .collect();
+                    (!r.is_empty()).then(|| r.iter().sum::<f64>() / r.len() as f64)
+                },
+                agent1_share: {
+                    let (a, b) = eps.iter().fold((0u64, 0u64), |(a, b), x| {
+                        (
+                            a + u64::from(x.agent_steps[0]),
+                            b + u64::from(x.agent_steps[1]),
+                        )
+                    });
+                    if a + b > 0 {
+                        a as f64 / (a + b) as f64
+                    } else {
+                        0.0
+                    }
+                },
                 key,
             }
         })
@@ -298,13 +353,15 @@ pub const PAPER: [PaperRow; 2] = [
 pub fn markdown(stats: &[GroupStats]) -> String {
     let p = PAPER[0];
     let mut s = String::new();
-    s.push_str("Statistics over the final step of each episode, pooled across seeds: e = ‖p_T − g‖; mean ± sample σ; max; |ex|, |ey|, |ez| mean ± σ; 95 % CI of mean e by percentile bootstrap (2,000 resamples); success = e < 10 mm; collisions = episodes with any link–obstacle contact; min clearance = smallest link–obstacle distance in obstacle episodes. All in mm. Δ = ours − paper Table 1 (3.84 ± 1.83, max 8.39).\n\n");
-    s.push_str("| scenario | cell | controller | variant | n (seeds) | e mean ± σ | 95 % CI | max e | \\|ex\\| | \\|ey\\| | \\|ez\\| | success | collisions | min clearance | Δ mean e | Δ max e |\n");
-    s.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+    s.push_str("Statistics over the final step of each episode, pooled across seeds: e = ‖p_T − g‖; mean ± sample σ; max; |ex|, |ey|, |ez| mean ± σ; 95 % CI of mean e by percentile bootstrap (2,000 resamples); success = e < 10 mm; collisions = episodes with any link–obstacle contact; min clearance = smallest link–obstacle distance in obstacle episodes; d_tr = mean distance of the TCP from the start–goal line; path = TCP path length; to goal = first step within 10 mm of the goal (mean over episodes that got there); A#1 = share of steps taken by Agent#1. Lengths in mm. Δ = ours − paper Table 1 (3.84 ± 1.83, max 8.39).\n\n");
+    s.push_str("| scenario | cell | controller | variant | n (seeds) | e mean ± σ | 95 % CI | max e | \\|ex\\| | \\|ey\\| | \\|ez\\| | success | collisions | min clearance | d_tr | path | to goal | A#1 | Δ mean e | Δ max e |\n");
+    s.push_str(
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+    );
     for g in stats {
         let k = &g.key;
         s.push_str(&format!(
-            "| {} | {} | {} | {} | {} ({}) | {:.2} ± {:.2} | {:.2}–{:.2} | {:.2} | {:.2} ± {:.2} | {:.2} ± {:.2} | {:.2} ± {:.2} | {:.0} % | {} | {} | {:+.2} | {:+.2} |\n",
+            "| {} | {} | {} | {} | {} ({}) | {:.2} ± {:.2} | {:.2}–{:.2} | {:.2} | {:.2} ± {:.2} | {:.2} ± {:.2} | {:.2} ± {:.2} | {:.0} % | {} | {} | {:.1} | {:.0} | {} | {:.0} % | {:+.2} | {:+.2} |\n",
             k.scenario,
             if k.cell_label.is_empty() { k.cell.clone() } else { format!("{} ({})", k.cell, k.cell_label) },
             k.controller,
@@ -325,13 +382,17 @@ pub fn markdown(stats: &[GroupStats]) -> String {
             g.success * 100.0,
             g.collisions,
             g.min_clearance_mm.map_or("–".to_string(), |c| format!("{c:.1}")),
+            g.mean_d_tr_mm,
+            g.path_length_mm,
+            g.steps_to_goal.map_or("–".to_string(), |v| format!("{v:.1}")),
+            g.agent1_share * 100.0,
             g.e_mean_mm - p.1,
             g.e_max_mm - p.3,
         ));
     }
     for (label, m, sd, mx, ax) in PAPER {
         s.push_str(&format!(
-            "| paper {label} | | two agents | with obstacle | 50 | {m:.2} ± {sd:.2} | | {mx:.2} | {:.2} ± {:.2} | {:.2} ± {:.2} | {:.2} ± {:.2} | | 0 | | | |\n",
+            "| paper {label} | | two agents | with obstacle | 50 | {m:.2} ± {sd:.2} | | {mx:.2} | {:.2} ± {:.2} | {:.2} ± {:.2} | {:.2} ± {:.2} | | 0 | | | | | | | |\n",
             ax[0].0, ax[0].1, ax[1].0, ax[1].1, ax[2].0, ax[2].1
         ));
     }

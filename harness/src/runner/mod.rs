@@ -14,7 +14,7 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use crate::env::ReachAvoidEnv;
-use crate::eval::{evaluate_recording, Controller, LearnedPolicy, StraightLine};
+use crate::eval::{evaluate_recording, Controller, LearnedPolicy, StraightLine, TwoAgent};
 use crate::scenario::{self, Scenario, ScenarioError};
 use agents::seed::derive_seed;
 use results::{write_atomic, EpisodeRow};
@@ -409,20 +409,26 @@ fn run_eval(job: &Job) -> Result<(), String> {
     let mut rows = Vec::new();
     let mut steps = Vec::new();
     for controller in &sc.eval.controllers {
-        let mut ctrl: Box<dyn Controller> = match controller.strip_prefix("agent:") {
-            None => Box::new(StraightLine {
+        let actor = |name: &str| -> Result<agents::nn::Mlp, String> {
+            let (_, nets) = agents::checkpoint::load(&checkpoint_path(&job.dir, name))
+                .map_err(|e| e.to_string())?;
+            Ok(nets
+                .into_iter()
+                .find(|(n, _)| n == "actor")
+                .ok_or("checkpoint has no actor")?
+                .1)
+        };
+        let mut ctrl: Box<dyn Controller> = if let Some(name) = controller.strip_prefix("agent:") {
+            Box::new(LearnedPolicy::new(actor(name)?))
+        } else if let Some((a, b)) = controller
+            .strip_prefix("two_agent:")
+            .and_then(|p| p.split_once(','))
+        {
+            Box::new(TwoAgent::new(sc.decision, actor(a)?, actor(b)?))
+        } else {
+            Box::new(StraightLine {
                 max_step_m: sc.env.control.max_step_m as f32,
-            }),
-            Some(name) => {
-                let (_, nets) = agents::checkpoint::load(&checkpoint_path(&job.dir, name))
-                    .map_err(|e| e.to_string())?;
-                let actor = nets
-                    .into_iter()
-                    .find(|(n, _)| n == "actor")
-                    .ok_or("checkpoint has no actor")?
-                    .1;
-                Box::new(LearnedPolicy::new(actor))
-            }
+            })
         };
         for (variant, eps) in &variants {
             let mut env =

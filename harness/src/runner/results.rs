@@ -18,9 +18,14 @@ pub fn write_atomic_bytes(path: &Path, data: &[u8]) -> Result<(), String> {
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
     }
+    // A temp name unique per process and call: jobs sharing a directory (the train jobs of one
+    // seed) write the same file names concurrently.
+    static COUNTER: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let n = COUNTER.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
     let tmp = path.with_extension(format!(
-        "{}.tmp",
-        path.extension().and_then(|e| e.to_str()).unwrap_or("")
+        "{}.{}-{n}.tmp",
+        path.extension().and_then(|e| e.to_str()).unwrap_or(""),
+        std::process::id()
     ));
     std::fs::write(&tmp, data).map_err(|e| format!("{}: {e}", tmp.display()))?;
     std::fs::rename(&tmp, path).map_err(|e| format!("{}: {e}", path.display()))
@@ -91,6 +96,14 @@ pub struct EpisodeRow {
     pub steps: u32,
     /// Simulation diverged.
     pub diverged: bool,
+    /// Steps taken by Agent#1 (two-agent controllers; else 0).
+    pub agent1_steps: u32,
+    /// Steps taken by Agent#2 (two-agent controllers; else 0).
+    pub agent2_steps: u32,
+    /// Mean distance of the TCP from the start–goal line (m).
+    pub mean_d_tr_m: f64,
+    /// First step within 10 mm of the goal; −1 when never.
+    pub steps_to_goal: i64,
     /// Wall time (s).
     pub wall_s: f64,
 }
@@ -141,13 +154,17 @@ impl EpisodeRow {
             path_length_m: r.path_length_m,
             steps: r.steps,
             diverged: r.diverged,
+            agent1_steps: r.agent_steps[0],
+            agent2_steps: r.agent_steps[1],
+            mean_d_tr_m: r.mean_d_tr_m,
+            steps_to_goal: r.steps_to_goal.map_or(-1, i64::from),
             wall_s: r.wall_s,
         }
     }
 }
 
 /// CSV header of `episodes.csv`.
-pub const EPISODE_COLUMNS: &str = "scenario,cell,cell_label,controller,variant,seed,episode,obstacle,start_x,start_y,start_z,goal_x,goal_y,goal_z,obstacle_x,obstacle_y,obstacle_z,final_x,final_y,final_z,e_m,ex_m,ey_m,ez_m,success,collision,min_clearance_m,min_d_obs_m,path_length_m,steps,diverged,wall_s";
+pub const EPISODE_COLUMNS: &str = "scenario,cell,cell_label,controller,variant,seed,episode,obstacle,start_x,start_y,start_z,goal_x,goal_y,goal_z,obstacle_x,obstacle_y,obstacle_z,final_x,final_y,final_z,e_m,ex_m,ey_m,ez_m,success,collision,min_clearance_m,min_d_obs_m,path_length_m,steps,diverged,agent1_steps,agent2_steps,mean_d_tr_m,steps_to_goal,wall_s";
 
 fn quote(s: &str) -> String {
     if s.contains([',', '"', '\n']) {
@@ -160,7 +177,9 @@ fn quote(s: &str) -> String {
 /// Writes a DataFrame as Parquet, atomically.
 fn write_parquet(path: &Path, mut df: polars::prelude::DataFrame) -> Result<(), String> {
     use polars::prelude::ParquetWriter;
-    let tmp = path.with_extension("parquet.tmp");
+    static COUNTER: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let n = COUNTER.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let tmp = path.with_extension(format!("parquet.{}-{n}.tmp", std::process::id()));
     let f = std::fs::File::create(&tmp).map_err(|e| format!("{}: {e}", tmp.display()))?;
     ParquetWriter::new(f)
         .finish(&mut df)
@@ -208,6 +227,10 @@ pub fn episodes_frame(rows: &[EpisodeRow]) -> Result<polars::prelude::DataFrame,
         col!(rows, "path_length_m", |r| r.path_length_m),
         col!(rows, "steps", |r| r.steps),
         col!(rows, "diverged", |r| r.diverged),
+        col!(rows, "agent1_steps", |r| r.agent1_steps),
+        col!(rows, "agent2_steps", |r| r.agent2_steps),
+        col!(rows, "mean_d_tr_m", |r| r.mean_d_tr_m),
+        col!(rows, "steps_to_goal", |r| r.steps_to_goal),
         col!(rows, "wall_s", |r| r.wall_s),
     ])
     .map_err(|e| e.to_string())
@@ -221,13 +244,14 @@ pub fn write_episodes(dir: &Path, rows: &[EpisodeRow]) -> Result<(), String> {
     s.push('\n');
     for r in rows {
         s.push_str(&format!(
-            "{},{},{},{},{},{},{},{},{:?},{:?},{:?},{:?},{:?},{:?},{:?},{:?},{:?},{:?},{:?},{:?},{:?},{:?},{:?},{:?},{},{},{:?},{:?},{:?},{},{},{:?}\n",
+            "{},{},{},{},{},{},{},{},{:?},{:?},{:?},{:?},{:?},{:?},{:?},{:?},{:?},{:?},{:?},{:?},{:?},{:?},{:?},{:?},{},{},{:?},{:?},{:?},{},{},{},{},{:?},{},{:?}\n",
             quote(&r.scenario), quote(&r.cell), quote(&r.cell_label), quote(&r.controller), quote(&r.variant),
             r.seed, r.episode, r.obstacle,
             r.start_x, r.start_y, r.start_z, r.goal_x, r.goal_y, r.goal_z,
             r.obstacle_x, r.obstacle_y, r.obstacle_z, r.final_x, r.final_y, r.final_z,
             r.e_m, r.ex_m, r.ey_m, r.ez_m, r.success, r.collision,
-            r.min_clearance_m, r.min_d_obs_m, r.path_length_m, r.steps, r.diverged, r.wall_s
+            r.min_clearance_m, r.min_d_obs_m, r.path_length_m, r.steps, r.diverged,
+            r.agent1_steps, r.agent2_steps, r.mean_d_tr_m, r.steps_to_goal, r.wall_s
         ));
     }
     write_atomic(&dir.join("episodes.csv"), &s)
@@ -257,13 +281,14 @@ pub fn write_steps(
         col!(steps, "contact", |s| s.2.contact),
         col!(steps, "min_link_dist_m", |s| s.2.min_link_dist_m),
         col!(steps, "reward", |s| s.2.reward),
+        col!(steps, "acting", |s| u32::from(s.2.acting)),
     ])
     .map_err(|e| e.to_string())?;
     write_parquet(&dir.join("steps.parquet"), df)?;
-    let mut s = String::from("scenario,cell,controller,variant,seed,episode,t,action_x,action_y,action_z,tcp_x,tcp_y,tcp_z,d_obs_m,contact,min_link_dist_m,reward\n");
+    let mut s = String::from("scenario,cell,controller,variant,seed,episode,t,action_x,action_y,action_z,tcp_x,tcp_y,tcp_z,d_obs_m,contact,min_link_dist_m,reward,acting\n");
     for (c, v, r) in steps {
         s.push_str(&format!(
-            "{},{},{},{},{},{},{},{:?},{:?},{:?},{:?},{:?},{:?},{:?},{},{:?},{:?}\n",
+            "{},{},{},{},{},{},{},{:?},{:?},{:?},{:?},{:?},{:?},{:?},{},{:?},{:?},{}\n",
             quote(&job.scenario.name),
             job.cell.id,
             quote(c),
@@ -280,8 +305,36 @@ pub fn write_steps(
             r.d_obs_m,
             r.contact,
             r.min_link_dist_m,
-            r.reward
+            r.reward,
+            r.acting
         ));
     }
     write_atomic(&dir.join("steps.csv"), &s)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Regression: two train jobs of one seed wrote `config.toml` through the same temp name and
+    /// one of them failed with "No such file or directory" on rename.
+    #[test]
+    fn concurrent_atomic_writes_to_one_path_all_succeed() {
+        let dir = std::env::temp_dir().join(format!("harness-atomic-{}", std::process::id()));
+        let path = dir.join("config.toml");
+        std::thread::scope(|s| {
+            for t in 0..8 {
+                let path = path.clone();
+                s.spawn(move || {
+                    for i in 0..50 {
+                        write_atomic(&path, &format!("writer {t} round {i}\n")).unwrap();
+                    }
+                });
+            }
+        });
+        let text = std::fs::read_to_string(&path).unwrap();
+        assert!(text.starts_with("writer "), "{text}");
+        let leftovers = std::fs::read_dir(&dir).unwrap().count();
+        assert_eq!(leftovers, 1, "temp files left behind");
+    }
 }

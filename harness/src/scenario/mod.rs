@@ -100,7 +100,8 @@ pub struct AgentSpec {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct EvalSpec {
-    /// Controllers: `straight_line` (scripted baseline) or `agent:<name>`.
+    /// Controllers: `straight_line` (scripted baseline), `agent:<name>`, or
+    /// `two_agent:<avoider>,<reacher>` (the decision block over two agents).
     pub controllers: Vec<String>,
     /// Also run every controller with the obstacles removed (same starts and goals).
     pub without_obstacle: bool,
@@ -208,6 +209,10 @@ pub struct Scenario {
     /// Sweep axes.
     #[serde(default)]
     pub sweep: SweepSpec,
+    /// The decision block of `two_agent:` controllers (threshold on d_obs in m, default 0.25;
+    /// hysteresis in m, default 0).
+    #[serde(default)]
+    pub decision: agents::decision::DecisionConfig,
     /// Regression rules.
     #[serde(default)]
     pub regress: Vec<RegressRule>,
@@ -561,15 +566,35 @@ impl Scenario {
             );
         }
         for (i, c) in self.eval.controllers.iter().enumerate() {
-            let ok =
-                c == "straight_line" || c.strip_prefix("agent:").is_some_and(|n| names.contains(n));
+            let two = c
+                .strip_prefix("two_agent:")
+                .and_then(|p| p.split_once(','))
+                .is_some_and(|(a, b)| names.contains(a) && names.contains(b));
+            let ok = c == "straight_line"
+                || two
+                || c.strip_prefix("agent:").is_some_and(|n| names.contains(n));
             if !ok {
                 return err(
                     &format!("eval.controllers[{i}]"),
-                    "straight_line or agent:<name of an [[agents]] entry>",
+                    "straight_line, agent:<name> or two_agent:<avoider>,<reacher> naming [[agents]] entries",
                     &format!("{c:?}"),
                 );
             }
+        }
+        let d = &self.decision;
+        if !(d.threshold > 0.0 && d.threshold.is_finite()) {
+            return err(
+                "decision.threshold",
+                "a positive distance (m)",
+                &d.threshold,
+            );
+        }
+        if !(d.hysteresis >= 0.0 && d.hysteresis.is_finite()) {
+            return err(
+                "decision.hysteresis",
+                "a non-negative distance (m)",
+                &d.hysteresis,
+            );
         }
         if self.sweep.seeds.is_empty() {
             return err("sweep.seeds", "at least one seed", &"an empty list");

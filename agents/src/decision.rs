@@ -1,0 +1,164 @@
+//! The paper's decision block (§2.3.2, Figure 4): a combinator of two policies switched on a
+//! scalar distance signal read from the observation. Below the threshold the first policy (the
+//! avoider, Agent#1) acts, otherwise the second (Agent#2). Optional hysteresis: once the avoider
+//! has taken over, it keeps control until the signal exceeds threshold + hysteresis.
+
+use serde::{Deserialize, Serialize};
+
+use crate::nn::{Mlp, Tape};
+
+/// Anything that maps an observation to an action.
+pub trait Policy {
+    /// Writes the action for `obs` into `out`.
+    fn act(&mut self, obs: &[f32], out: &mut [f32]);
+}
+
+/// A deterministic actor network μ(s) as a policy.
+#[derive(Debug, Clone)]
+pub struct ActorPolicy {
+    actor: Mlp,
+    tape: Tape,
+}
+
+impl ActorPolicy {
+    /// Wraps an actor network.
+    pub fn new(actor: Mlp) -> Self {
+        Self {
+            actor,
+            tape: Tape::default(),
+        }
+    }
+}
+
+impl Policy for ActorPolicy {
+    fn act(&mut self, obs: &[f32], out: &mut [f32]) {
+        self.actor.forward(obs, 1, &mut self.tape);
+        out.copy_from_slice(self.tape.output());
+    }
+}
+
+/// Decision-block settings.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DecisionConfig {
+    /// Threshold on the signal (paper: d_obs < 0.25 m → Agent#1).
+    pub threshold: f32,
+    /// Hysteresis added to the threshold for handing control back (0 = the paper's plain `if`).
+    pub hysteresis: f32,
+}
+
+impl Default for DecisionConfig {
+    fn default() -> Self {
+        Self {
+            threshold: 0.25,
+            hysteresis: 0.0,
+        }
+    }
+}
+
+/// Which policy acted.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Choice {
+    /// The first policy (below the threshold; the paper's Agent#1).
+    First,
+    /// The second policy (the paper's Agent#2).
+    Second,
+}
+
+/// Two policies and the switch between them.
+pub struct DecisionBlock<A, B> {
+    /// Settings.
+    pub cfg: DecisionConfig,
+    /// Index of the signal in the observation.
+    pub signal_index: usize,
+    first: A,
+    second: B,
+    last: Option<Choice>,
+}
+
+impl<A: Policy, B: Policy> DecisionBlock<A, B> {
+    /// A block reading `obs[signal_index]`.
+    pub fn new(cfg: DecisionConfig, signal_index: usize, first: A, second: B) -> Self {
+        Self {
+            cfg,
+            signal_index,
+            first,
+            second,
+            last: None,
+        }
+    }
+
+    /// Forgets the previous choice (episode start).
+    pub fn reset(&mut self) {
+        self.last = None;
+    }
+
+    /// The policy that acted at the last `act`.
+    pub fn last_choice(&self) -> Option<Choice> {
+        self.last
+    }
+
+    /// Chooses for a signal value, updating the hysteresis state.
+    pub fn choose(&mut self, signal: f32) -> Choice {
+        let limit = match self.last {
+            Some(Choice::First) => self.cfg.threshold + self.cfg.hysteresis,
+            _ => self.cfg.threshold,
+        };
+        let c = if signal < limit {
+            Choice::First
+        } else {
+            Choice::Second
+        };
+        self.last = Some(c);
+        c
+    }
+}
+
+impl<A: Policy, B: Policy> Policy for DecisionBlock<A, B> {
+    fn act(&mut self, obs: &[f32], out: &mut [f32]) {
+        match self.choose(obs[self.signal_index]) {
+            Choice::First => self.first.act(obs, out),
+            Choice::Second => self.second.act(obs, out),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    struct Const(f32);
+    impl Policy for Const {
+        fn act(&mut self, _: &[f32], out: &mut [f32]) {
+            out.fill(self.0);
+        }
+    }
+
+    #[test]
+    fn the_first_policy_acts_below_the_threshold_and_the_second_otherwise() {
+        let mut db = DecisionBlock::new(DecisionConfig::default(), 1, Const(1.0), Const(2.0));
+        let mut a = [0.0];
+        for (d, want, who) in [
+            (0.3, 2.0, Choice::Second),
+            (0.2499, 1.0, Choice::First),
+            (0.25, 2.0, Choice::Second),
+        ] {
+            db.act(&[9.0, d], &mut a);
+            assert_eq!(a[0], want, "d = {d}");
+            assert_eq!(db.last_choice(), Some(who));
+        }
+    }
+
+    #[test]
+    fn hysteresis_keeps_the_avoider_until_the_signal_clears_threshold_plus_margin() {
+        let cfg = DecisionConfig {
+            threshold: 0.25,
+            hysteresis: 0.05,
+        };
+        let mut db = DecisionBlock::new(cfg, 0, Const(1.0), Const(2.0));
+        let seq = [0.3, 0.2, 0.27, 0.29, 0.31, 0.27];
+        let got: Vec<Choice> = seq.iter().map(|d| db.choose(*d)).collect();
+        use Choice::*;
+        assert_eq!(got, [Second, First, First, First, Second, Second]);
+    }
+}

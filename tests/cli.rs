@@ -521,3 +521,69 @@ fn the_embedded_default_sweep_runs_and_prints_a_table1_style_result() {
         "{s}"
     );
 }
+
+#[test]
+fn a_two_agent_controller_records_which_agent_acted_at_every_step() {
+    let d = tmpdir("two");
+    let sc = d.join("two.toml");
+    std::fs::write(
+        &sc,
+        r#"
+schema = 1
+name = "two"
+[testset]
+generate = { n = 4, seed = 3, appear_step = 0 }
+[[agents]]
+name = "avoid"
+train = { total_steps = 150, learning_starts = 50, batch_size = 16, eval_episodes = 0, eval_every = 0, log_every = 150, ddpg = { actor_hidden = [16], critic_hidden = [16] } }
+[[agents]]
+name = "reach"
+env = { reward = { kind = "dtr" }, episode = { p_obs = 0.0 } }
+train = { total_steps = 150, learning_starts = 50, batch_size = 16, eval_episodes = 0, eval_every = 0, log_every = 150, ddpg = { actor_hidden = [16], critic_hidden = [16] } }
+[decision]
+threshold = 0.25
+[eval]
+controllers = ["two_agent:avoid,reach"]
+"#,
+    )
+    .unwrap();
+    let out = harness()
+        .arg("sweep")
+        .arg(&sc)
+        .arg("--out")
+        .arg(d.join("runs"))
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let dir = d.join("runs/two/two/cell-0/seed-0");
+    let steps = std::fs::read_to_string(dir.join("steps.csv")).unwrap();
+    let mut lines = steps.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    // The controller name is quoted (it contains a comma): index columns from the end.
+    let from_end = |name: &str| header.len() - header.iter().rposition(|c| *c == name).unwrap();
+    let at = |l: &str, k: usize| -> String { l.rsplit(',').nth(k - 1).unwrap().to_string() };
+    let ia = from_end("acting");
+    let mut seen = [0; 3];
+    for l in lines {
+        let acting: usize = at(l, ia).parse().unwrap();
+        assert!(acting == 1 || acting == 2, "{l}");
+        seen[acting] += 1;
+    }
+    let episodes = std::fs::read_to_string(dir.join("episodes.csv")).unwrap();
+    let eh: Vec<&str> = episodes.lines().next().unwrap().split(',').collect();
+    let end = |name: &str| eh.len() - eh.iter().rposition(|c| *c == name).unwrap();
+    let (c1, c2, cs) = (end("agent1_steps"), end("agent2_steps"), end("steps"));
+    let (mut a1, mut a2) = (0, 0);
+    for l in episodes.lines().skip(1) {
+        let num = |k: usize| -> u32 { at(l, k).parse().unwrap() };
+        let (x, y, n) = (num(c1), num(c2), num(cs));
+        assert_eq!(x + y, n, "every step is attributed to one agent");
+        a1 += x;
+        a2 += y;
+    }
+    assert_eq!((a1 as usize, a2 as usize), (seen[1], seen[2]));
+}

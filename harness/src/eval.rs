@@ -86,26 +86,21 @@ impl Controller for StraightLine {
 }
 
 /// A learned deterministic policy μ(s) (the actor of a checkpoint).
-pub struct LearnedPolicy {
-    actor: agents::nn::Mlp,
-    tape: agents::nn::Tape,
-}
+pub struct LearnedPolicy(agents::decision::ActorPolicy);
 
 impl LearnedPolicy {
     /// Wraps an actor network (input 11, output 3).
     pub fn new(actor: agents::nn::Mlp) -> Self {
-        Self {
-            actor,
-            tape: Default::default(),
-        }
+        Self(agents::decision::ActorPolicy::new(actor))
     }
 }
 
 impl Controller for LearnedPolicy {
     fn act(&mut self, obs: &[f32]) -> [f32; 3] {
-        self.actor.forward(obs, 1, &mut self.tape);
-        let o = self.tape.output();
-        [o[0], o[1], o[2]]
+        use agents::decision::Policy;
+        let mut a = [0.0; 3];
+        self.0.act(obs, &mut a);
+        a
     }
 }
 

@@ -587,3 +587,75 @@ controllers = ["two_agent:avoid,reach"]
     }
     assert_eq!((a1 as usize, a2 as usize), (seen[1], seen[2]));
 }
+
+#[test]
+fn eval_json_prints_the_summary_and_test_set_replaces_the_episodes() {
+    let d = tmpdir("evaljson");
+    let sc = write_smoke(&d);
+    let base = ["-s", "sweep.seeds=[0]", "-s", "sweep.grid={}"];
+    let out = harness()
+        .arg("sweep")
+        .arg(&sc)
+        .args(base)
+        .arg("--out")
+        .arg(d.join("runs"))
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let ev = harness()
+        .arg("eval")
+        .arg(&sc)
+        .args(base)
+        .args(["--json", "--out"])
+        .arg(d.join("runs"))
+        .output()
+        .unwrap();
+    assert!(
+        ev.status.success(),
+        "{}",
+        String::from_utf8_lossy(&ev.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&ev.stdout).expect("JSON on stdout");
+    let g = &v.as_array().unwrap()[0];
+    for k in [
+        "avg_e_mm",
+        "std_e_mm",
+        "max_e_mm",
+        "collision_episodes",
+        "episodes",
+    ] {
+        assert!(!g[k].is_null(), "{k} missing in {g}");
+    }
+    assert_eq!(g["episodes"].as_u64(), Some(6));
+    // A fresh test set from another seed, evaluated under another name.
+    let csv = d.join("fresh.csv");
+    assert!(harness()
+        .arg("testset")
+        .arg(&sc)
+        .args(["--seed", "99", "--n", "3", "--out"])
+        .arg(&csv)
+        .status()
+        .unwrap()
+        .success());
+    let fresh = harness()
+        .arg("sweep")
+        .arg(&sc)
+        .args(base)
+        .arg("--test-set")
+        .arg(&csv)
+        .args(["--name", "fresh", "--json", "--out"])
+        .arg(d.join("runs"))
+        .output()
+        .unwrap();
+    assert!(
+        fresh.status.success(),
+        "{}",
+        String::from_utf8_lossy(&fresh.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&fresh.stdout).unwrap();
+    assert_eq!(v[0]["episodes"].as_u64(), Some(3));
+}

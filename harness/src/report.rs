@@ -399,6 +399,40 @@ pub fn markdown(stats: &[GroupStats]) -> String {
     s
 }
 
+/// The statistics as JSON for scripts (`harness eval … --json`): one object per group with
+/// `avg_e_mm`, `std_e_mm`, `max_e_mm`, `collision_episodes`, `episodes`, `seeds`, per-axis means,
+/// success, clearance, d_tr and the group key.
+pub fn summary_json(stats: &[GroupStats]) -> serde_json::Value {
+    serde_json::Value::Array(
+        stats
+            .iter()
+            .map(|g| {
+                serde_json::json!({
+                    "scenario": g.key.scenario,
+                    "cell": g.key.cell,
+                    "cell_label": g.key.cell_label,
+                    "controller": g.key.controller,
+                    "variant": g.key.variant,
+                    "episodes": g.n,
+                    "seeds": g.seeds,
+                    "avg_e_mm": g.e_mean_mm,
+                    "std_e_mm": g.e_std_mm,
+                    "max_e_mm": g.e_max_mm,
+                    "ci95_e_mm": [g.e_ci95_mm.0, g.e_ci95_mm.1],
+                    "avg_ex_mm": g.axis_mm[0].0,
+                    "avg_ey_mm": g.axis_mm[1].0,
+                    "avg_ez_mm": g.axis_mm[2].0,
+                    "success_rate": g.success,
+                    "collision_episodes": g.collisions,
+                    "min_clearance_mm": g.min_clearance_mm,
+                    "mean_d_tr_mm": g.mean_d_tr_mm,
+                    "agent1_share": g.agent1_share,
+                })
+            })
+            .collect(),
+    )
+}
+
 /// CSV of the same statistics.
 pub fn csv(stats: &[GroupStats]) -> String {
     let mut s = String::from("scenario,cell,cell_label,controller,variant,n,seeds,e_mean_mm,e_std_mm,e_ci95_lo_mm,e_ci95_hi_mm,e_max_mm,ex_mean_mm,ex_std_mm,ey_mean_mm,ey_std_mm,ez_mean_mm,ez_std_mm,success,collisions,min_clearance_mm\n");

@@ -117,6 +117,13 @@ struct SweepArgs {
     /// Results root.
     #[arg(long, default_value = "runs")]
     out: PathBuf,
+    /// Replace every scenario's test set by this CSV file (columns as `harness testset` writes).
+    #[arg(long)]
+    test_set: Option<PathBuf>,
+    /// Print the summary as JSON on stdout (per group: avg_e_mm, std_e_mm, max_e_mm,
+    /// collision_episodes, episodes, …) instead of the Markdown table.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Clone, Copy, ValueEnum, PartialEq)]
@@ -382,7 +389,17 @@ fn validate(paths: &[PathBuf], set: &[String]) -> Result<(), Failure> {
 const QUICKSTART: &str = include_str!("../../../scenarios/quickstart.toml");
 
 fn sweep(a: SweepArgs, only_train: Option<bool>) -> Result<(), Failure> {
-    let overrides = parse_sets(&a.set)?;
+    let mut overrides = parse_sets(&a.set)?;
+    if let Some(ts) = &a.test_set {
+        let abs = std::path::absolute(ts)
+            .map_err(|e| Failure::Config(anyhow::anyhow!("--test-set {}: {e}", ts.display())))?;
+        let mut t = toml::Table::new();
+        t.insert(
+            "file".into(),
+            toml::Value::String(abs.to_string_lossy().into_owned()),
+        );
+        overrides.push(("testset".into(), toml::Value::Table(t)));
+    }
     let mut paths = a.paths.clone();
     let name = match (&a.name, paths.as_slice()) {
         (Some(n), _) => n.clone(),
@@ -471,7 +488,16 @@ fn sweep(a: SweepArgs, only_train: Option<bool>) -> Result<(), Failure> {
     if only_train != Some(true) {
         let run_dir = a.out.join(&name);
         match harness::report::write_report(&run_dir) {
-            Ok(md) => print!("{md}"),
+            Ok(md) if !a.json => print!("{md}"),
+            Ok(_) => {
+                let stats =
+                    harness::report::summarize(&run_dir).map_err(|e| Failure::Run(e.into()))?;
+                let v = harness::report::summary_json(&stats);
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(&v).map_err(|e| Failure::Run(e.into()))?
+                );
+            }
             Err(e) => eprintln!("no report: {e}"),
         }
     }

@@ -234,6 +234,9 @@ pub fn plan(
                     .join(&cell.id)
                     .join(format!("seed-{seed}"));
                 for a in &sc.agents {
+                    // A train job depends on its agent only: changing the test set or the
+                    // evaluation does not invalidate (or redo) training.
+                    let agent = toml::to_string(a).map_err(|e| RunError::Io(e.to_string()))?;
                     jobs.push(Job {
                         file: file.clone(),
                         scenario: sc.clone(),
@@ -243,7 +246,13 @@ pub fn plan(
                             agent: a.name.clone(),
                         },
                         dir: dir.clone(),
-                        config_hash: hash_hex(&[&frozen, &seed.to_string(), "train", &a.name]),
+                        config_hash: hash_hex(&[
+                            &sc.name,
+                            &cell.id,
+                            &agent,
+                            &seed.to_string(),
+                            "train",
+                        ]),
                     });
                 }
                 jobs.push(Job {

@@ -504,6 +504,44 @@ fn value(g: &GroupStats, metric: &str, stat: &str) -> Option<f64> {
     })
 }
 
+/// The `[[regress]]` rules of every frozen `config.toml` below a run directory, deduplicated,
+/// in a stable order.
+pub fn rules_of_run(run_dir: &Path) -> Vec<RegressRule> {
+    let mut files = Vec::new();
+    let mut stack = vec![run_dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        let Ok(rd) = std::fs::read_dir(&d) else {
+            continue;
+        };
+        for e in rd.flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                stack.push(p);
+            } else if p.file_name().is_some_and(|n| n == "config.toml") {
+                files.push(p);
+            }
+        }
+    }
+    files.sort();
+    let mut rules: Vec<RegressRule> = Vec::new();
+    for f in files {
+        let Ok(sc) = std::fs::read_to_string(&f)
+            .map_err(|e| e.to_string())
+            .and_then(|t| {
+                toml::from_str::<crate::scenario::Scenario>(&t).map_err(|e| e.to_string())
+            })
+        else {
+            continue;
+        };
+        for r in sc.regress {
+            if !rules.contains(&r) {
+                rules.push(r);
+            }
+        }
+    }
+    rules
+}
+
 /// Compares a run with a baseline under the given rules (each rule applies to every group of
 /// its controller). Groups missing from the baseline fail.
 pub fn check(

@@ -512,32 +512,7 @@ fn sweep(a: SweepArgs, only_train: Option<bool>) -> Result<(), Failure> {
 
 fn check(run_dir: &Path, baseline: &Path) -> Result<(), Failure> {
     // The rules come from the frozen configurations of the run's jobs.
-    let mut rules: Vec<harness::scenario::RegressRule> = Vec::new();
-    let mut stack = vec![run_dir.to_path_buf()];
-    while let Some(d) = stack.pop() {
-        let Ok(rd) = std::fs::read_dir(&d) else {
-            continue;
-        };
-        for e in rd.flatten() {
-            let p = e.path();
-            if p.is_dir() {
-                stack.push(p);
-            } else if p.file_name().is_some_and(|n| n == "config.toml") {
-                if let Ok(sc) = std::fs::read_to_string(&p)
-                    .map_err(|e| e.to_string())
-                    .and_then(|t| {
-                        toml::from_str::<harness::scenario::Scenario>(&t).map_err(|e| e.to_string())
-                    })
-                {
-                    for r in sc.regress {
-                        if !rules.contains(&r) {
-                            rules.push(r);
-                        }
-                    }
-                }
-            }
-        }
-    }
+    let rules = harness::report::rules_of_run(run_dir);
     if rules.is_empty() {
         return Err(Failure::Config(anyhow::anyhow!(
             "{}: no [[regress]] rules in the run's configurations",

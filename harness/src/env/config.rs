@@ -35,16 +35,7 @@ impl ConfigError {
     }
 }
 
-/// How the arm is simulated.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "snake_case")]
-pub enum SimMode {
-    /// Joints reach the (speed-limited) IK solution at the end of each control period. Fast.
-    #[default]
-    Kinematic,
-    /// rapier multibody with position motors tracking a ramp over the control period.
-    Physics,
-}
+pub use crate::sim::SimMode;
 
 /// The robot: a URDF and how it is used.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

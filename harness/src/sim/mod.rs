@@ -8,9 +8,20 @@ pub mod robot;
 use nalgebra::Isometry3;
 use std::sync::Arc;
 
-use crate::env::config::SimMode;
 use physics::{PhysicsArm, PhysicsConfig, PhysicsError};
 use robot::{to_parry, RobotModel};
+use serde::{Deserialize, Serialize};
+
+/// How the arm is simulated.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum SimMode {
+    /// Joints reach the (speed-limited) IK solution at the end of each control period. Fast.
+    #[default]
+    Kinematic,
+    /// rapier multibody with position motors tracking a smoothstep set-point over the period.
+    Physics,
+}
 
 /// URDF text of the built-in robots, by name.
 pub fn builtin_robot(name: &str) -> Option<&'static str> {

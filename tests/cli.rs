@@ -6,6 +6,15 @@ fn harness() -> Command {
     Command::new(env!("CARGO_BIN_EXE_harness"))
 }
 
+/// Fails the test with the command's stderr unless it exited 0.
+fn assert_success(out: &std::process::Output) {
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
 fn tmpdir(name: &str) -> std::path::PathBuf {
     let d = std::env::temp_dir().join(format!("harness-e2e-{}-{name}", std::process::id()));
     std::fs::create_dir_all(&d).unwrap();
@@ -18,11 +27,7 @@ fn bench_env_json_reports_steps_per_second_for_both_modes() {
         .args(["bench", "env", "--json", "--steps", "300", "--repeats", "1"])
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_success(&out);
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("stdout is JSON");
     let res = v["results"].as_array().unwrap();
     let modes: Vec<&str> = res.iter().map(|r| r["mode"].as_str().unwrap()).collect();
@@ -76,11 +81,7 @@ fn bench_learner_reports_updates_gflops_and_skips_a_missing_reference_with_a_mes
         ])
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_success(&out);
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let r = &v["result"];
     assert!(r["updates_per_s"].as_f64().unwrap() > 0.0);
@@ -96,11 +97,7 @@ fn bench_train_runs_real_training_and_reports_env_steps_per_second() {
         .args(["bench", "train", "--json", "--steps", "150"])
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_success(&out);
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let r = &v["result"];
     assert_eq!(r["steps"].as_u64(), Some(150));
@@ -281,11 +278,7 @@ fn a_smoke_sweep_with_two_seeds_and_a_two_value_grid_writes_every_job_and_a_repo
         .arg(d.join("runs"))
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_success(&out);
     let run = d.join("runs/smoke");
     assert_eq!(files_named(&run, "episodes.csv").len(), 4);
     assert_eq!(files_named(&run, "steps.csv").len(), 4);
@@ -342,7 +335,7 @@ fn a_killed_sweep_resumes_without_redoing_finished_jobs_and_ends_identical() {
         .arg(d.join("ref"))
         .output()
         .unwrap();
-    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    assert_success(&r);
     // Interrupted run: kill it once some but not all train jobs are done.
     let mut child = harness()
         .arg("sweep")
@@ -427,11 +420,7 @@ fn check_passes_against_its_own_baseline_and_exits_100_against_a_doctored_one() 
         .arg(d.join("runs"))
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_success(&out);
     let run = d.join("runs/smoke");
     let base = d.join("baseline");
     assert!(harness()
@@ -502,11 +491,7 @@ fn the_embedded_default_sweep_runs_and_prints_a_table1_style_result() {
         .arg(d.join("runs"))
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_success(&out);
     let s = String::from_utf8(out.stdout).unwrap();
     assert!(
         s.contains("| quickstart | cell-0 | straight_line | with_obstacle | 100 (2) |"),
@@ -554,11 +539,7 @@ controllers = ["two_agent:avoid,reach"]
         .arg(d.join("runs"))
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_success(&out);
     let dir = d.join("runs/two/two/cell-0/seed-0");
     let steps = std::fs::read_to_string(dir.join("steps.csv")).unwrap();
     let mut lines = steps.lines();
@@ -601,11 +582,7 @@ fn eval_json_prints_the_summary_and_test_set_replaces_the_episodes() {
         .arg(d.join("runs"))
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_success(&out);
     let ev = harness()
         .arg("eval")
         .arg(&sc)
@@ -614,11 +591,7 @@ fn eval_json_prints_the_summary_and_test_set_replaces_the_episodes() {
         .arg(d.join("runs"))
         .output()
         .unwrap();
-    assert!(
-        ev.status.success(),
-        "{}",
-        String::from_utf8_lossy(&ev.stderr)
-    );
+    assert_success(&ev);
     let v: serde_json::Value = serde_json::from_slice(&ev.stdout).expect("JSON on stdout");
     let g = &v.as_array().unwrap()[0];
     for k in [
@@ -651,11 +624,7 @@ fn eval_json_prints_the_summary_and_test_set_replaces_the_episodes() {
         .arg(d.join("runs"))
         .output()
         .unwrap();
-    assert!(
-        fresh.status.success(),
-        "{}",
-        String::from_utf8_lossy(&fresh.stderr)
-    );
+    assert_success(&fresh);
     let v: serde_json::Value = serde_json::from_slice(&fresh.stdout).unwrap();
     assert_eq!(v[0]["episodes"].as_u64(), Some(3));
 }

@@ -10,7 +10,7 @@ pub mod episode;
 pub mod reward;
 
 use agents::{EnvError, EnvSpec, GoalEnv, GoalObs, StepResult};
-use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::path::Path;
@@ -477,9 +477,4 @@ impl GoalEnv for ReachAvoidEnv {
         reward::compute_terminated(&self.cfg.termination, achieved, desired, info, out);
         Ok(())
     }
-}
-
-/// Vector helper for tests and callers.
-pub fn v3(p: [f64; 3]) -> Vector3<f64> {
-    Vector3::from(p)
 }

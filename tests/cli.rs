@@ -628,3 +628,109 @@ fn eval_json_prints_the_summary_and_test_set_replaces_the_episodes() {
     let v: serde_json::Value = serde_json::from_slice(&fresh.stdout).unwrap();
     assert_eq!(v[0]["episodes"].as_u64(), Some(3));
 }
+
+#[test]
+fn agents_with_a_checkpoint_are_evaluated_without_training_and_a_missing_one_is_a_config_error() {
+    let d = tmpdir("ckpt");
+    let tiny = r#"train = { total_steps = 120, learning_starts = 50, batch_size = 16, eval_episodes = 0, eval_every = 0, log_every = 120, ddpg = { actor_hidden = [16], critic_hidden = [16] } }"#;
+    let train = d.join("train.toml");
+    let common = r#"
+schema = 1
+[env.observation]
+goal_delta = true
+obstacle_vector = true
+[testset]
+generate = { n = 3, seed = 5, appear_step = 0 }
+"#;
+    std::fs::write(
+        &train,
+        format!("{common}name = \"train\"\n[[agents]]\nname = \"a\"\n{tiny}\n[eval]\ncontrollers = [\"agent:a\"]\n"),
+    )
+    .unwrap();
+    let out = harness()
+        .arg("train")
+        .arg(&train)
+        .arg("--out")
+        .arg(d.join("runs"))
+        .output()
+        .unwrap();
+    assert_success(&out);
+    let ckpt = d.join("runs/train/train/cell-0/seed-0/agent-a.safetensors");
+    assert!(ckpt.is_file());
+    std::fs::copy(&ckpt, d.join("a.safetensors")).unwrap();
+    let eval = d.join("eval.toml");
+    std::fs::write(
+        &eval,
+        format!("{common}name = \"eval\"\n[[agents]]\nname = \"a\"\ncheckpoint = \"a.safetensors\"\n[eval]\ncontrollers = [\"agent:a\", \"two_agent:a,a\"]\n"),
+    )
+    .unwrap();
+    let out = harness()
+        .arg("sweep")
+        .arg(&eval)
+        .args(["--json", "--out"])
+        .arg(d.join("runs"))
+        .output()
+        .unwrap();
+    assert_success(&out);
+    let job = d.join("runs/eval/eval/cell-0/seed-0");
+    assert!(job.join("episodes.csv").is_file());
+    assert!(
+        !job.join("job-train-a.json").exists() && !job.join("agent-a.safetensors").exists(),
+        "no training for an agent with a checkpoint"
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v.as_array().unwrap().len(), 2);
+    // A missing file is named before any work starts.
+    std::fs::write(
+        &eval,
+        std::fs::read_to_string(&eval)
+            .unwrap()
+            .replace("a.safetensors", "missing.safetensors"),
+    )
+    .unwrap();
+    let out = harness().arg("validate").arg(&eval).output().unwrap();
+    assert_eq!(out.status.code(), Some(96));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("agents[0].checkpoint") && err.contains("missing.safetensors"), "{err}");
+    // The observation the actor was trained on is enforced at evaluation.
+    std::fs::write(
+        &eval,
+        format!("schema = 1\nname = \"eval2\"\n[testset]\ngenerate = {{ n = 3, seed = 5 }}\n[[agents]]\nname = \"a\"\ncheckpoint = \"a.safetensors\"\n[eval]\ncontrollers = [\"agent:a\"]\n"),
+    )
+    .unwrap();
+    let out = harness()
+        .arg("sweep")
+        .arg(&eval)
+        .arg("--out")
+        .arg(d.join("runs"))
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(101));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("17 inputs") && err.contains("gives 11"), "{err}");
+}
+
+#[test]
+fn agents_must_share_the_scenarios_observation() {
+    let d = tmpdir("obsmismatch");
+    let sc = d.join("m.toml");
+    std::fs::write(
+        &sc,
+        r#"
+schema = 1
+name = "m"
+[testset]
+generate = { n = 3, seed = 5 }
+[[agents]]
+name = "a"
+env = { observation = { goal_delta = true } }
+[eval]
+controllers = ["agent:a"]
+"#,
+    )
+    .unwrap();
+    let out = harness().arg("validate").arg(&sc).output().unwrap();
+    assert_eq!(out.status.code(), Some(96));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("agents[0].env.observation"), "{err}");
+}

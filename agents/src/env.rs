@@ -9,7 +9,7 @@
 //! `step().reward == compute_reward(achieved_goal, desired_goal, info)` for the returned values.
 
 /// Shapes of an environment's vectors.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct EnvSpec {
     /// Length of `GoalObs::observation`.
     pub obs_dim: usize,
@@ -23,6 +23,23 @@ pub struct EnvSpec {
     /// observation itself, and relabelling overwrites those entries); `None` when the
     /// observation does not contain it and the policy input is observation ‖ desired goal.
     pub desired_goal_offset: Option<usize>,
+    /// Observation entries derived from the desired goal, which relabelling must recompute
+    /// (only used when `desired_goal_offset` is set); `None` when there are none.
+    pub goal_delta: Option<GoalDelta>,
+}
+
+/// The observation holds `(desired − achieved) · scale` at `delta_offset`, with the achieved goal
+/// at `achieved_offset` (both inside the observation). Goal-relative inputs let a network read
+/// millimetre offsets directly instead of as a difference of two nearly equal inputs; HER
+/// relabelling recomputes them for the new goal so that they never contradict it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GoalDelta {
+    /// Offset of the achieved goal in the observation.
+    pub achieved_offset: usize,
+    /// Offset of the `goal_dim` delta entries in the observation.
+    pub delta_offset: usize,
+    /// Factor applied to `desired − achieved`.
+    pub scale: f32,
 }
 
 impl EnvSpec {

@@ -82,6 +82,7 @@ pub struct HerBuffer {
     goal_dim: usize,
     info_dim: usize,
     goal_offset: usize,
+    goal_delta: Option<crate::env::GoalDelta>,
     input: Vec<f32>,
     next_input: Vec<f32>,
     action: Vec<f32>,
@@ -132,6 +133,7 @@ impl HerBuffer {
             goal_dim: spec.goal_dim,
             info_dim: spec.info_dim(),
             goal_offset,
+            goal_delta: spec.desired_goal_offset.and(spec.goal_delta),
             input: vec![0.0; n * in_dim],
             next_input: vec![0.0; n * in_dim],
             action: vec![0.0; n * spec.action_dim],
@@ -304,8 +306,15 @@ impl HerBuffer {
                 let goal = &self.next_achieved[gs * g..(gs + 1) * g];
                 self.desired.extend_from_slice(goal);
                 let o = self.goal_offset;
-                out.obs[row * i + o..row * i + o + g].copy_from_slice(goal);
-                out.next_obs[row * i + o..row * i + o + g].copy_from_slice(goal);
+                for v in [&mut out.obs, &mut out.next_obs] {
+                    let x = &mut v[row * i..(row + 1) * i];
+                    x[o..o + g].copy_from_slice(goal);
+                    if let Some(d) = self.goal_delta {
+                        for k in 0..g {
+                            x[d.delta_offset + k] = (goal[k] - x[d.achieved_offset + k]) * d.scale;
+                        }
+                    }
+                }
             } else {
                 let o = self.goal_offset;
                 self.desired

@@ -14,4 +14,4 @@ pub mod noise;
 pub mod seed;
 pub mod train;
 
-pub use env::{EnvError, EnvSpec, GoalEnv, GoalObs, StepResult};
+pub use env::{EnvError, EnvSpec, GoalDelta, GoalEnv, GoalObs, StepResult};

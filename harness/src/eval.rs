@@ -285,6 +285,18 @@ pub fn generate_testset(
         .collect()
 }
 
+/// `set` with every obstacle moved to a new position drawn from `seed` (starts and goals kept).
+pub fn redraw_testset_obstacles(
+    cfg: &EnvConfig,
+    set: &[EpisodeSpec],
+    seed: u64,
+) -> Result<Vec<EpisodeSpec>, TestsetError> {
+    let mut env = ReachAvoidEnv::new(cfg.clone(), seed)?;
+    set.iter()
+        .map(|e| env.redraw_obstacles(e).map_err(TestsetError::from))
+        .collect()
+}
+
 /// Why a test set could not be generated.
 #[derive(Debug, thiserror::Error)]
 pub enum TestsetError {

@@ -110,6 +110,64 @@ pub struct GroupStats {
     /// Share of steps taken by Agent#1 (two-agent controllers; 0 otherwise).
     #[serde(default)]
     pub agent1_share: f64,
+    /// Across seeds (only with two or more): each seed's statistic over its own episodes, then
+    /// mean ± 95 % Student-t half-width over the seeds — the spread of training outcomes, which
+    /// the pooled figures above hide.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub across_seeds: Option<AcrossSeeds>,
+}
+
+/// Mean ± 95 % half-width over seeds of per-seed statistics (mm, counts per seed).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AcrossSeeds {
+    /// Seeds.
+    pub seeds: usize,
+    /// Per-seed mean e (mm): mean and half-width.
+    pub e_mean_mm: (f64, f64),
+    /// Per-seed max e (mm).
+    pub e_max_mm: (f64, f64),
+    /// Per-seed collision episodes.
+    pub collisions: (f64, f64),
+    /// Per-seed mean d_tr (mm).
+    pub mean_d_tr_mm: (f64, f64),
+}
+
+/// Two-sided 95 % Student-t quantile for `df` degrees of freedom.
+fn t975(df: usize) -> f64 {
+    const T: [f64; 10] = [
+        12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228,
+    ];
+    match df {
+        0 => f64::NAN,
+        1..=10 => T[df - 1],
+        11..=20 => 2.1,
+        21..=60 => 2.03,
+        _ => 1.96,
+    }
+}
+
+fn across_seeds(eps: &[Ep]) -> Option<AcrossSeeds> {
+    let mut by_seed: std::collections::BTreeMap<u64, Vec<&Ep>> = Default::default();
+    for e in eps {
+        by_seed.entry(e.seed).or_default().push(e);
+    }
+    let n = by_seed.len();
+    if n < 2 {
+        return None;
+    }
+    let stat = |f: &dyn Fn(&[&Ep]) -> f64| {
+        let v: Vec<f64> = by_seed.values().map(|g| f(g)).collect();
+        let (m, s) = mean_std(&v);
+        (m, t975(n - 1) * s / (n as f64).sqrt())
+    };
+    let mean = |g: &[&Ep], f: fn(&Ep) -> f64| g.iter().map(|x| f(x)).sum::<f64>() / g.len() as f64;
+    Some(AcrossSeeds {
+        seeds: n,
+        e_mean_mm: stat(&|g| mean(g, |x| x.e)),
+        e_max_mm: stat(&|g| g.iter().map(|x| x.e).fold(0.0, f64::max)),
+        collisions: stat(&|g| g.iter().filter(|x| x.collision).count() as f64),
+        mean_d_tr_mm: stat(&|g| mean(g, |x| x.d_tr)),
+    })
 }
 
 fn mean_std(v: &[f64]) -> (f64, f64) {
@@ -322,6 +380,7 @@ pub fn summarize(run_dir: &Path) -> Result<Vec<GroupStats>, ReportError> {
                         0.0
                     }
                 },
+                across_seeds: across_seeds(&eps),
                 key,
             }
         })
@@ -396,6 +455,23 @@ pub fn markdown(stats: &[GroupStats]) -> String {
             ax[0].0, ax[0].1, ax[1].0, ax[1].1, ax[2].0, ax[2].1
         ));
     }
+    let multi: Vec<_> = stats
+        .iter()
+        .filter_map(|g| g.across_seeds.as_ref().map(|a| (g, a)))
+        .collect();
+    if !multi.is_empty() {
+        s.push_str("\nAcross seeds: each seed's statistic over its own episodes, then mean ± 95 % Student-t half-width over the seeds (mm; collisions in episodes per seed).\n\n| scenario | cell | controller | variant | seeds | mean e | max e | collisions | d_tr |\n|---|---|---|---|---|---|---|---|---|\n");
+        for (g, a) in multi {
+            let k = &g.key;
+            s.push_str(&format!(
+                "| {} | {} | {} | {} | {} | {:.2} ± {:.2} | {:.2} ± {:.2} | {:.1} ± {:.1} | {:.1} ± {:.1} |\n",
+                k.scenario, k.cell, k.controller, k.variant, a.seeds,
+                a.e_mean_mm.0, a.e_mean_mm.1, a.e_max_mm.0, a.e_max_mm.1,
+                a.collisions.0, a.collisions.1, a.mean_d_tr_mm.0, a.mean_d_tr_mm.1,
+            ));
+        }
+        s.push('\n');
+    }
     s
 }
 
@@ -427,6 +503,7 @@ pub fn summary_json(stats: &[GroupStats]) -> serde_json::Value {
                     "min_clearance_mm": g.min_clearance_mm,
                     "mean_d_tr_mm": g.mean_d_tr_mm,
                     "agent1_share": g.agent1_share,
+                    "across_seeds": g.across_seeds,
                 })
             })
             .collect(),

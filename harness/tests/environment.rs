@@ -359,6 +359,14 @@ fn rewards_match_hand_computed_values() {
     };
     reward::compute_reward(&pen, &a, &g, &info(0.5, 1.0, [0.0; 3]), &mut r);
     assert!((r[0] - -2.5).abs() < 1e-6);
+    // The combined reward (single-agent ablation) has both terms.
+    let both = RewardConfig {
+        kind: RewardKind::Combined,
+        ..Default::default()
+    };
+    reward::compute_reward(&both, &a, &g, &info(0.05, 0.0, [1.0, 0.3, 0.0]), &mut r);
+    let want = -0.5 + (0.05f32 + 1e-5).ln() * 0.5 - 20.0 * 0.3;
+    assert!((r[0] - want).abs() < 1e-5, "{} vs {want}", r[0]);
 }
 
 #[test]
@@ -615,4 +623,130 @@ fn the_documented_paper_environment_file_equals_the_built_in_defaults() {
     c.control.control_dt_s = d.control.control_dt_s;
     c.control.physics.dt_s = d.control.physics.dt_s;
     assert_eq!(c, d);
+}
+
+fn extended_env(distance: harness::env::config::ObstacleDistance) -> ReachAvoidEnv {
+    let mut cfg = EnvConfig::paper();
+    cfg.observation.obstacle_distance = distance;
+    cfg.observation.goal_delta = true;
+    cfg.observation.obstacle_vector = true;
+    ReachAvoidEnv::new(cfg, 42).expect("extended env builds")
+}
+
+#[test]
+fn observation_extras_follow_the_papers_eleven_values_and_point_at_goal_and_obstacle() {
+    use harness::env::config::ObstacleDistance;
+    let mut e = extended_env(ObstacleDistance::Tcp);
+    assert_eq!(e.obs_dim(), 17);
+    assert_eq!(e.spec().obs_dim, 17);
+    let o = e
+        .reset_to(EpisodeSpec {
+            obstacles: vec![cuboid_at([0.9, 0.0, 0.6])],
+            ..free_episode()
+        })
+        .unwrap();
+    let ob = &o.observation;
+    assert_eq!(ob.len(), 17);
+    // Goal delta in steps of max_step_m (0.05 m).
+    for i in 0..3 {
+        let want = (ob[6 + i] - ob[i]) / 0.05;
+        assert!((ob[11 + i] - want).abs() < 1e-5, "delta {i}: {} vs {want}", ob[11 + i]);
+    }
+    // Start (0.85, -0.2, 0.75), box face at y = -0.05: the nearest point is straight +y.
+    let v = &ob[14..17];
+    assert!((v[1] - 0.15).abs() < 1e-4 && v[0].abs() < 1e-4 && v[2].abs() < 1e-4, "{v:?}");
+    let norm = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+    assert!((norm - ob[9]).abs() < 1e-4, "|vector| = d_obs");
+    // No obstacle: zero vector, d_obs = absent distance.
+    let o = e.reset_to(free_episode()).unwrap();
+    assert_eq!(&o.observation[14..17], &[0.0, 0.0, 0.0]);
+    assert_eq!(o.observation[9], 1.5);
+}
+
+#[test]
+fn arm_distance_sees_the_forearm_that_the_tcp_distance_misses() {
+    use harness::env::config::ObstacleDistance;
+    let ep = || EpisodeSpec {
+        start_m: [1.04, 0.12, 0.75],
+        goal_m: [1.0, 0.3, 0.75],
+        obstacles: vec![cuboid_at([0.85, 0.0, 0.6])],
+    };
+    let mut tcp = extended_env(ObstacleDistance::Tcp);
+    let mut arm = extended_env(ObstacleDistance::Arm);
+    let a = tcp.reset_to(ep()).unwrap().observation[9];
+    let b = arm.reset_to(ep()).unwrap().observation[9];
+    let m = arm.record().meas;
+    assert!(b < a, "arm {b} < tcp {a}");
+    assert_eq!(b, m.min_link_dist_m.clamp(0.0, 1.5) as f32);
+}
+
+#[test]
+fn sampled_goals_never_need_the_arm_inside_the_obstacle() {
+    let mut cfg = EnvConfig::paper();
+    cfg.episode.p_obs = 1.0;
+    let mut e = ReachAvoidEnv::new(cfg.clone(), 7).unwrap();
+    let mut free = cfg.clone();
+    free.episode.goal_link_clearance = false;
+    let mut loose = ReachAvoidEnv::new(free, 7).unwrap();
+    let touching = |e: &mut ReachAvoidEnv, n: usize| {
+        (0..n)
+            .filter(|_| {
+                let spec = e.sample_episode().unwrap();
+                let mut ep = spec.clone();
+                ep.start_m = spec.goal_m;
+                e.reset_to(ep).unwrap();
+                e.record().meas.contact
+            })
+            .count()
+    };
+    assert_eq!(touching(&mut e, 300), 0);
+    // The control: without the rule some goals do put the forearm through the pillar.
+    assert!(touching(&mut loose, 300) > 0);
+}
+
+#[test]
+fn her_relabelling_recomputes_the_goal_delta_for_the_new_goal() {
+    use agents::her::{GoalStrategy, HerBuffer, HerConfig, Transition};
+    let mut e = extended_env(harness::env::config::ObstacleDistance::Arm);
+    let spec = e.spec();
+    let mut buf = HerBuffer::new(
+        HerConfig {
+            n_sampled_goal: 4,
+            strategy: GoalStrategy::Future,
+            buffer_size: 1000,
+        },
+        &spec,
+    );
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    for _ in 0..4 {
+        let mut o = e.reset(None).unwrap();
+        loop {
+            let a: Vec<f32> = (0..3).map(|_| rng.random_range(-1.0..1.0)).collect();
+            let s = e.step(&a).unwrap();
+            buf.add(Transition {
+                input: &o.observation,
+                action: &a,
+                reward: s.reward,
+                next_input: &s.obs.observation,
+                next_achieved: &s.obs.achieved_goal,
+                info: &s.info,
+                terminated: s.terminated,
+            })
+            .unwrap();
+            o = s.obs;
+            if s.truncated {
+                break;
+            }
+        }
+        buf.end_episode();
+    }
+    let mut batch = agents::ddpg::Batch::default();
+    buf.sample(256, &e, &mut rng, &mut batch).unwrap();
+    let d = spec.goal_delta.unwrap();
+    for x in batch.obs.chunks(17).chain(batch.next_obs.chunks(17)) {
+        for k in 0..3 {
+            let want = (x[6 + k] - x[k]) * d.scale;
+            assert!((x[11 + k] - want).abs() < 1e-4, "{} vs {want}", x[11 + k]);
+        }
+    }
 }

@@ -45,6 +45,7 @@ impl GoalEnv for PointEnv {
             action_dim: 3,
             info_names: vec!["start_x"],
             desired_goal_offset: Some(3),
+            goal_delta: None,
         }
     }
     fn reset(&mut self, seed: Option<u64>) -> Result<GoalObs, EnvError> {

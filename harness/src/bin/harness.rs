@@ -94,6 +94,10 @@ enum Cmd {
         /// Output file (written atomically); stdout when absent.
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Keep the starts and goals of this test set (CSV) and draw new obstacle positions
+        /// (the paper's Table 2 protocol); `--n` is then ignored.
+        #[arg(long)]
+        keep_start_goal: Option<PathBuf>,
     },
 }
 
@@ -301,6 +305,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
             n,
             appear_step,
             out,
+            keep_start_goal,
         } => {
             let mut cfg = match &scenario {
                 Some(p) => {
@@ -311,8 +316,15 @@ fn run(cli: Cli) -> Result<(), Failure> {
                 None => EnvConfig::paper(),
             };
             cfg.episode.appear_step = appear_step;
-            let set = generate_testset(&cfg, n, seed)
-                .map_err(|e| Failure::Config(anyhow::anyhow!("{e}")))?;
+            let set = match &keep_start_goal {
+                Some(file) => {
+                    let base = harness::scenario::testset::read_csv(file, &cfg)
+                        .map_err(|e| Failure::Config(anyhow::anyhow!("{e}")))?;
+                    harness::eval::redraw_testset_obstacles(&cfg, &base, seed)
+                }
+                None => generate_testset(&cfg, n, seed),
+            }
+            .map_err(|e| Failure::Config(anyhow::anyhow!("{e}")))?;
             let csv = harness::scenario::testset::to_csv(&set);
             match out {
                 Some(p) => write_atomic(&p, &csv).map_err(Failure::Run)?,

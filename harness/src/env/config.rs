@@ -185,6 +185,12 @@ pub struct EpisodeConfig {
     pub start_margin_m: f64,
     /// Whether a start must also leave every arm link clear of the obstacle.
     pub start_link_clearance: bool,
+    /// Whether the arm posed at the goal must leave every link clear of the obstacle: a goal
+    /// the arm cannot occupy without touching the obstacle is in the "forbidden zone".
+    pub goal_link_clearance: bool,
+    /// With `goal_link_clearance`: the smallest distance (m) every arm collider at the goal pose
+    /// keeps from the obstacle (0 = not touching).
+    pub goal_link_margin_m: f64,
     /// Draws before episode generation gives up.
     pub max_draws: u32,
 }
@@ -209,6 +215,8 @@ impl Default for EpisodeConfig {
             goal_margin_m: 0.05,
             start_margin_m: 0.05,
             start_link_clearance: true,
+            goal_link_clearance: true,
+            goal_link_margin_m: 0.0,
             max_draws: 10_000,
         }
     }
@@ -223,6 +231,9 @@ pub enum RewardKind {
     Dobs,
     /// Agent#2: `R = −‖a − g‖ − w_dtr · d_tr`.
     Dtr,
+    /// Both terms in one reward, `R = −‖a − g‖ + R_obs − w_dtr · d_tr`: the single agent the
+    /// paper says cannot serve both goals (§2.3.4), for the ablation.
+    Combined,
 }
 
 /// Reward weights.
@@ -256,6 +267,33 @@ impl Default for RewardConfig {
     }
 }
 
+/// Where `d_obs` (observation entry 9, `R_obs`, the decision block's signal) is measured from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum ObstacleDistance {
+    /// From the TCP to the nearest obstacle surface (paper §2.3.3).
+    #[default]
+    Tcp,
+    /// The smallest distance from any arm collider (links and sensor head) to any obstacle.
+    Arm,
+}
+
+/// What the observation holds beyond the paper's 11 values. Extras are appended in the order of
+/// the fields below, so entries 0–10 keep the paper's meaning whatever is enabled.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct ObservationConfig {
+    /// Source of `d_obs` (default: the TCP, as the paper).
+    pub obstacle_distance: ObstacleDistance,
+    /// Append `(goal − TCP) / control.max_step_m` (3 values, in steps): goal-relative inputs
+    /// resolve millimetres that the raw coordinates (~1 m) bury.
+    pub goal_delta: bool,
+    /// Append the vector from the TCP to the nearest point of the nearest present obstacle (m,
+    /// 3 values; zeros when none is present or it is beyond `absent_distance_m`): the direction a
+    /// ring of range sensors gives, which a single distance does not.
+    pub obstacle_vector: bool,
+}
+
 /// When an episode terminates before the time limit (paper: never).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
@@ -280,6 +318,8 @@ pub struct EnvConfig {
     pub reward: RewardConfig,
     /// Termination.
     pub termination: TerminationConfig,
+    /// Observation layout and `d_obs` source.
+    pub observation: ObservationConfig,
     /// `d_obs` reported when no obstacle is present, and the cap on `d_obs` (m). Default 1.5,
     /// the sensor head's range.
     pub absent_distance_m: f64,
@@ -293,6 +333,7 @@ impl Default for EnvConfig {
             episode: EpisodeConfig::default(),
             reward: RewardConfig::default(),
             termination: TerminationConfig::default(),
+            observation: ObservationConfig::default(),
             absent_distance_m: 1.5,
         }
     }
@@ -384,6 +425,7 @@ impl EnvConfig {
         e.obstacle_region
             .validate("episode.obstacle_region", true)?;
         nonneg("episode.goal_margin_m", e.goal_margin_m)?;
+        nonneg("episode.goal_link_margin_m", e.goal_link_margin_m)?;
         nonneg("episode.start_margin_m", e.start_margin_m)?;
         if e.max_draws == 0 {
             return Err(ConfigError::new("episode.max_draws", "at least 1", 0));
@@ -440,6 +482,8 @@ impl EnvConfig {
             #[serde(default)]
             termination: Option<TerminationConfig>,
             #[serde(default)]
+            observation: Option<ObservationConfig>,
+            #[serde(default)]
             absent_distance_m: Option<f64>,
         }
         let p: Partial = toml::from_str(text).map_err(|e| {
@@ -458,6 +502,7 @@ impl EnvConfig {
             episode: p.episode.unwrap_or(d.episode),
             reward: p.reward.unwrap_or(d.reward),
             termination: p.termination.unwrap_or(d.termination),
+            observation: p.observation.unwrap_or(d.observation),
             absent_distance_m: p.absent_distance_m.unwrap_or(d.absent_distance_m),
         };
         cfg.validate()?;

@@ -56,6 +56,97 @@ fn uniform(rng: &mut ChaCha8Rng, lo: f64, hi: f64) -> f64 {
     }
 }
 
+/// Keeps the start and goal of `spec` and draws new positions for its obstacles from
+/// `episode.obstacle_region` under the same rules as [`sample`] (goal margin and goal link
+/// clearance, start margin, start link clearance when present from step 0). The paper's lab
+/// tests (Table 2) reuse Table 1's starts and goals with obstacles placed elsewhere.
+pub fn redraw_obstacles(
+    cfg: &EnvConfig,
+    model: &RobotModel,
+    home: &[f64],
+    tool_rot: UnitQuaternion<f64>,
+    spec: &EpisodeSpec,
+    rng: &mut ChaCha8Rng,
+) -> Result<EpisodeSpec, EnvError> {
+    let e = &cfg.episode;
+    let r = &e.obstacle_region;
+    let pose_q = |p: [f64; 3]| {
+        let target = Isometry3::from_parts(Translation3::new(p[0], p[1], p[2]), tool_rot);
+        let sol = model.ik(&target, home, home, &cfg.robot.ik);
+        sol.converged.then_some(sol.q)
+    };
+    let (Some(q_goal), Some(q_start)) = (pose_q(spec.goal_m), pose_q(spec.start_m)) else {
+        return Err(EnvError::Failed(format!(
+            "start {:?} or goal {:?} is not reachable",
+            spec.start_m, spec.goal_m
+        )));
+    };
+    let mut obstacles = Vec::with_capacity(spec.obstacles.len());
+    for o in &spec.obstacles {
+        let mut found = None;
+        for _ in 0..e.max_draws {
+            let cand = ObstacleSpec {
+                position_m: [0, 1, 2].map(|i| uniform(rng, r.min_m[i], r.max_m[i])),
+                ..o.clone()
+            };
+            let scene = Scene::new(vec![ObstacleSpec {
+                appear_step: 0,
+                ..cand.clone()
+            }]);
+            let clear = |p: [f64; 3], margin: f64| {
+                scene
+                    .distance_to_point(&Vector3::from(p))
+                    .is_none_or(|d| d >= margin)
+            };
+            if !clear(spec.goal_m, e.goal_margin_m) || !clear(spec.start_m, e.start_margin_m) {
+                continue;
+            }
+            if e.goal_link_clearance && arm_within(cfg, model, &scene, &q_goal, e.goal_link_margin_m) {
+                continue;
+            }
+            if e.start_link_clearance
+                && cand.appear_step == 0
+                && arm_within(cfg, model, &scene, &q_start, 0.0)
+            {
+                continue;
+            }
+            found = Some(cand);
+            break;
+        }
+        obstacles.push(found.ok_or_else(|| {
+            EnvError::Failed(format!(
+                "no obstacle position for start {:?}, goal {:?} in episode.max_draws = {} draws",
+                spec.start_m, spec.goal_m, e.max_draws
+            ))
+        })?);
+    }
+    Ok(EpisodeSpec {
+        obstacles,
+        ..spec.clone()
+    })
+}
+
+/// Whether any arm collider at joint angles `q` comes closer than `margin` (m; 0 = touches) to an
+/// obstacle of `scene`.
+fn arm_within(cfg: &EnvConfig, model: &RobotModel, scene: &Scene, q: &[f64], margin: f64) -> bool {
+    let mut frames = Vec::new();
+    model.frames(q, &mut frames);
+    let poses: Vec<_> = model
+        .shapes
+        .iter()
+        .map(|s| to_parry(&(frames[s.frame] * s.local)))
+        .collect();
+    let tcp = frames[model.dof()] * model.tool;
+    let m = scene
+        .measure(
+            &tcp.translation.vector,
+            &model.shapes,
+            &poses,
+            cfg.absent_distance_m,
+        );
+    m.contact || m.min_link_dist_m < margin
+}
+
 /// Draws one episode per Algorithm 1. Deterministic in `rng`.
 pub fn sample(
     cfg: &EnvConfig,
@@ -139,30 +230,18 @@ pub fn sample(
         if !clear(start, e.start_margin_m) {
             continue;
         }
-        if reachable(goal).is_none() {
+        let Some(q_goal) = reachable(goal) else {
             continue;
-        }
+        };
         let Some(q_start) = reachable(start) else {
             continue;
         };
-        if e.start_link_clearance && e.appear_step == 0 {
-            let mut frames = Vec::new();
-            model.frames(&q_start, &mut frames);
-            let poses: Vec<_> = model
-                .shapes
-                .iter()
-                .map(|s| to_parry(&(frames[s.frame] * s.local)))
-                .collect();
-            let tcp = frames[model.dof()] * model.tool;
-            let m = scene.measure(
-                &tcp.translation.vector,
-                &model.shapes,
-                &poses,
-                cfg.absent_distance_m,
-            );
-            if m.contact {
-                continue;
-            }
+        if e.goal_link_clearance && arm_within(cfg, model, &scene, &q_goal, e.goal_link_margin_m) {
+            continue;
+        }
+        if e.start_link_clearance && e.appear_step == 0 && arm_within(cfg, model, &scene, &q_start, 0.0)
+        {
+            continue;
         }
         return Ok(EpisodeSpec {
             start_m: start,

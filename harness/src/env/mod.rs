@@ -19,11 +19,11 @@ use std::sync::Arc;
 use crate::sim::obstacle::{Measurement, Scene};
 use crate::sim::robot::{RobotError, RobotModel};
 use crate::sim::{builtin_robot, Arm, BUILTIN_ROBOTS};
-use config::{ConfigError, EnvConfig};
+use config::{ConfigError, EnvConfig, ObstacleDistance};
 pub use episode::EpisodeSpec;
 use reward::{INFO_DIM, INFO_NAMES};
 
-/// Length of the observation.
+/// Length of the paper's observation (extras from `env.observation` follow it).
 pub const OBS_DIM: usize = 11;
 
 /// Errors building the environment.
@@ -160,6 +160,7 @@ impl ReachAvoidEnv {
                 contact: false,
                 min_link_dist_m: cfg.absent_distance_m,
                 present: 0,
+                obstacle_vec_m: [0.0; 3],
             },
             ik_err_m: 0.0,
             speed_limited: false,
@@ -174,6 +175,12 @@ impl ReachAvoidEnv {
             ep: None,
             record,
         })
+    }
+
+    /// Length of the observation: the paper's 11 values plus the configured extras.
+    pub fn obs_dim(&self) -> usize {
+        let o = &self.cfg.observation;
+        OBS_DIM + 3 * usize::from(o.goal_delta) + 3 * usize::from(o.obstacle_vector)
     }
 
     /// The configuration.
@@ -227,6 +234,19 @@ impl ReachAvoidEnv {
         )
     }
 
+    /// `spec` with its obstacles moved to new positions drawn by the sampling rules (start and
+    /// goal kept); see [`episode::redraw_obstacles`].
+    pub fn redraw_obstacles(&mut self, spec: &EpisodeSpec) -> Result<EpisodeSpec, EnvError> {
+        episode::redraw_obstacles(
+            &self.cfg,
+            self.arm.model(),
+            &self.home,
+            self.tool_rot,
+            spec,
+            &mut self.rng,
+        )
+    }
+
     /// Starts the given episode (e.g. one row of a fixed test set).
     pub fn reset_to(&mut self, spec: EpisodeSpec) -> Result<GoalObs, EnvError> {
         spec.validate()
@@ -271,12 +291,16 @@ impl ReachAvoidEnv {
 
     fn measure(&self) -> Measurement {
         let ep = self.ep.as_ref().expect("measure needs an episode");
-        ep.scene.measure(
+        let mut m = ep.scene.measure(
             &self.arm.tcp().translation.vector,
             &self.arm.model().shapes,
             self.arm.link_poses(),
             self.cfg.absent_distance_m,
-        )
+        );
+        if self.cfg.observation.obstacle_distance == ObstacleDistance::Arm {
+            m.d_obs_m = m.min_link_dist_m.clamp(0.0, self.cfg.absent_distance_m);
+        }
+        m
     }
 
     fn info(&self) -> [f32; INFO_DIM] {
@@ -297,8 +321,8 @@ impl ReachAvoidEnv {
         let v = f32x3(self.record.vel_mps);
         let g = ep.goal_f32;
         let m = &self.record.meas;
-        GoalObs {
-            observation: vec![
+        let mut observation = Vec::with_capacity(self.obs_dim());
+        observation.extend_from_slice(&[
                 p[0],
                 p[1],
                 p[2],
@@ -308,9 +332,19 @@ impl ReachAvoidEnv {
                 g[0],
                 g[1],
                 g[2],
-                m.d_obs_m as f32,
-                if m.contact { 1.0 } else { 0.0 },
-            ],
+            m.d_obs_m as f32,
+            if m.contact { 1.0 } else { 0.0 },
+        ]);
+        let o = &self.cfg.observation;
+        if o.goal_delta {
+            let s = self.cfg.control.max_step_m as f32;
+            observation.extend((0..3).map(|i| (g[i] - p[i]) / s));
+        }
+        if o.obstacle_vector {
+            observation.extend(m.obstacle_vec_m.map(|v| v as f32));
+        }
+        GoalObs {
+            observation,
             achieved_goal: p.to_vec(),
             desired_goal: g.to_vec(),
         }
@@ -346,11 +380,16 @@ fn f32x3(v: [f64; 3]) -> [f32; 3] {
 impl GoalEnv for ReachAvoidEnv {
     fn spec(&self) -> EnvSpec {
         EnvSpec {
-            obs_dim: OBS_DIM,
+            obs_dim: self.obs_dim(),
             goal_dim: 3,
             action_dim: 3,
             info_names: INFO_NAMES.to_vec(),
             desired_goal_offset: Some(6),
+            goal_delta: self.cfg.observation.goal_delta.then(|| agents::GoalDelta {
+                achieved_offset: 0,
+                delta_offset: OBS_DIM,
+                scale: 1.0 / self.cfg.control.max_step_m as f32,
+            }),
         }
     }
 

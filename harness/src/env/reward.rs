@@ -65,9 +65,11 @@ pub fn compute_reward(
         let g = &desired[3 * b..3 * b + 3];
         let inf = &info[INFO_DIM * b..INFO_DIM * b + INFO_DIM];
         let mut v = -dist3(a, g);
+        let line = || -(cfg.w_dtr as f32) * d_tr(&inf[INFO_START..INFO_START + 3], g, a);
         v += match cfg.kind {
             RewardKind::Dobs => r_obs(cfg, inf[INFO_D_OBS]),
-            RewardKind::Dtr => -(cfg.w_dtr as f32) * d_tr(&inf[INFO_START..INFO_START + 3], g, a),
+            RewardKind::Dtr => line(),
+            RewardKind::Combined => r_obs(cfg, inf[INFO_D_OBS]) + line(),
         };
         v -= cfg.w_contact as f32 * inf[INFO_CONTACT];
         *r = v;

@@ -233,7 +233,7 @@ pub fn plan(
                     .join(&sc.name)
                     .join(&cell.id)
                     .join(format!("seed-{seed}"));
-                for a in &sc.agents {
+                for a in sc.agents.iter().filter(|a| a.checkpoint.is_none()) {
                     // A train job depends on its agent only: changing the test set or the
                     // evaluation does not invalidate (or redo) training.
                     let agent = toml::to_string(a).map_err(|e| RunError::Io(e.to_string()))?;
@@ -417,15 +417,32 @@ fn run_eval(job: &Job) -> Result<(), String> {
     };
     let mut rows = Vec::new();
     let mut steps = Vec::new();
+    let obs_dim = ReachAvoidEnv::new(sc.env.clone(), job.seed)
+        .map_err(|e| e.to_string())?
+        .obs_dim();
     for controller in &sc.eval.controllers {
         let actor = |name: &str| -> Result<agents::nn::Mlp, String> {
-            let (_, nets) = agents::checkpoint::load(&checkpoint_path(&job.dir, name))
-                .map_err(|e| e.to_string())?;
-            Ok(nets
+            let path = sc
+                .agents
+                .iter()
+                .find(|a| a.name == name)
+                .and_then(|a| a.checkpoint_file(&job.file))
+                .unwrap_or_else(|| checkpoint_path(&job.dir, name));
+            let (_, nets) = agents::checkpoint::load(&path).map_err(|e| e.to_string())?;
+            let actor = nets
                 .into_iter()
                 .find(|(n, _)| n == "actor")
-                .ok_or("checkpoint has no actor")?
-                .1)
+                .ok_or_else(|| format!("{}: checkpoint has no actor", path.display()))?
+                .1;
+            if actor.input_dim() != obs_dim {
+                return Err(format!(
+                    "{}: the actor takes {} inputs but env.observation gives {obs_dim}; \
+                     evaluate it with the env.observation it was trained with",
+                    path.display(),
+                    actor.input_dim()
+                ));
+            }
+            Ok(actor)
         };
         let mut ctrl: Box<dyn Controller> = if let Some(name) = controller.strip_prefix("agent:") {
             Box::new(LearnedPolicy::new(actor(name)?))

@@ -94,6 +94,23 @@ pub struct AgentSpec {
     /// Training settings (Table A1 and 5 × 10⁴ steps by default).
     #[serde(default)]
     pub train: TrainConfig,
+    /// A trained agent to evaluate instead of training one: a checkpoint written by
+    /// `harness train` (path relative to the scenario file). No train job is planned for it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub checkpoint: Option<PathBuf>,
+}
+
+impl AgentSpec {
+    /// The checkpoint file named by `checkpoint`, resolved against the scenario file `file`.
+    pub fn checkpoint_file(&self, file: &Path) -> Option<PathBuf> {
+        self.checkpoint.as_ref().map(|c| {
+            if c.is_absolute() {
+                c.clone()
+            } else {
+                file.parent().unwrap_or(Path::new(".")).join(c)
+            }
+        })
+    }
 }
 
 /// What is evaluated on the test set.
@@ -536,6 +553,22 @@ impl Scenario {
             a.env
                 .validate()
                 .map_err(|e| ScenarioError::from_config(file, &format!("agents[{i}].env."), e))?;
+            if let Some(c) = a.checkpoint_file(file) {
+                if !c.is_file() {
+                    return err(
+                        &format!("agents[{i}].checkpoint"),
+                        "an existing checkpoint file (relative to the scenario file)",
+                        &c.display(),
+                    );
+                }
+            }
+            if a.env.observation != self.env.observation {
+                return err(
+                    &format!("agents[{i}].env.observation"),
+                    "the scenario's env.observation (agents evaluated together must see the same observation; set it once under [env.observation])",
+                    &format!("{:?}", a.env.observation),
+                );
+            }
             let t = &a.train;
             if t.total_steps == 0 {
                 return err(&format!("agents[{i}].train.total_steps"), "at least 1", &0);

@@ -262,6 +262,9 @@ pub struct Measurement {
     pub min_link_dist_m: f64,
     /// Number of obstacles present.
     pub present: usize,
+    /// Vector from the TCP to the nearest obstacle surface point (m); zeros when none is present
+    /// within `absent_distance_m`.
+    pub obstacle_vec_m: [f64; 3],
 }
 
 impl Scene {
@@ -310,15 +313,29 @@ impl Scene {
 
     /// Distance from `point` (m) to the nearest present obstacle surface, `None` when none is present.
     pub fn distance_to_point(&self, point: &Vector3<f64>) -> Option<f64> {
+        self.nearest_point(point).map(|(d, _)| d)
+    }
+
+    /// Distance (m) from `point` to the nearest present obstacle surface and that surface point
+    /// (m, world frame; `point` itself when inside), `None` when none is present.
+    pub fn nearest_point(&self, point: &Vector3<f64>) -> Option<(f64, Vector3<f64>)> {
         let pt = parry3d::math::Vector::new(point.x as f32, point.y as f32, point.z as f32);
-        let mut best: Option<f64> = None;
+        let mut best: Option<(f64, Vector3<f64>)> = None;
         for (present, parts) in &self.live {
             if !present {
                 continue;
             }
             for (pose, shape) in parts {
-                let d = shape.distance_to_point(pose, pt, true) as f64;
-                best = Some(best.map_or(d, |b: f64| b.min(d)));
+                let proj = shape.project_point(pose, pt, true);
+                let q = Vector3::new(
+                    f64::from(proj.point.x),
+                    f64::from(proj.point.y),
+                    f64::from(proj.point.z),
+                );
+                let d = if proj.is_inside { 0.0 } else { (q - point).norm() };
+                if best.as_ref().is_none_or(|(b, _)| d < *b) {
+                    best = Some((d, q));
+                }
             }
         }
         best
@@ -334,9 +351,13 @@ impl Scene {
         absent_distance_m: f64,
     ) -> Measurement {
         let present = self.live.iter().filter(|(p, _)| *p).count();
-        let d_obs = self
-            .distance_to_point(tcp)
-            .map_or(absent_distance_m, |d| d.min(absent_distance_m));
+        let nearest = self.nearest_point(tcp);
+        let d_obs = nearest.map_or(absent_distance_m, |(d, _)| d.min(absent_distance_m));
+        // Beyond the sensing range the direction is unknown too.
+        let obstacle_vec_m = match nearest {
+            Some((d, q)) if d <= absent_distance_m => (q - tcp).into(),
+            _ => [0.0; 3],
+        };
         let mut min_link = f64::INFINITY;
         for (present, parts) in &self.live {
             if !present {
@@ -360,6 +381,7 @@ impl Scene {
                 absent_distance_m
             },
             present,
+            obstacle_vec_m,
         }
     }
 }

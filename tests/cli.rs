@@ -691,7 +691,10 @@ generate = { n = 3, seed = 5, appear_step = 0 }
     let out = harness().arg("validate").arg(&eval).output().unwrap();
     assert_eq!(out.status.code(), Some(96));
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("agents[0].checkpoint") && err.contains("missing.safetensors"), "{err}");
+    assert!(
+        err.contains("agents[0].checkpoint") && err.contains("missing.safetensors"),
+        "{err}"
+    );
     // The observation the actor was trained on is enforced at evaluation.
     std::fs::write(
         &eval,
@@ -707,7 +710,10 @@ generate = { n = 3, seed = 5, appear_step = 0 }
         .unwrap();
     assert_eq!(out.status.code(), Some(101));
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("17 inputs") && err.contains("gives 11"), "{err}");
+    assert!(
+        err.contains("17 inputs") && err.contains("gives 11"),
+        "{err}"
+    );
 }
 
 #[test]

@@ -45,6 +45,9 @@ pub struct DecisionConfig {
     pub threshold: f32,
     /// Hysteresis added to the threshold for handing control back (0 = the paper's plain `if`).
     pub hysteresis: f32,
+    /// The second policy acts whenever the release distance (see [`Release`]) is below this,
+    /// whatever the signal says; 0 = never (the paper's block).
+    pub release_below: f32,
 }
 
 impl Default for DecisionConfig {
@@ -52,7 +55,30 @@ impl Default for DecisionConfig {
         Self {
             threshold: 0.25,
             hysteresis: 0.0,
+            release_below: 0.0,
         }
+    }
+}
+
+/// A distance between two equal-length slices of the observation, `‖obs[a..a+len] − obs[b..b+len]‖`
+/// (e.g. goal and achieved position: the distance to the goal).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Release {
+    /// Offset of the first vector.
+    pub a: usize,
+    /// Offset of the second vector.
+    pub b: usize,
+    /// Length of both.
+    pub len: usize,
+}
+
+impl Release {
+    /// The distance for one observation.
+    pub fn distance(&self, obs: &[f32]) -> f32 {
+        (0..self.len)
+            .map(|i| (obs[self.a + i] - obs[self.b + i]).powi(2))
+            .sum::<f32>()
+            .sqrt()
     }
 }
 
@@ -71,6 +97,8 @@ pub struct DecisionBlock<A, B> {
     pub cfg: DecisionConfig,
     /// Index of the signal in the observation.
     pub signal_index: usize,
+    /// The release distance, used when `cfg.release_below > 0`.
+    pub release: Option<Release>,
     first: A,
     second: B,
     last: Option<Choice>,
@@ -82,10 +110,17 @@ impl<A: Policy, B: Policy> DecisionBlock<A, B> {
         Self {
             cfg,
             signal_index,
+            release: None,
             first,
             second,
             last: None,
         }
+    }
+
+    /// Sets the release distance (see [`DecisionConfig::release_below`]).
+    pub fn with_release(mut self, release: Release) -> Self {
+        self.release = Some(release);
+        self
     }
 
     /// Forgets the previous choice (episode start).
@@ -116,7 +151,17 @@ impl<A: Policy, B: Policy> DecisionBlock<A, B> {
 
 impl<A: Policy, B: Policy> Policy for DecisionBlock<A, B> {
     fn act(&mut self, obs: &[f32], out: &mut [f32]) {
-        match self.choose(obs[self.signal_index]) {
+        let released = self.cfg.release_below > 0.0
+            && self
+                .release
+                .is_some_and(|r| r.distance(obs) < self.cfg.release_below);
+        let choice = if released {
+            self.last = Some(Choice::Second);
+            Choice::Second
+        } else {
+            self.choose(obs[self.signal_index])
+        };
+        match choice {
             Choice::First => self.first.act(obs, out),
             Choice::Second => self.second.act(obs, out),
         }
@@ -132,6 +177,23 @@ mod tests {
         fn act(&mut self, _: &[f32], out: &mut [f32]) {
             out.fill(self.0);
         }
+    }
+
+    #[test]
+    fn the_release_distance_hands_control_to_the_second_policy_only_when_enabled() {
+        let r = Release { a: 1, b: 2, len: 1 };
+        let mut out = [0.0];
+        // Signal 0.1 < 0.25 → first, unless the release distance |0.5 − 0.45| < 0.1 releases.
+        let obs = [0.1, 0.5, 0.45];
+        let mut db = DecisionBlock::new(DecisionConfig::default(), 0, Const(1.0), Const(2.0))
+            .with_release(r);
+        db.act(&obs, &mut out);
+        assert_eq!(out[0], 1.0, "release off by default");
+        db.cfg.release_below = 0.1;
+        db.act(&obs, &mut out);
+        assert_eq!((out[0], db.last_choice()), (2.0, Some(Choice::Second)));
+        db.act(&[0.1, 0.5, 0.3], &mut out);
+        assert_eq!(out[0], 1.0, "farther than the release distance");
     }
 
     #[test]
@@ -154,6 +216,7 @@ mod tests {
         let cfg = DecisionConfig {
             threshold: 0.25,
             hysteresis: 0.05,
+            ..Default::default()
         };
         let mut db = DecisionBlock::new(cfg, 0, Const(1.0), Const(2.0));
         let seq = [0.3, 0.2, 0.27, 0.29, 0.31, 0.27];

@@ -40,14 +40,16 @@ impl TwoAgent {
         avoider: agents::nn::Mlp,
         reacher: agents::nn::Mlp,
     ) -> Self {
-        use agents::decision::{ActorPolicy, DecisionBlock};
+        use agents::decision::{ActorPolicy, DecisionBlock, Release};
         Self {
             block: DecisionBlock::new(
                 cfg,
                 OBS_D_OBS,
                 ActorPolicy::new(avoider),
                 ActorPolicy::new(reacher),
-            ),
+            )
+            // Goal (entries 6–8) against the TCP (0–2): the distance to the goal (m).
+            .with_release(Release { a: 6, b: 0, len: 3 }),
         }
     }
 }

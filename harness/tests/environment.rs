@@ -650,11 +650,18 @@ fn observation_extras_follow_the_papers_eleven_values_and_point_at_goal_and_obst
     // Goal delta in steps of max_step_m (0.05 m).
     for i in 0..3 {
         let want = (ob[6 + i] - ob[i]) / 0.05;
-        assert!((ob[11 + i] - want).abs() < 1e-5, "delta {i}: {} vs {want}", ob[11 + i]);
+        assert!(
+            (ob[11 + i] - want).abs() < 1e-5,
+            "delta {i}: {} vs {want}",
+            ob[11 + i]
+        );
     }
-    // Start (0.85, -0.2, 0.75), box face at y = -0.05: the nearest point is straight +y.
+    // Start (0.85, -0.2, 0.75); the box spans x 0.865–0.935, y ±0.05: nearest point (0.865, −0.05).
     let v = &ob[14..17];
-    assert!((v[1] - 0.15).abs() < 1e-4 && v[0].abs() < 1e-4 && v[2].abs() < 1e-4, "{v:?}");
+    assert!(
+        (v[0] - 0.015).abs() < 1e-4 && (v[1] - 0.15).abs() < 1e-4 && v[2].abs() < 1e-4,
+        "{v:?}"
+    );
     let norm = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
     assert!((norm - ob[9]).abs() < 1e-4, "|vector| = d_obs");
     // No obstacle: zero vector, d_obs = absent distance.
@@ -749,4 +756,44 @@ fn her_relabelling_recomputes_the_goal_delta_for_the_new_goal() {
             assert!((x[11 + k] - want).abs() < 1e-4, "{} vs {want}", x[11 + k]);
         }
     }
+}
+
+#[test]
+fn an_obstacle_due_around_the_arm_waits_until_the_arm_is_clear() {
+    // The pillar is due at step 1 right where the TCP starts; the arm then moves away in −y.
+    let ep = || EpisodeSpec {
+        start_m: [0.9, 0.0, 0.75],
+        goal_m: [0.9, -0.4, 0.75],
+        obstacles: vec![ObstacleSpec {
+            appear_step: 1,
+            ..cuboid_at([0.9, 0.0, 0.6])
+        }],
+    };
+    let run = |clearance: f64| {
+        let mut cfg = EnvConfig::paper();
+        cfg.episode.appear_clearance_m = clearance;
+        let mut e = ReachAvoidEnv::new(cfg, 1).unwrap();
+        e.reset_to(ep()).unwrap();
+        let mut log = Vec::new();
+        for _ in 0..12 {
+            e.step(&[0.0, -1.0, 0.0]).unwrap();
+            let m = e.record().meas;
+            log.push((m.present, m.contact, m.min_link_dist_m));
+        }
+        log
+    };
+    // Immediate appearance (the old rule): present at step 1, inside the arm.
+    let now = run(0.0);
+    assert_eq!(now[0].0, 1);
+    assert!(now[0].1, "born around the arm");
+    // Gated: absent while any collider is within 5 cm, then present and never touching.
+    let gated = run(0.05);
+    assert_eq!(gated[0].0, 0, "deferred");
+    let first = gated
+        .iter()
+        .position(|m| m.0 == 1)
+        .expect("appears once clear");
+    assert!(first > 0);
+    assert!(gated[first].2 >= 0.05 - 1e-6, "{:?}", gated[first]);
+    assert!(gated[first..].iter().all(|m| m.0 == 1 && !m.1), "{gated:?}");
 }

@@ -179,6 +179,9 @@ pub struct EpisodeConfig {
     pub obstacle_shape: ShapeSpec,
     /// Step at which a sampled obstacle appears (0 = present from the start).
     pub appear_step: u32,
+    /// An obstacle due to appear after the start appears only once every arm collider is at
+    /// least this far from it (m); 0 = exactly at its step, even around the arm.
+    pub appear_clearance_m: f64,
     /// Goals closer than this to the obstacle surface (m) are rejected (the "forbidden zone").
     pub goal_margin_m: f64,
     /// Starts closer than this to the obstacle surface (m) are rejected.
@@ -212,6 +215,7 @@ impl Default for EpisodeConfig {
             },
             obstacle_shape: ShapeSpec::paper_cuboid(),
             appear_step: 0,
+            appear_clearance_m: 0.05,
             goal_margin_m: 0.05,
             start_margin_m: 0.05,
             start_link_clearance: true,
@@ -426,6 +430,7 @@ impl EnvConfig {
             .validate("episode.obstacle_region", true)?;
         nonneg("episode.goal_margin_m", e.goal_margin_m)?;
         nonneg("episode.goal_link_margin_m", e.goal_link_margin_m)?;
+        nonneg("episode.appear_clearance_m", e.appear_clearance_m)?;
         nonneg("episode.start_margin_m", e.start_margin_m)?;
         if e.max_draws == 0 {
             return Err(ConfigError::new("episode.max_draws", "at least 1", 0));

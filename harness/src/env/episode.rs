@@ -101,7 +101,9 @@ pub fn redraw_obstacles(
             if !clear(spec.goal_m, e.goal_margin_m) || !clear(spec.start_m, e.start_margin_m) {
                 continue;
             }
-            if e.goal_link_clearance && arm_within(cfg, model, &scene, &q_goal, e.goal_link_margin_m) {
+            if e.goal_link_clearance
+                && arm_within(cfg, model, &scene, &q_goal, e.goal_link_margin_m)
+            {
                 continue;
             }
             if e.start_link_clearance
@@ -137,13 +139,12 @@ fn arm_within(cfg: &EnvConfig, model: &RobotModel, scene: &Scene, q: &[f64], mar
         .map(|s| to_parry(&(frames[s.frame] * s.local)))
         .collect();
     let tcp = frames[model.dof()] * model.tool;
-    let m = scene
-        .measure(
-            &tcp.translation.vector,
-            &model.shapes,
-            &poses,
-            cfg.absent_distance_m,
-        );
+    let m = scene.measure(
+        &tcp.translation.vector,
+        &model.shapes,
+        &poses,
+        cfg.absent_distance_m,
+    );
     m.contact || m.min_link_dist_m < margin
 }
 
@@ -239,7 +240,9 @@ pub fn sample(
         if e.goal_link_clearance && arm_within(cfg, model, &scene, &q_goal, e.goal_link_margin_m) {
             continue;
         }
-        if e.start_link_clearance && e.appear_step == 0 && arm_within(cfg, model, &scene, &q_start, 0.0)
+        if e.start_link_clearance
+            && e.appear_step == 0
+            && arm_within(cfg, model, &scene, &q_start, 0.0)
         {
             continue;
         }

@@ -323,15 +323,15 @@ impl ReachAvoidEnv {
         let m = &self.record.meas;
         let mut observation = Vec::with_capacity(self.obs_dim());
         observation.extend_from_slice(&[
-                p[0],
-                p[1],
-                p[2],
-                v[0],
-                v[1],
-                v[2],
-                g[0],
-                g[1],
-                g[2],
+            p[0],
+            p[1],
+            p[2],
+            v[0],
+            v[1],
+            v[2],
+            g[0],
+            g[1],
+            g[2],
             m.d_obs_m as f32,
             if m.contact { 1.0 } else { 0.0 },
         ]);
@@ -450,7 +450,14 @@ impl GoalEnv for ReachAvoidEnv {
         self.arm.drive(&q_next, dt);
         let ep = self.ep.as_mut().expect("checked above");
         ep.t += 1;
-        ep.scene.update(ep.t, dt);
+        // An obstacle due to appear waits until no arm collider is within
+        // `appear_clearance_m`: the paper's operator puts obstacles into free space, not into
+        // the arm (an obstacle born around a link is a collision no policy can avoid).
+        let clearance = self.cfg.episode.appear_clearance_m;
+        let (shapes, poses) = (&self.arm.model().shapes, self.arm.link_poses());
+        ep.scene.update_gated(ep.t, dt, |parts| {
+            clearance <= 0.0 || Scene::link_clearance(shapes, poses, parts) >= clearance
+        });
         let t = ep.t;
         let meas = self.measure();
         let p1: [f64; 3] = self.arm.tcp().translation.vector.into();

@@ -622,6 +622,13 @@ impl Scenario {
                 &d.threshold,
             );
         }
+        if !(d.release_below >= 0.0 && d.release_below.is_finite()) {
+            return err(
+                "decision.release_below",
+                "a non-negative distance to the goal (m; 0 = off)",
+                &d.release_below,
+            );
+        }
         if !(d.hysteresis >= 0.0 && d.hysteresis.is_finite()) {
             return err(
                 "decision.hysteresis",

@@ -249,6 +249,8 @@ pub struct Scene {
     parts: Vec<Vec<(Isometry3<f64>, SharedShape)>>,
     /// Per obstacle: present now, and its current world parts (parry poses).
     live: Vec<(bool, Vec<(parry3d::math::Pose, SharedShape)>)>,
+    /// Per obstacle: has appeared (stays present from then on).
+    appeared: Vec<bool>,
 }
 
 /// Ground-truth measurements of one instant.
@@ -271,10 +273,12 @@ impl Scene {
     /// Builds a scene from validated specs.
     pub fn new(specs: Vec<ObstacleSpec>) -> Self {
         let parts = specs.iter().map(|s| s.shape.parts()).collect();
+        let appeared = vec![false; specs.len()];
         let mut scene = Self {
             specs,
             parts,
             live: Vec::new(),
+            appeared,
         };
         scene.update(0, 0.0);
         scene
@@ -285,25 +289,62 @@ impl Scene {
         &self.specs
     }
 
-    /// Moves obstacles to their pose at `step` (time `step · dt_s`) and updates presence.
+    /// Moves obstacles to their pose at `step` (time `step · dt_s`); an obstacle appears at its
+    /// `appear_step` and stays present.
     pub fn update(&mut self, step: u32, dt_s: f64) {
+        self.update_gated(step, dt_s, |_| true);
+    }
+
+    /// As [`Scene::update`], but a due obstacle appears only once `admit` accepts its world parts
+    /// (e.g. "no arm collider within a margin"); until then it stays absent and is asked again at
+    /// the next step. Obstacles already present are not asked.
+    pub fn update_gated(
+        &mut self,
+        step: u32,
+        dt_s: f64,
+        mut admit: impl FnMut(&[(parry3d::math::Pose, SharedShape)]) -> bool,
+    ) {
         let t = step as f64 * dt_s;
         self.live.clear();
-        for (spec, parts) in self.specs.iter().zip(&self.parts) {
+        for ((spec, parts), appeared) in self
+            .specs
+            .iter()
+            .zip(&self.parts)
+            .zip(self.appeared.iter_mut())
+        {
             let p = Vector3::from(spec.position_m) + Vector3::from(spec.velocity_mps) * t;
             let pose = Isometry3::from_parts(
                 Translation3::from(p),
                 UnitQuaternion::from_euler_angles(0.0, 0.0, spec.yaw_rad),
             );
-            let present = step >= spec.appear_step;
-            self.live.push((
-                present,
-                parts
-                    .iter()
-                    .map(|(l, s)| (to_parry(&(pose * l)), s.clone()))
-                    .collect(),
-            ));
+            let world: Vec<_> = parts
+                .iter()
+                .map(|(l, s)| (to_parry(&(pose * l)), s.clone()))
+                .collect();
+            if !*appeared && step >= spec.appear_step && admit(&world) {
+                *appeared = true;
+            }
+            self.live.push((*appeared, world));
         }
+    }
+
+    /// Smallest distance (m) between any of `links` (placed at `link_poses`) and the given world
+    /// parts; infinity when there are none.
+    pub fn link_clearance(
+        links: &[LinkShape],
+        link_poses: &[parry3d::math::Pose],
+        parts: &[(parry3d::math::Pose, SharedShape)],
+    ) -> f64 {
+        let mut min = f64::INFINITY;
+        for (opose, oshape) in parts {
+            for (ls, lpose) in links.iter().zip(link_poses) {
+                let d = parry3d::query::distance(lpose, &*ls.shape, opose, &**oshape)
+                    .map(|d| d.distance as f64)
+                    .unwrap_or(f64::INFINITY);
+                min = min.min(d);
+            }
+        }
+        min
     }
 
     /// Whether any obstacle is present now.
@@ -332,7 +373,11 @@ impl Scene {
                     f64::from(proj.point.y),
                     f64::from(proj.point.z),
                 );
-                let d = if proj.is_inside { 0.0 } else { (q - point).norm() };
+                let d = if proj.is_inside {
+                    0.0
+                } else {
+                    (q - point).norm()
+                };
                 if best.as_ref().is_none_or(|(b, _)| d < *b) {
                     best = Some((d, q));
                 }
@@ -358,20 +403,12 @@ impl Scene {
             Some((d, q)) if d <= absent_distance_m => (q - tcp).into(),
             _ => [0.0; 3],
         };
-        let mut min_link = f64::INFINITY;
-        for (present, parts) in &self.live {
-            if !present {
-                continue;
-            }
-            for (opose, oshape) in parts {
-                for (ls, lpose) in links.iter().zip(link_poses) {
-                    let d = parry3d::query::distance(lpose, &*ls.shape, opose, &**oshape)
-                        .map(|d| d.distance as f64)
-                        .unwrap_or(f64::INFINITY);
-                    min_link = min_link.min(d);
-                }
-            }
-        }
+        let min_link = self
+            .live
+            .iter()
+            .filter(|(present, _)| *present)
+            .map(|(_, parts)| Self::link_clearance(links, link_poses, parts))
+            .fold(f64::INFINITY, f64::min);
         Measurement {
             d_obs_m: d_obs,
             contact: min_link <= 0.0,

@@ -305,6 +305,16 @@ fn a_smoke_sweep_with_two_seeds_and_a_two_value_grid_writes_every_job_and_a_repo
         "{report}"
     );
     assert!(report.contains("paper Table 1"));
+    // Two seeds: the across-seed table (per-seed statistic, then mean ± t half-width).
+    assert!(
+        report.contains("Across seeds") && report.contains("| smoke | cell-1 | agent:reach | as_given | 2 |"),
+        "{report}"
+    );
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("summary.json")).unwrap()).unwrap();
+    let a = &summary[0]["across_seeds"];
+    assert_eq!(a["seeds"].as_u64(), Some(2), "{a}");
+    assert!(a["e_mean_mm"][1].as_f64().unwrap() >= 0.0);
     // The report is byte-stable for the same data.
     let again = harness().arg("report").arg(&run).output().unwrap();
     assert!(again.status.success());
@@ -635,7 +645,6 @@ fn agents_with_a_checkpoint_are_evaluated_without_training_and_a_missing_one_is_
     let tiny = r#"train = { total_steps = 120, learning_starts = 50, batch_size = 16, eval_episodes = 0, eval_every = 0, log_every = 120, ddpg = { actor_hidden = [16], critic_hidden = [16] } }"#;
     let train = d.join("train.toml");
     let common = r#"
-schema = 1
 [env.observation]
 goal_delta = true
 obstacle_vector = true
@@ -644,7 +653,7 @@ generate = { n = 3, seed = 5, appear_step = 0 }
 "#;
     std::fs::write(
         &train,
-        format!("{common}name = \"train\"\n[[agents]]\nname = \"a\"\n{tiny}\n[eval]\ncontrollers = [\"agent:a\"]\n"),
+        format!("schema = 1\nname = \"train\"\n{common}[[agents]]\nname = \"a\"\n{tiny}\n[eval]\ncontrollers = [\"agent:a\"]\n"),
     )
     .unwrap();
     let out = harness()
@@ -661,7 +670,7 @@ generate = { n = 3, seed = 5, appear_step = 0 }
     let eval = d.join("eval.toml");
     std::fs::write(
         &eval,
-        format!("{common}name = \"eval\"\n[[agents]]\nname = \"a\"\ncheckpoint = \"a.safetensors\"\n[eval]\ncontrollers = [\"agent:a\", \"two_agent:a,a\"]\n"),
+        format!("schema = 1\nname = \"eval\"\n{common}[[agents]]\nname = \"a\"\ncheckpoint = \"a.safetensors\"\n[eval]\ncontrollers = [\"agent:a\", \"two_agent:a,a\"]\n"),
     )
     .unwrap();
     let out = harness()

@@ -307,7 +307,8 @@ fn a_smoke_sweep_with_two_seeds_and_a_two_value_grid_writes_every_job_and_a_repo
     assert!(report.contains("paper Table 1"));
     // Two seeds: the across-seed table (per-seed statistic, then mean ± t half-width).
     assert!(
-        report.contains("Across seeds") && report.contains("| smoke | cell-1 | agent:reach | as_given | 2 |"),
+        report.contains("Across seeds")
+            && report.contains("| smoke | cell-1 | agent:reach | as_given | 2 |"),
         "{report}"
     );
     let summary: serde_json::Value =
@@ -707,7 +708,7 @@ generate = { n = 3, seed = 5, appear_step = 0 }
     // The observation the actor was trained on is enforced at evaluation.
     std::fs::write(
         &eval,
-        format!("schema = 1\nname = \"eval2\"\n[testset]\ngenerate = {{ n = 3, seed = 5 }}\n[[agents]]\nname = \"a\"\ncheckpoint = \"a.safetensors\"\n[eval]\ncontrollers = [\"agent:a\"]\n"),
+        "schema = 1\nname = \"eval2\"\n[testset]\ngenerate = { n = 3, seed = 5 }\n[[agents]]\nname = \"a\"\ncheckpoint = \"a.safetensors\"\n[eval]\ncontrollers = [\"agent:a\"]\n",
     )
     .unwrap();
     let out = harness()

@@ -22,7 +22,7 @@ fn tmpdir(name: &str) -> std::path::PathBuf {
 }
 
 #[test]
-fn bench_env_json_reports_steps_per_second_for_both_modes() {
+fn bench_env_json_reports_steps_per_second_for_both_modes_and_both_d_obs_sources() {
     let out = harness()
         .args(["bench", "env", "--json", "--steps", "300", "--repeats", "1"])
         .output()
@@ -30,12 +30,42 @@ fn bench_env_json_reports_steps_per_second_for_both_modes() {
     assert_success(&out);
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("stdout is JSON");
     let res = v["results"].as_array().unwrap();
-    let modes: Vec<&str> = res.iter().map(|r| r["mode"].as_str().unwrap()).collect();
-    assert_eq!(modes, ["kinematic", "physics"]);
+    let modes: Vec<(&str, &str)> = res
+        .iter()
+        .map(|r| {
+            (
+                r["mode"].as_str().unwrap(),
+                r["d_obs_source"].as_str().unwrap(),
+            )
+        })
+        .collect();
+    assert_eq!(
+        modes,
+        [
+            ("kinematic", "ground_truth"),
+            ("kinematic", "sensor_head"),
+            ("physics", "ground_truth"),
+            ("physics", "sensor_head")
+        ]
+    );
     for r in res {
         assert!(r["env_steps_per_s"].as_f64().unwrap() > 0.0);
         assert_eq!(r["obstacle_present_fraction"].as_f64().unwrap(), 1.0);
+        let rays = r["head_rays_per_sample"].as_u64().unwrap();
+        assert_eq!(
+            rays,
+            if r["d_obs_source"] == "sensor_head" {
+                160
+            } else {
+                0
+            }
+        );
     }
+    let cmp = v["sensor_head_vs_ground_truth"].as_array().unwrap();
+    assert_eq!(cmp.len(), 2);
+    assert!(cmp
+        .iter()
+        .all(|c| c["sensor_head_step_time_ratio"].as_f64().unwrap() > 0.0));
 }
 
 #[test]

@@ -7,7 +7,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 use std::time::Instant;
 
-use crate::env::config::{EnvConfig, SimMode};
+use crate::env::config::{DObsSource, EnvConfig, SimMode};
 use crate::env::{BuildError, ReachAvoidEnv};
 
 /// Why a benchmark could not run.
@@ -21,11 +21,15 @@ pub enum BenchError {
     Env(#[from] agents::EnvError),
 }
 
-/// Result of `harness bench env` for one simulation mode.
+/// Result of `harness bench env` for one simulation mode and `d_obs` source.
 #[derive(Debug, Clone, Serialize)]
 pub struct EnvBench {
     /// `kinematic` or `physics`.
     pub mode: String,
+    /// `ground_truth` or `sensor_head`.
+    pub d_obs_source: String,
+    /// Sensors × rays per sample of the head (0 for ground truth).
+    pub head_rays_per_sample: usize,
     /// Median environment steps per second over the repeats (single thread).
     pub env_steps_per_s: f64,
     /// Steps per second of every repeat.
@@ -111,8 +115,14 @@ pub fn bench_env(
         episodes = n_resets;
     }
     let repeats_steps_per_s = rates.clone();
+    let head_rays_per_sample = env.sensor_head().map_or(0, |h| h.count() * h.config().rays);
     Ok(EnvBench {
         mode: format!("{mode:?}").to_lowercase(),
+        d_obs_source: match base.observation.d_obs_source {
+            DObsSource::GroundTruth => "ground_truth".into(),
+            DObsSource::SensorHead => "sensor_head".into(),
+        },
+        head_rays_per_sample,
         env_steps_per_s: median(&mut rates),
         repeats_steps_per_s,
         steps,
@@ -123,6 +133,68 @@ pub fn bench_env(
         max_tracking_err_m: max_track,
         obstacle_present_fraction: present as f64 / total.max(1) as f64,
     })
+}
+
+/// Ground truth against the sensor head in one simulation mode, repeats interleaved (ABAB…) so
+/// that machine noise hits both alike.
+#[derive(Debug, Clone, Serialize)]
+pub struct SourceComparison {
+    /// `kinematic` or `physics`.
+    pub mode: String,
+    /// Median over the repeats of (sensor-head µs per step) / (ground-truth µs per step).
+    pub sensor_head_step_time_ratio: f64,
+    /// The per-repeat ratios.
+    pub repeats_ratio: Vec<f64>,
+}
+
+/// Runs [`bench_env`] for both `d_obs` sources, interleaved, and returns both (ground truth
+/// first) with their step-time ratio.
+pub fn bench_env_sources(
+    base: &EnvConfig,
+    mode: SimMode,
+    steps: u64,
+    repeats: usize,
+    seed: u64,
+) -> Result<(EnvBench, EnvBench, SourceComparison), BenchError> {
+    let with = |src| {
+        let mut c = base.clone();
+        c.observation.d_obs_source = src;
+        c
+    };
+    let (gt_cfg, sh_cfg) = (with(DObsSource::GroundTruth), with(DObsSource::SensorHead));
+    let mut gt: Vec<EnvBench> = Vec::new();
+    let mut sh: Vec<EnvBench> = Vec::new();
+    for r in 0..repeats.max(1) {
+        gt.push(bench_env(&gt_cfg, mode, steps, 1, seed + r as u64)?);
+        sh.push(bench_env(&sh_cfg, mode, steps, 1, seed + r as u64)?);
+    }
+    let mut ratios: Vec<f64> = gt
+        .iter()
+        .zip(&sh)
+        .map(|(g, s)| s.us_per_step / g.us_per_step)
+        .collect();
+    let repeats_ratio = ratios.clone();
+    let merge = |runs: Vec<EnvBench>| {
+        let mut rates: Vec<f64> = runs.iter().map(|b| b.env_steps_per_s).collect();
+        let mut step: Vec<f64> = runs.iter().map(|b| b.us_per_step).collect();
+        let mut reset: Vec<f64> = runs.iter().map(|b| b.us_per_reset).collect();
+        let mut out = runs[0].clone();
+        out.repeats_steps_per_s = rates.clone();
+        out.env_steps_per_s = median(&mut rates);
+        out.us_per_step = median(&mut step);
+        out.us_per_reset = median(&mut reset);
+        out.max_tracking_err_m = runs
+            .iter()
+            .map(|b| b.max_tracking_err_m)
+            .fold(0.0, f64::max);
+        out
+    };
+    let cmp = SourceComparison {
+        mode: format!("{mode:?}").to_lowercase(),
+        sensor_head_step_time_ratio: median(&mut ratios),
+        repeats_ratio,
+    };
+    Ok((merge(gt), merge(sh), cmp))
 }
 
 /// Result of `harness bench ik`: our damped least squares against rapier's multibody IK on the

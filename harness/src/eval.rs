@@ -121,7 +121,7 @@ pub struct EpisodeResult {
     pub final_error_m: f64,
     /// Any link contact during the episode.
     pub contact: bool,
-    /// Smallest TCP–obstacle distance during the episode (m).
+    /// Smallest ground-truth `d_obs` during the episode (m).
     pub min_d_obs_m: f64,
     /// Smallest link–obstacle distance during the episode (m).
     pub min_link_dist_m: f64,
@@ -152,8 +152,13 @@ pub struct StepRow {
     pub action: [f32; 3],
     /// TCP position (m).
     pub tcp_m: [f64; 3],
-    /// Ground-truth `d_obs` (m).
+    /// `d_obs` the controller saw (m), from `observation.d_obs_source`.
     pub d_obs_m: f64,
+    /// Ground-truth `d_obs` (m).
+    pub d_obs_truth_m: f64,
+    /// The sensor head's held readings: range (m), status and implied obstacle point (m, base
+    /// frame); empty without a head.
+    pub head: Vec<(f64, u8, [f64; 3])>,
     /// Contact flag.
     pub contact: bool,
     /// Smallest link–obstacle distance (m).
@@ -214,7 +219,7 @@ pub fn evaluate_recording(
             steps += 1;
             let r = env.record();
             contact |= r.meas.contact;
-            min_d = min_d.min(r.meas.d_obs_m);
+            min_d = min_d.min(r.d_obs_truth_m);
             min_l = min_l.min(r.meas.min_link_dist_m);
             path += (0..3)
                 .map(|i| (r.tcp_m[i] - prev[i]).powi(2))
@@ -241,6 +246,12 @@ pub fn evaluate_recording(
                     action: a,
                     tcp_m: r.tcp_m,
                     d_obs_m: r.meas.d_obs_m,
+                    d_obs_truth_m: r.d_obs_truth_m,
+                    head: r
+                        .head
+                        .iter()
+                        .map(|h| (h.range_m, h.status, h.point_m()))
+                        .collect(),
                     contact: r.meas.contact,
                     min_link_dist_m: r.meas.min_link_dist_m,
                     reward: s.reward,

@@ -1,5 +1,5 @@
-//! The harness: simulator (`sim`), the reach-avoid environment (`env`), benchmarks (`bench`)
-//! and the library behind the `harness` CLI.
+//! The harness: simulator (`sim`, with the simulated sensor head), wire formats (`protocol`), the
+//! reach-avoid environment (`env`), benchmarks (`bench`) and the library behind the `harness` CLI.
 //!
 //! Units are SI everywhere in code (m, s, rad); the frame is the robot base frame (x forward,
 //! z up). Millimetres appear only in printed reports.
@@ -8,6 +8,7 @@
 pub mod bench;
 pub mod env;
 pub mod eval;
+pub mod protocol;
 pub mod report;
 pub mod runner;
 pub mod scenario;

@@ -23,6 +23,8 @@ fn cuboid_at(p: [f64; 3]) -> ObstacleSpec {
         yaw_rad: 0.0,
         appear_step: 0,
         velocity_mps: [0.0; 3],
+        move_steps: None,
+        appear_after: None,
     }
 }
 
@@ -227,6 +229,8 @@ fn obstacles_appear_at_their_step_and_move_with_their_velocity() {
     let mut s = Scene::new(vec![ObstacleSpec {
         appear_step: 3,
         velocity_mps: [0.0, 1.5, 0.0],
+        move_steps: None,
+        appear_after: None,
         ..cuboid_at([0.9, -1.0, 0.6])
     }]);
     assert!(!s.any_present());

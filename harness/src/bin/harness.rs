@@ -252,12 +252,21 @@ fn run(cli: Cli) -> Result<(), Failure> {
                     ModeArg::All => vec![SimMode::Kinematic, SimMode::Physics],
                 };
                 let mut out = Vec::new();
+                let mut ratios = Vec::new();
                 for m in modes {
-                    let b = harness::bench::bench_env(&base, m, steps, repeats.max(1), 7)
-                        .map_err(|e| Failure::Run(anyhow::anyhow!("{e}")))?;
-                    out.push(b);
+                    let (gt, sh, cmp) =
+                        harness::bench::bench_env_sources(&base, m, steps, repeats.max(1), 7)
+                            .map_err(|e| Failure::Run(anyhow::anyhow!("{e}")))?;
+                    out.push(gt);
+                    out.push(sh);
+                    ratios.push(cmp);
                 }
-                let j = serde_json::json!({ "bench": "env", "threads": 1, "results": out });
+                let j = serde_json::json!({
+                    "bench": "env",
+                    "threads": 1,
+                    "results": out,
+                    "sensor_head_vs_ground_truth": ratios,
+                });
                 println!(
                     "{}",
                     serde_json::to_string_pretty(&j).map_err(|e| Failure::Run(e.into()))?

@@ -7,6 +7,7 @@ use std::path::PathBuf;
 use crate::sim::obstacle::ShapeSpec;
 use crate::sim::physics::PhysicsConfig;
 use crate::sim::robot::IkOptions;
+use crate::sim::tof::SensorHeadConfig;
 
 /// An invalid configuration value.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -196,6 +197,157 @@ pub struct EpisodeConfig {
     pub goal_link_margin_m: f64,
     /// Draws before episode generation gives up.
     pub max_draws: u32,
+    /// Velocity of the sampled obstacle (m/s), e.g. a person walking in.
+    #[serde(skip_serializing_if = "is_zero3")]
+    pub obstacle_velocity_mps: [f64; 3],
+    /// With a velocity: the steps the obstacle moves before it stands still; `obstacle_region`
+    /// then gives where it stands (its start is that point minus the travel), and the sampling
+    /// rules are checked there. `None`: it moves all episode from the drawn point.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub obstacle_move_steps: Option<u32>,
+    /// Draw the obstacle's shape at random (the stress set) instead of `obstacle_shape`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub random_shape: Option<RandomShape>,
+    /// Further obstacles drawn after the first, each from its own region.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub extra_obstacles: Vec<ExtraObstacle>,
+}
+
+fn is_zero3(v: &[f64; 3]) -> bool {
+    *v == [0.0; 3]
+}
+
+/// Random obstacle shapes: a cuboid or a vertical cylinder with uniformly drawn sizes.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RandomShape {
+    /// Probability of a cylinder (else a cuboid).
+    pub p_cylinder: f64,
+    /// Smallest cuboid edge lengths x, y, z (m).
+    pub cuboid_min_m: [f64; 3],
+    /// Largest cuboid edge lengths x, y, z (m).
+    pub cuboid_max_m: [f64; 3],
+    /// Cylinder radius range (m).
+    pub cylinder_radius_m: [f64; 2],
+    /// Cylinder height range (m).
+    pub cylinder_height_m: [f64; 2],
+    /// Stand the shape on the floor (reference z = half its height) instead of using the
+    /// region's z.
+    pub on_floor: bool,
+    /// Draw the yaw uniformly in [0, π).
+    pub random_yaw: bool,
+}
+
+impl Default for RandomShape {
+    fn default() -> Self {
+        Self {
+            p_cylinder: 0.5,
+            cuboid_min_m: [0.03, 0.03, 0.4],
+            cuboid_max_m: [0.25, 0.3, 1.4],
+            cylinder_radius_m: [0.015, 0.15],
+            cylinder_height_m: [0.4, 1.4],
+            on_floor: true,
+            random_yaw: true,
+        }
+    }
+}
+
+impl RandomShape {
+    /// Draws one shape.
+    pub fn draw(&self, rng: &mut rand_chacha::ChaCha8Rng) -> ShapeSpec {
+        use rand::Rng;
+        let u = |rng: &mut rand_chacha::ChaCha8Rng, lo: f64, hi: f64| {
+            if hi > lo {
+                rng.random_range(lo..hi)
+            } else {
+                lo
+            }
+        };
+        if rng.random::<f64>() < self.p_cylinder {
+            ShapeSpec::Cylinder {
+                radius_m: u(rng, self.cylinder_radius_m[0], self.cylinder_radius_m[1]),
+                height_m: u(rng, self.cylinder_height_m[0], self.cylinder_height_m[1]),
+            }
+        } else {
+            ShapeSpec::Cuboid {
+                size_m: [0, 1, 2].map(|i| u(rng, self.cuboid_min_m[i], self.cuboid_max_m[i])),
+            }
+        }
+    }
+
+    fn validate(&self, field: &str) -> Result<(), ConfigError> {
+        if !(0.0..=1.0).contains(&self.p_cylinder) {
+            return Err(ConfigError::new(
+                format!("{field}.p_cylinder"),
+                "a probability in [0, 1]",
+                self.p_cylinder,
+            ));
+        }
+        let ranges = [
+            (
+                "cuboid_min_m[0]",
+                self.cuboid_min_m[0],
+                self.cuboid_max_m[0],
+            ),
+            (
+                "cuboid_min_m[1]",
+                self.cuboid_min_m[1],
+                self.cuboid_max_m[1],
+            ),
+            (
+                "cuboid_min_m[2]",
+                self.cuboid_min_m[2],
+                self.cuboid_max_m[2],
+            ),
+            (
+                "cylinder_radius_m[0]",
+                self.cylinder_radius_m[0],
+                self.cylinder_radius_m[1],
+            ),
+            (
+                "cylinder_height_m[0]",
+                self.cylinder_height_m[0],
+                self.cylinder_height_m[1],
+            ),
+        ];
+        for (name, lo, hi) in ranges {
+            if !(lo > 0.0 && lo.is_finite() && hi.is_finite() && lo <= hi) {
+                return Err(ConfigError::new(
+                    format!("{field}.{name}"),
+                    "a positive length no larger than its maximum (m)",
+                    format!("{lo}..{hi}"),
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// A further obstacle of every sampled episode with an obstacle.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExtraObstacle {
+    /// Its shape.
+    pub shape: ShapeSpec,
+    /// Where its reference point is drawn uniformly (m).
+    pub region: Aabb,
+    /// Mirror the drawn y to the goal's side (the obstacle waits on the way to the goal).
+    #[serde(default)]
+    pub mirror_y_to_goal: bool,
+    /// Earliest step it appears.
+    #[serde(default)]
+    pub appear_step: u32,
+    /// Appear only once the TCP has passed the first obstacle (paper §3.2: "a cylinder placed
+    /// after the first was avoided").
+    #[serde(default)]
+    pub appear_after_first: bool,
+    /// Smallest gap to the obstacles drawn before it (m).
+    #[serde(default = "default_gap")]
+    pub min_gap_m: f64,
+}
+
+fn default_gap() -> f64 {
+    0.15
 }
 
 impl Default for EpisodeConfig {
@@ -222,6 +374,10 @@ impl Default for EpisodeConfig {
             goal_link_clearance: true,
             goal_link_margin_m: 0.0,
             max_draws: 10_000,
+            obstacle_velocity_mps: [0.0; 3],
+            obstacle_move_steps: None,
+            random_shape: None,
+            extra_obstacles: Vec::new(),
         }
     }
 }
@@ -256,6 +412,11 @@ pub struct RewardConfig {
     pub w_dtr: f64,
     /// Penalty per step with contact `c = 1` (paper's formulas: 0).
     pub w_contact: f64,
+    /// Compute `R_obs` from the ground-truth `d_obs` even when the observation's `d_obs` comes
+    /// from the sensor head: a training-time privilege of simulation (the reward is not needed
+    /// on the robot), so that an agent that sees only the head learns to keep the whole arm clear.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub privileged_d_obs: bool,
 }
 
 impl Default for RewardConfig {
@@ -267,6 +428,7 @@ impl Default for RewardConfig {
             log_eps_m: 1e-5,
             w_dtr: 20.0,
             w_contact: 0.0,
+            privileged_d_obs: false,
         }
     }
 }
@@ -282,13 +444,39 @@ pub enum ObstacleDistance {
     Arm,
 }
 
+/// Where `d_obs` comes from: the simulator's exact geometry or the simulated wrist sensor head.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum DObsSource {
+    /// Exact distances from the scene (the paper's simulation, Table 1), as chosen by
+    /// `obstacle_distance`.
+    #[default]
+    GroundTruth,
+    /// The smallest valid reading of the simulated time-of-flight head (the paper's lab, Table
+    /// 2), configured by `env.sensor_head`; `obstacle_distance` is then ignored, and the
+    /// obstacle vector runs from the nearest-reading sensor to the point it implies.
+    SensorHead,
+}
+
+fn is_ground_truth(s: &DObsSource) -> bool {
+    *s == DObsSource::GroundTruth
+}
+
+fn is_default_head(h: &SensorHeadConfig) -> bool {
+    *h == SensorHeadConfig::default()
+}
+
 /// What the observation holds beyond the paper's 11 values. Extras are appended in the order of
 /// the fields below, so entries 0–10 keep the paper's meaning whatever is enabled.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
 pub struct ObservationConfig {
-    /// Source of `d_obs` (default: the TCP, as the paper).
+    /// Where `d_obs` is measured from in ground-truth mode (default: the TCP, as the paper).
     pub obstacle_distance: ObstacleDistance,
+    /// Where `d_obs` (and the obstacle vector) come from: observations, rewards and the decision
+    /// block all use this source; step records keep the ground truth too.
+    #[serde(skip_serializing_if = "is_ground_truth")]
+    pub d_obs_source: DObsSource,
     /// Append `(goal − TCP) / control.max_step_m` (3 values, in steps): goal-relative inputs
     /// resolve millimetres that the raw coordinates (~1 m) bury.
     pub goal_delta: bool,
@@ -327,6 +515,9 @@ pub struct EnvConfig {
     /// `d_obs` reported when no obstacle is present, and the cap on `d_obs` (m). Default 1.5,
     /// the sensor head's range.
     pub absent_distance_m: f64,
+    /// The simulated wrist sensor head (used when `observation.d_obs_source = "sensor_head"`).
+    #[serde(skip_serializing_if = "is_default_head")]
+    pub sensor_head: SensorHeadConfig,
 }
 
 impl Default for EnvConfig {
@@ -339,6 +530,7 @@ impl Default for EnvConfig {
             termination: TerminationConfig::default(),
             observation: ObservationConfig::default(),
             absent_distance_m: 1.5,
+            sensor_head: SensorHeadConfig::default(),
         }
     }
 }
@@ -438,6 +630,24 @@ impl EnvConfig {
         e.obstacle_shape
             .validate("episode.obstacle_shape")
             .map_err(|s| ConfigError::new(s.field, s.expected, s.found))?;
+        if e.obstacle_velocity_mps.iter().any(|v| !v.is_finite()) {
+            return Err(ConfigError::new(
+                "episode.obstacle_velocity_mps",
+                "three finite numbers (m/s)",
+                format!("{:?}", e.obstacle_velocity_mps),
+            ));
+        }
+        if let Some(rs) = &e.random_shape {
+            rs.validate("episode.random_shape")?;
+        }
+        for (i, x) in e.extra_obstacles.iter().enumerate() {
+            let f = format!("episode.extra_obstacles[{i}]");
+            x.shape
+                .validate(&format!("{f}.shape"))
+                .map_err(|s| ConfigError::new(s.field, s.expected, s.found))?;
+            x.region.validate(&format!("{f}.region"), true)?;
+            nonneg(&format!("{f}.min_gap_m"), x.min_gap_m)?;
+        }
         if e.p_obs > 0.0 {
             // The obstacle must be able to matter: the region swept by its reference point,
             // grown by the shape's extent, has to overlap the workspace box.
@@ -467,6 +677,9 @@ impl EnvConfig {
             pos("termination.success_m", s)?;
         }
         pos("absent_distance_m", self.absent_distance_m)?;
+        self.sensor_head.validate().map_err(|e| {
+            ConfigError::new(format!("sensor_head.{}", e.field), e.expected, e.found)
+        })?;
         Ok(())
     }
 
@@ -490,6 +703,8 @@ impl EnvConfig {
             observation: Option<ObservationConfig>,
             #[serde(default)]
             absent_distance_m: Option<f64>,
+            #[serde(default)]
+            sensor_head: Option<SensorHeadConfig>,
         }
         let p: Partial = toml::from_str(text).map_err(|e| {
             ConfigError::new(
@@ -509,6 +724,7 @@ impl EnvConfig {
             termination: p.termination.unwrap_or(d.termination),
             observation: p.observation.unwrap_or(d.observation),
             absent_distance_m: p.absent_distance_m.unwrap_or(d.absent_distance_m),
+            sensor_head: p.sensor_head.unwrap_or(d.sensor_head),
         };
         cfg.validate()?;
         Ok(cfg)

@@ -148,6 +148,71 @@ fn arm_within(cfg: &EnvConfig, model: &RobotModel, scene: &Scene, q: &[f64], mar
     m.contact || m.min_link_dist_m < margin
 }
 
+/// Draws the sampled obstacle: its spec, and the same obstacle where it stands (after its motion,
+/// present from step 0), against which the sampling rules are checked.
+fn draw_obstacle(cfg: &EnvConfig, rng: &mut ChaCha8Rng) -> (ObstacleSpec, ObstacleSpec) {
+    let e = &cfg.episode;
+    let r = &e.obstacle_region;
+    let mut shape = e.obstacle_shape.clone();
+    let mut yaw = 0.0;
+    let mut stand = [0, 1, 2].map(|i| uniform(rng, r.min_m[i], r.max_m[i]));
+    if let Some(rs) = &e.random_shape {
+        shape = rs.draw(rng);
+        if rs.on_floor {
+            stand[2] = shape.local_bounds().1[2];
+        }
+        if rs.random_yaw {
+            yaw = uniform(rng, 0.0, std::f64::consts::PI);
+        }
+    }
+    let travel = e
+        .obstacle_move_steps
+        .map_or(0.0, |m| f64::from(m) * cfg.control.control_dt_s);
+    let spec = ObstacleSpec {
+        shape,
+        position_m: [0, 1, 2].map(|i| stand[i] - e.obstacle_velocity_mps[i] * travel),
+        yaw_rad: yaw,
+        appear_step: e.appear_step,
+        velocity_mps: e.obstacle_velocity_mps,
+        move_steps: e.obstacle_move_steps,
+        appear_after: None,
+    };
+    let standing = ObstacleSpec {
+        position_m: stand,
+        appear_step: 0,
+        velocity_mps: [0.0; 3],
+        move_steps: None,
+        ..spec.clone()
+    };
+    (spec, standing)
+}
+
+/// Smallest distance (m) between two obstacles placed at their step-0 poses.
+fn obstacle_gap(a: &ObstacleSpec, b: &ObstacleSpec) -> f64 {
+    let place = |o: &ObstacleSpec| {
+        let pose = Isometry3::from_parts(
+            Translation3::from(Vector3::from(o.position_m)),
+            UnitQuaternion::from_euler_angles(0.0, 0.0, o.yaw_rad),
+        );
+        o.shape
+            .parts()
+            .into_iter()
+            .map(move |(l, s)| (to_parry(&(pose * l)), s))
+            .collect::<Vec<_>>()
+    };
+    let (pa, pb) = (place(a), place(b));
+    let mut min = f64::INFINITY;
+    for (x, sx) in &pa {
+        for (y, sy) in &pb {
+            let d = parry3d::query::distance(x, &**sx, y, &**sy)
+                .map(|d| f64::from(d.distance))
+                .unwrap_or(0.0);
+            min = min.min(d);
+        }
+    }
+    min
+}
+
 /// Draws one episode per Algorithm 1. Deterministic in `rng`.
 pub fn sample(
     cfg: &EnvConfig,
@@ -194,20 +259,45 @@ pub fn sample(
             }
             continue;
         }
-        let r = &e.obstacle_region;
-        let obstacle = ObstacleSpec {
-            shape: e.obstacle_shape.clone(),
-            position_m: [0, 1, 2].map(|i| uniform(rng, r.min_m[i], r.max_m[i])),
-            yaw_rad: 0.0,
-            appear_step: e.appear_step,
-            velocity_mps: [0.0; 3],
-        };
-        let scene = Scene::new(vec![ObstacleSpec {
-            appear_step: 0,
-            ..obstacle.clone()
-        }]);
-        // Line 9: goal not inside the obstacle nor in the forbidden zone near it.
+        let (obstacle, standing) = draw_obstacle(cfg, rng);
+        // Line 9: goal not inside an obstacle nor in the forbidden zone near it (obstacles
+        // checked where they stand).
         let goal = point(rng, full_y);
+        let mut obstacles = vec![obstacle];
+        let mut standing = vec![standing];
+        let mut extras_ok = true;
+        for x in &e.extra_obstacles {
+            let mut p = [0, 1, 2].map(|i| uniform(rng, x.region.min_m[i], x.region.max_m[i]));
+            if x.mirror_y_to_goal && (p[1] >= 0.0) != (goal[1] >= 0.0) {
+                p[1] = -p[1];
+            }
+            let spec = ObstacleSpec {
+                shape: x.shape.clone(),
+                position_m: p,
+                yaw_rad: 0.0,
+                appear_step: x.appear_step,
+                velocity_mps: [0.0; 3],
+                move_steps: None,
+                appear_after: x.appear_after_first.then_some(0),
+            };
+            let stand = ObstacleSpec {
+                appear_step: 0,
+                appear_after: None,
+                ..spec.clone()
+            };
+            if standing
+                .iter()
+                .any(|o| obstacle_gap(o, &stand) < x.min_gap_m)
+            {
+                extras_ok = false;
+            }
+            obstacles.push(spec);
+            standing.push(stand);
+        }
+        if !extras_ok {
+            continue;
+        }
+        let scene = Scene::new(standing);
         let clear = |p: [f64; 3], margin: f64| {
             scene
                 .distance_to_point(&Vector3::from(p))
@@ -249,7 +339,7 @@ pub fn sample(
         return Ok(EpisodeSpec {
             start_m: start,
             goal_m: goal,
-            obstacles: vec![obstacle],
+            obstacles,
         });
     }
     Err(EnvError::Failed(format!(

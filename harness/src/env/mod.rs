@@ -18,8 +18,9 @@ use std::sync::Arc;
 
 use crate::sim::obstacle::{Measurement, Scene};
 use crate::sim::robot::{RobotError, RobotModel};
+use crate::sim::tof::{Reading, SensorHead};
 use crate::sim::{builtin_robot, Arm, BUILTIN_ROBOTS};
-use config::{ConfigError, EnvConfig, ObstacleDistance};
+use config::{ConfigError, DObsSource, EnvConfig, ObstacleDistance};
 pub use episode::EpisodeSpec;
 use reward::{INFO_DIM, INFO_NAMES};
 
@@ -85,8 +86,13 @@ pub struct StepRecord {
     pub vel_mps: [f64; 3],
     /// Commanded TCP target after workspace clipping (m).
     pub target_m: [f64; 3],
-    /// Ground-truth measurement.
+    /// The measurement the agent sees: `d_obs` and the obstacle vector from the configured
+    /// source (`observation.d_obs_source`); contact and link clearance are always exact.
     pub meas: Measurement,
+    /// Ground-truth `d_obs` (m) per `observation.obstacle_distance`, whatever the source.
+    pub d_obs_truth_m: f64,
+    /// The sensor head's held readings (empty without a head).
+    pub head: Vec<Reading>,
     /// Remaining IK position error of the commanded target (m).
     pub ik_err_m: f64,
     /// Whether the joint speed limits shortened this step.
@@ -113,6 +119,19 @@ pub struct ReachAvoidEnv {
     rng: ChaCha8Rng,
     ep: Option<Running>,
     record: StepRecord,
+    head: Option<SensorHead>,
+    head_seed: u64,
+}
+
+fn head_for(cfg: &EnvConfig, seed: u64) -> Result<Option<SensorHead>, BuildError> {
+    if cfg.observation.d_obs_source != DObsSource::SensorHead {
+        return Ok(None);
+    }
+    SensorHead::new(cfg.sensor_head.clone(), seed)
+        .map(Some)
+        .map_err(|e| {
+            ConfigError::new(format!("sensor_head.{}", e.field), e.expected, e.found).into()
+        })
 }
 
 impl ReachAvoidEnv {
@@ -165,7 +184,11 @@ impl ReachAvoidEnv {
             ik_err_m: 0.0,
             speed_limited: false,
             q: home.clone(),
+            d_obs_truth_m: cfg.absent_distance_m,
+            head: Vec::new(),
         };
+        let head_seed = agents::seed::derive_seed(&[&seed.to_string(), "sensor_head"]);
+        let head = head_for(&cfg, head_seed)?;
         Ok(Self {
             cfg,
             arm,
@@ -174,6 +197,8 @@ impl ReachAvoidEnv {
             rng: ChaCha8Rng::seed_from_u64(seed),
             ep: None,
             record,
+            head,
+            head_seed,
         })
     }
 
@@ -265,6 +290,9 @@ impl ReachAvoidEnv {
         }
         self.arm.reset(&sol.q);
         let scene = Scene::new(spec.obstacles.clone());
+        if let Some(h) = &mut self.head {
+            h.reset(self.arm.tcp(), &scene);
+        }
         let start_f32 = f32x3(self.arm.tcp().translation.vector.into());
         let goal_f32 = f32x3(spec.goal_m);
         self.ep = Some(Running {
@@ -275,7 +303,7 @@ impl ReachAvoidEnv {
             goal_f32,
             done: false,
         });
-        let meas = self.measure();
+        let (meas, d_obs_truth_m) = self.measure();
         self.record = StepRecord {
             t: 0,
             tcp_m: self.arm.tcp().translation.vector.into(),
@@ -285,29 +313,56 @@ impl ReachAvoidEnv {
             ik_err_m: sol.pos_err_m,
             speed_limited: false,
             q: self.arm.q().to_vec(),
+            d_obs_truth_m,
+            head: self.head_readings(),
         };
         Ok(self.observe())
     }
 
-    fn measure(&self) -> Measurement {
+    /// The measurement from the configured source, and the ground-truth `d_obs` (m).
+    fn measure(&self) -> (Measurement, f64) {
         let ep = self.ep.as_ref().expect("measure needs an episode");
+        let absent = self.cfg.absent_distance_m;
         let mut m = ep.scene.measure(
             &self.arm.tcp().translation.vector,
             &self.arm.model().shapes,
             self.arm.link_poses(),
-            self.cfg.absent_distance_m,
+            absent,
         );
         if self.cfg.observation.obstacle_distance == ObstacleDistance::Arm {
-            m.d_obs_m = m.min_link_dist_m.clamp(0.0, self.cfg.absent_distance_m);
+            m.d_obs_m = m.min_link_dist_m.clamp(0.0, absent);
         }
-        m
+        let truth = m.d_obs_m;
+        if let Some(h) = &self.head {
+            (m.d_obs_m, m.obstacle_vec_m) = match h.nearest() {
+                Some((d, v)) if d <= absent => (d, v),
+                _ => (absent, [0.0; 3]),
+            };
+        }
+        (m, truth)
+    }
+
+    fn head_readings(&self) -> Vec<Reading> {
+        self.head
+            .as_ref()
+            .map_or_else(Vec::new, |h| h.readings().to_vec())
+    }
+
+    /// The simulated sensor head, when `d_obs` comes from it.
+    pub fn sensor_head(&self) -> Option<&SensorHead> {
+        self.head.as_ref()
     }
 
     fn info(&self) -> [f32; INFO_DIM] {
         let ep = self.ep.as_ref().expect("info needs an episode");
         let m = &self.record.meas;
+        let d_obs = if self.cfg.reward.privileged_d_obs {
+            self.record.d_obs_truth_m
+        } else {
+            m.d_obs_m
+        };
         [
-            m.d_obs_m as f32,
+            d_obs as f32,
             if m.contact { 1.0 } else { 0.0 },
             ep.start_f32[0],
             ep.start_f32[1],
@@ -349,6 +404,29 @@ impl ReachAvoidEnv {
             desired_goal: g.to_vec(),
         }
     }
+}
+
+/// Per obstacle of `spec`: present in `scene` and passed by the TCP at `tcp` (m), i.e. the
+/// TCP's progress along start → goal is beyond the obstacle's reference point at `step`.
+fn passed_obstacles(
+    spec: &EpisodeSpec,
+    scene: &Scene,
+    tcp: &nalgebra::Vector3<f64>,
+    step: u32,
+    dt_s: f64,
+) -> Vec<bool> {
+    let s = nalgebra::Vector3::from(spec.start_m);
+    let u = nalgebra::Vector3::from(spec.goal_m) - s;
+    spec.obstacles
+        .iter()
+        .enumerate()
+        .map(|(i, o)| {
+            let moving = f64::from(o.move_steps.map_or(step, |m| step.min(m))) * dt_s;
+            let p = nalgebra::Vector3::from(o.position_m)
+                + nalgebra::Vector3::from(o.velocity_mps) * moving;
+            scene.has_appeared(i) && (tcp - s).dot(&u) >= (p - s).dot(&u)
+        })
+        .collect()
 }
 
 /// Batch lengths for goal dimension 3 and [`INFO_DIM`] info columns (no allocation: this runs
@@ -396,6 +474,9 @@ impl GoalEnv for ReachAvoidEnv {
     fn reset(&mut self, seed: Option<u64>) -> Result<GoalObs, EnvError> {
         if let Some(s) = seed {
             self.rng = ChaCha8Rng::seed_from_u64(s);
+            self.head_seed = agents::seed::derive_seed(&[&s.to_string(), "sensor_head"]);
+            self.head =
+                head_for(&self.cfg, self.head_seed).map_err(|e| EnvError::Failed(e.to_string()))?;
         }
         let spec = self.sample_episode()?;
         self.reset_to(spec)
@@ -435,6 +516,12 @@ impl GoalEnv for ReachAvoidEnv {
             &self.cfg.robot.ik,
         );
         // Joint speed limits: scale the whole joint step so the motion keeps its direction.
+        // The head samples the state at the start of the period (the latest simulated instant
+        // at or before its sampling times).
+        if let (Some(h), Some(ep)) = (&mut self.head, &self.ep) {
+            let t0 = f64::from(ep.t) * dt;
+            h.sample_due(t0, t0 + dt, self.arm.tcp(), &ep.scene);
+        }
         let q0 = self.arm.q_cmd().to_vec();
         let mut ratio: f64 = 1.0;
         for ((qt, qc), j) in sol.q.iter().zip(&q0).zip(&model.joints) {
@@ -453,13 +540,23 @@ impl GoalEnv for ReachAvoidEnv {
         // An obstacle due to appear waits until no arm collider is within
         // `appear_clearance_m`: the paper's operator puts obstacles into free space, not into
         // the arm (an obstacle born around a link is a collision no policy can avoid).
+        // One with `appear_after` also waits until the TCP has passed that earlier obstacle.
         let clearance = self.cfg.episode.appear_clearance_m;
         let (shapes, poses) = (&self.arm.model().shapes, self.arm.link_poses());
-        ep.scene.update_gated(ep.t, dt, |parts| {
-            clearance <= 0.0 || Scene::link_clearance(shapes, poses, parts) >= clearance
+        let tcp = self.arm.tcp().translation.vector;
+        let passed = passed_obstacles(&ep.spec, &ep.scene, &tcp, ep.t, dt);
+        let specs = ep.spec.obstacles.clone();
+        ep.scene.update_gated(ep.t, dt, |i, parts| {
+            specs[i]
+                .appear_after
+                .is_none_or(|j| passed.get(j) == Some(&true))
+                && (clearance <= 0.0 || Scene::link_clearance(shapes, poses, parts) >= clearance)
         });
         let t = ep.t;
-        let meas = self.measure();
+        if let Some(h) = &mut self.head {
+            h.deliver(f64::from(t) * dt);
+        }
+        let (meas, d_obs_truth_m) = self.measure();
         let p1: [f64; 3] = self.arm.tcp().translation.vector.into();
         if p1.iter().any(|v| !v.is_finite()) {
             self.ep.as_mut().expect("running").done = true;
@@ -476,6 +573,8 @@ impl GoalEnv for ReachAvoidEnv {
             ik_err_m: sol.pos_err_m,
             speed_limited: ratio > 1.0,
             q: self.arm.q().to_vec(),
+            d_obs_truth_m,
+            head: self.head_readings(),
         };
         let obs = self.observe();
         let info = self.info();

@@ -191,6 +191,9 @@ macro_rules! col {
     ($rows:expr, $name:literal, $f:expr) => {
         polars::prelude::Column::new($name.into(), $rows.iter().map($f).collect::<Vec<_>>())
     };
+    ($rows:expr, ($name:expr), $f:expr) => {
+        polars::prelude::Column::new($name.into(), $rows.iter().map($f).collect::<Vec<_>>())
+    };
 }
 
 /// `episodes.parquet`: the same rows and columns as `episodes.csv`.
@@ -263,7 +266,10 @@ pub fn write_steps(
     job: &Job,
     steps: &[(String, String, StepRow)],
 ) -> Result<(), String> {
-    let df = polars::prelude::DataFrame::new_infer_height(vec![
+    // Sensor-head columns only when a head was simulated: range (m), status and the implied
+    // obstacle point (m; NaN when the reading is not valid) per sensor.
+    let n_head = steps.iter().map(|s| s.2.head.len()).max().unwrap_or(0);
+    let mut cols = vec![
         col!(steps, "scenario", |_| job.scenario.name.clone()),
         col!(steps, "cell", |_| job.cell.id.clone()),
         col!(steps, "controller", |s| s.0.clone()),
@@ -278,17 +284,48 @@ pub fn write_steps(
         col!(steps, "tcp_y", |s| s.2.tcp_m[1]),
         col!(steps, "tcp_z", |s| s.2.tcp_m[2]),
         col!(steps, "d_obs_m", |s| s.2.d_obs_m),
+        col!(steps, "d_obs_truth_m", |s| s.2.d_obs_truth_m),
         col!(steps, "contact", |s| s.2.contact),
         col!(steps, "min_link_dist_m", |s| s.2.min_link_dist_m),
         col!(steps, "reward", |s| s.2.reward),
         col!(steps, "acting", |s| u32::from(s.2.acting)),
-    ])
-    .map_err(|e| e.to_string())?;
+    ];
+    let head = |r: &StepRow, i: usize| {
+        r.head
+            .get(i)
+            .copied()
+            .unwrap_or((f64::NAN, 255, [f64::NAN; 3]))
+    };
+    let point = |r: &StepRow, i: usize, k: usize| {
+        let (_, status, p) = head(r, i);
+        if status == 0 {
+            p[k]
+        } else {
+            f64::NAN
+        }
+    };
+    let mut header = String::from("scenario,cell,controller,variant,seed,episode,t,action_x,action_y,action_z,tcp_x,tcp_y,tcp_z,d_obs_m,d_obs_truth_m,contact,min_link_dist_m,reward,acting");
+    for i in 0..n_head {
+        cols.push(col!(steps, (format!("s{i}_range_m")), |s| head(&s.2, i).0));
+        cols.push(col!(steps, (format!("s{i}_status")), |s| u32::from(
+            head(&s.2, i).1
+        )));
+        for (k, axis) in ["x", "y", "z"].iter().enumerate() {
+            cols.push(col!(steps, (format!("s{i}_hit_{axis}")), |s| point(
+                &s.2, i, k
+            )));
+        }
+        header.push_str(&format!(
+            ",s{i}_range_m,s{i}_status,s{i}_hit_x,s{i}_hit_y,s{i}_hit_z"
+        ));
+    }
+    let df = polars::prelude::DataFrame::new_infer_height(cols).map_err(|e| e.to_string())?;
     write_parquet(&dir.join("steps.parquet"), df)?;
-    let mut s = String::from("scenario,cell,controller,variant,seed,episode,t,action_x,action_y,action_z,tcp_x,tcp_y,tcp_z,d_obs_m,contact,min_link_dist_m,reward,acting\n");
+    let mut s = header;
+    s.push('\n');
     for (c, v, r) in steps {
         s.push_str(&format!(
-            "{},{},{},{},{},{},{},{:?},{:?},{:?},{:?},{:?},{:?},{:?},{},{:?},{:?},{}\n",
+            "{},{},{},{},{},{},{},{:?},{:?},{:?},{:?},{:?},{:?},{:?},{:?},{},{:?},{:?},{}",
             quote(&job.scenario.name),
             job.cell.id,
             quote(c),
@@ -303,11 +340,22 @@ pub fn write_steps(
             r.tcp_m[1],
             r.tcp_m[2],
             r.d_obs_m,
+            r.d_obs_truth_m,
             r.contact,
             r.min_link_dist_m,
             r.reward,
             r.acting
         ));
+        for i in 0..n_head {
+            let (range, status, _) = head(r, i);
+            s.push_str(&format!(
+                ",{range:?},{status},{:?},{:?},{:?}",
+                point(r, i, 0),
+                point(r, i, 1),
+                point(r, i, 2)
+            ));
+        }
+        s.push('\n');
     }
     write_atomic(&dir.join("steps.csv"), &s)
 }

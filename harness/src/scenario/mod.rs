@@ -304,13 +304,18 @@ fn key_path_at(text: &str, line: usize) -> Option<String> {
     None
 }
 
-/// Merges `over` into `base` (tables recursively, everything else replaced).
+/// Merges `over` into `base` (tables recursively, everything else replaced; a table whose `kind`
+/// differs from the base's replaces it).
 pub fn merge(base: &mut toml::Value, over: toml::Value) {
     match (base, over) {
         (toml::Value::Table(b), toml::Value::Table(o)) => {
             for (k, v) in o {
                 match b.get_mut(&k) {
-                    Some(bv) if bv.is_table() && v.is_table() => merge(bv, v),
+                    // A tagged table of another kind (e.g. a cylinder over a cuboid obstacle
+                    // shape) replaces the base: merging would mix fields of two variants.
+                    Some(bv) if bv.is_table() && v.is_table() && !differs_in_kind(bv, &v) => {
+                        merge(bv, v)
+                    }
                     _ => {
                         b.insert(k, v);
                     }
@@ -319,6 +324,10 @@ pub fn merge(base: &mut toml::Value, over: toml::Value) {
         }
         (b, o) => *b = o,
     }
+}
+
+fn differs_in_kind(a: &toml::Value, b: &toml::Value) -> bool {
+    matches!((a.get("kind"), b.get("kind")), (Some(x), Some(y)) if x != y)
 }
 
 /// Sets `path` (dotted; `agents.NAME.x` addresses the agent named NAME) to `value`.

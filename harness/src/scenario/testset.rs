@@ -152,6 +152,8 @@ pub fn parse_csv(
                     yaw_rad: 0.0,
                     appear_step: appear,
                     velocity_mps: [0.0; 3],
+                    move_steps: None,
+                    appear_after: None,
                 }]
             } else {
                 vec![]

@@ -1,9 +1,10 @@
-//! The simulator: robot model, obstacles, and the arm in kinematic or physics mode. It knows
-//! nothing of runs, rewards or reports.
+//! The simulator: robot model, obstacles, the arm in kinematic or physics mode, and the wrist
+//! time-of-flight sensor head. It knows nothing of runs, rewards or reports.
 
 pub mod obstacle;
 pub mod physics;
 pub mod robot;
+pub mod tof;
 
 use nalgebra::Isometry3;
 use std::sync::Arc;

@@ -70,6 +70,15 @@ pub struct ObstacleSpec {
     /// Constant velocity (m/s), applied from step 0 whether or not the obstacle is present yet.
     #[serde(default)]
     pub velocity_mps: [f64; 3],
+    /// Steps during which the velocity applies; the obstacle then stands (e.g. a person who
+    /// walks in and stops). `None` = moves for the whole episode.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub move_steps: Option<u32>,
+    /// Index of an earlier obstacle of the episode that the TCP must have passed before this
+    /// one appears (besides `appear_step`): "a second obstacle placed after the first was
+    /// avoided". Passed = the TCP's progress along start → goal beyond that obstacle's.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub appear_after: Option<usize>,
 }
 
 /// Why an obstacle description is invalid.
@@ -231,6 +240,13 @@ impl ObstacleSpec {
                 });
             }
         }
+        if self.move_steps.is_some() && self.velocity_mps == [0.0; 3] {
+            return Err(ShapeError {
+                field: format!("{field}.move_steps"),
+                expected: "a non-zero velocity_mps to go with it".into(),
+                found: "velocity_mps = [0, 0, 0]".into(),
+            });
+        }
         if !self.yaw_rad.is_finite() {
             return Err(ShapeError {
                 field: format!("{field}.yaw_rad"),
@@ -284,6 +300,11 @@ impl Scene {
         scene
     }
 
+    /// Whether obstacle `i` has appeared.
+    pub fn has_appeared(&self, i: usize) -> bool {
+        self.appeared.get(i).copied().unwrap_or(false)
+    }
+
     /// The specs of this scene.
     pub fn specs(&self) -> &[ObstacleSpec] {
         &self.specs
@@ -292,26 +313,29 @@ impl Scene {
     /// Moves obstacles to their pose at `step` (time `step · dt_s`); an obstacle appears at its
     /// `appear_step` and stays present.
     pub fn update(&mut self, step: u32, dt_s: f64) {
-        self.update_gated(step, dt_s, |_| true);
+        self.update_gated(step, dt_s, |_, _| true);
     }
 
     /// As [`Scene::update`], but a due obstacle appears only once `admit` accepts its world parts
-    /// (e.g. "no arm collider within a margin"); until then it stays absent and is asked again at
-    /// the next step. Obstacles already present are not asked.
+    /// (called with the obstacle's index and its world parts, e.g. "no arm collider within a
+    /// margin"); until then it stays absent and is asked again at the next step. Obstacles
+    /// already present are not asked.
     pub fn update_gated(
         &mut self,
         step: u32,
         dt_s: f64,
-        mut admit: impl FnMut(&[(parry3d::math::Pose, SharedShape)]) -> bool,
+        mut admit: impl FnMut(usize, &[(parry3d::math::Pose, SharedShape)]) -> bool,
     ) {
-        let t = step as f64 * dt_s;
         self.live.clear();
-        for ((spec, parts), appeared) in self
+        for (i, ((spec, parts), appeared)) in self
             .specs
             .iter()
             .zip(&self.parts)
             .zip(self.appeared.iter_mut())
+            .enumerate()
         {
+            let moving = spec.move_steps.map_or(step, |m| step.min(m));
+            let t = f64::from(moving) * dt_s;
             let p = Vector3::from(spec.position_m) + Vector3::from(spec.velocity_mps) * t;
             let pose = Isometry3::from_parts(
                 Translation3::from(p),
@@ -321,7 +345,7 @@ impl Scene {
                 .iter()
                 .map(|(l, s)| (to_parry(&(pose * l)), s.clone()))
                 .collect();
-            if !*appeared && step >= spec.appear_step && admit(&world) {
+            if !*appeared && step >= spec.appear_step && admit(i, &world) {
                 *appeared = true;
             }
             self.live.push((*appeared, world));
@@ -345,6 +369,14 @@ impl Scene {
             }
         }
         min
+    }
+
+    /// World parts (parry pose, shape) of every obstacle present now.
+    pub fn present_parts(&self) -> impl Iterator<Item = &(parry3d::math::Pose, SharedShape)> + '_ {
+        self.live
+            .iter()
+            .filter(|(present, _)| *present)
+            .flat_map(|(_, parts)| parts.iter())
     }
 
     /// Whether any obstacle is present now.

@@ -1,0 +1,711 @@
+//! The wrist sensor head: a ring of ST VL53L1X time-of-flight sensors (paper §2.3.3, Figures
+//! 5–6) ray-cast against the obstacles, never against the robot. Each sensor returns a range and
+//! a range status like the chip; the head samples all sensors at its own rate (15 Hz), encodes
+//! the sample as the serial frame of [`crate::protocol::head_frame`] and delivers it after a
+//! latency, and the value is held until the next frame arrives, whatever the control period.
+//!
+//! The model (datasheet facts and assumptions: `../shared/notes/robot-sensor-protocol.md` §3;
+//! choices: `docs/faithfulness.md`), per sensor and sample:
+//! - `rays` directions spread uniformly over the solid angle of a cone of full angle `fov_deg`
+//!   around the sensor axis (a sunflower pattern);
+//! - every ray hitting an obstacle surface at range `r` with incidence angle `θ` returns weight
+//!   `w = ρ cos θ / r²`; the chip reports the weighted mean range `Σ w r / Σ w` (it averages
+//!   all photon times, so two targets in one cone read in between);
+//! - signal `S = Σ w / rays` (1/m²) below `min_signal_per_m2`, or no hit: no target (status 2,
+//!   range `8192 − 2` mm);
+//! - mean range below `min_range_m` (40 mm): `below_min` decides (clamped to 40 mm with status
+//!   0, as the chip's wrong-but-valid values in Short/Medium mode, or status 2);
+//! - beyond `near_max_fraction · mode_max_m`: status 4 (out of bounds) with probability
+//!   `p_out_of_bounds`;
+//! - Gaussian noise `σ = noise_sigma0_m + noise_slope · r`, a fixed per-sensor offset, range
+//!   quantised to millimetres; a frame repeats the previous readings with probability
+//!   `p_dropout`.
+//!
+//! The host takes `d_obs` as the smallest valid (status 0) reading within `max_range_m`
+//! (1.5 m), as the paper does.
+
+use nalgebra::{Isometry3, Point3, Unit, UnitQuaternion, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+use serde::{Deserialize, Serialize};
+use std::collections::VecDeque;
+
+use super::obstacle::Scene;
+use crate::protocol::head_frame::{self, FrameDecoder, HeadFrame, RawReading, MAX_SENSORS};
+
+/// VL53L1X range status: valid.
+pub const STATUS_VALID: u8 = 0;
+/// VL53L1X range status: signal fail (no target, too few photons).
+pub const STATUS_SIGNAL_FAIL: u8 = 2;
+/// VL53L1X range status: out of bounds (near the mode's maximum range).
+pub const STATUS_OUT_OF_BOUNDS: u8 = 4;
+/// The range the chip reports without a target, for status `s`: `8192 − s` mm.
+pub fn no_target_mm(status: u8) -> u16 {
+    8192 - u16::from(status)
+}
+
+/// What a sensor reports for a target closer than `min_range_m`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum BelowMin {
+    /// `min_range_m` with status 0 (Short/Medium mode: detected, range wrong, no error flag).
+    #[default]
+    Clamp,
+    /// No target, status 2 (Long mode).
+    SignalFail,
+}
+
+/// One sensor's mount on the head, in the TCP frame (z = tool axis, pointing out of the
+/// flange).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SensorMount {
+    /// Position of the sensor's aperture (m, TCP frame).
+    pub position_m: [f64; 3],
+    /// Viewing direction (TCP frame; normalised on use).
+    pub direction: [f64; 3],
+}
+
+/// The sensor head's configuration. Defaults: the paper's ten VL53L1X on one ring around the
+/// head, pointing radially outwards (layout and every assumption in `docs/faithfulness.md`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SensorHeadConfig {
+    /// Sensors on the ring (paper: 10).
+    pub count: usize,
+    /// Ring radius (m): the head's outer surface (the `sensor_head` collider has 0.045 m).
+    pub ring_radius_m: f64,
+    /// Ring centre along the tool axis from the TCP (m; negative = towards the flange). Default
+    /// −0.05, the middle of the 0.10 m head.
+    pub ring_offset_m: f64,
+    /// Azimuth of sensor 0 about the tool axis from the TCP frame's x axis (deg); the others
+    /// follow every 360°/count.
+    pub first_azimuth_deg: f64,
+    /// Tilt of every sensor axis from the ring plane towards the tool direction (deg; 0 =
+    /// radial).
+    pub tilt_deg: f64,
+    /// Explicit mounts; when set they replace the ring (`count` must match).
+    pub mounts: Option<Vec<SensorMount>>,
+    /// Full cone angle of each sensor (deg; datasheet: 27).
+    pub fov_deg: f64,
+    /// Rays cast per sensor and sample.
+    pub rays: usize,
+    /// Host-side range cap for `d_obs` (m; paper: 1.5).
+    pub max_range_m: f64,
+    /// Maximum range of the chip's distance mode (m; rays are cast this far). Default 3.6, Long
+    /// mode in the dark.
+    pub mode_max_m: f64,
+    /// Minimum specified distance (m; datasheet: 0.04).
+    pub min_range_m: f64,
+    /// Behaviour below `min_range_m`.
+    pub below_min: BelowMin,
+    /// Reflectance ρ of every obstacle surface (0, 1].
+    pub reflectance: f64,
+    /// Signal `Σ ρ cos θ / r² / rays` (1/m²) below which there is no target. Default 0.02: a
+    /// ρ = 0.5 target filling a tenth of the cone at 1.5 m.
+    pub min_signal_per_m2: f64,
+    /// Fraction of `mode_max_m` beyond which status 4 may be reported.
+    pub near_max_fraction: f64,
+    /// Probability of status 4 beyond `near_max_fraction · mode_max_m`.
+    pub p_out_of_bounds: f64,
+    /// Noise σ at zero range (m).
+    pub noise_sigma0_m: f64,
+    /// Growth of the noise σ with range (m per m).
+    pub noise_slope: f64,
+    /// σ of the fixed per-sensor offsets, drawn once per head (m); ignored with `offsets_m`.
+    pub offset_sigma_m: f64,
+    /// Explicit per-sensor offsets (m), one per sensor.
+    pub offsets_m: Option<Vec<f64>>,
+    /// Probability that a frame repeats the previous readings.
+    pub p_dropout: f64,
+    /// Sampling rate of the head (Hz; paper: 15).
+    pub rate_hz: f64,
+    /// Time from a sample's start to its frame's arrival at the host (s): the 50 ms timing
+    /// budget plus ~3 ms of UART transfer.
+    pub latency_s: f64,
+    /// Time of the first sample after an episode start (s).
+    pub phase_s: f64,
+}
+
+impl Default for SensorHeadConfig {
+    fn default() -> Self {
+        Self {
+            count: 10,
+            ring_radius_m: 0.045,
+            ring_offset_m: -0.05,
+            first_azimuth_deg: 0.0,
+            tilt_deg: 0.0,
+            mounts: None,
+            fov_deg: 27.0,
+            rays: 16,
+            max_range_m: 1.5,
+            mode_max_m: 3.6,
+            min_range_m: 0.04,
+            below_min: BelowMin::Clamp,
+            reflectance: 0.5,
+            min_signal_per_m2: 0.02,
+            near_max_fraction: 0.9,
+            p_out_of_bounds: 0.1,
+            noise_sigma0_m: 0.004,
+            noise_slope: 0.0075,
+            offset_sigma_m: 0.003,
+            offsets_m: None,
+            p_dropout: 0.01,
+            rate_hz: 15.0,
+            latency_s: 0.053,
+            phase_s: 0.0,
+        }
+    }
+}
+
+/// An invalid sensor-head setting: field (relative to `sensor_head`), expectation, value.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("sensor_head.{field}: expected {expected}, found {found}")]
+pub struct HeadConfigError {
+    /// Field name.
+    pub field: String,
+    /// What was expected.
+    pub expected: String,
+    /// What was found.
+    pub found: String,
+}
+
+impl SensorHeadConfig {
+    /// Checks every field.
+    pub fn validate(&self) -> Result<(), HeadConfigError> {
+        let err = |field: &str, expected: &str, found: String| HeadConfigError {
+            field: field.into(),
+            expected: expected.into(),
+            found,
+        };
+        let pos = |field: &str, v: f64| {
+            if v > 0.0 && v.is_finite() {
+                Ok(())
+            } else {
+                Err(err(field, "a positive finite number", v.to_string()))
+            }
+        };
+        let nonneg = |field: &str, v: f64| {
+            if v >= 0.0 && v.is_finite() {
+                Ok(())
+            } else {
+                Err(err(field, "a non-negative finite number", v.to_string()))
+            }
+        };
+        let prob = |field: &str, v: f64| {
+            if (0.0..=1.0).contains(&v) {
+                Ok(())
+            } else {
+                Err(err(field, "a probability in [0, 1]", v.to_string()))
+            }
+        };
+        if self.count == 0 || self.count > MAX_SENSORS {
+            return Err(err(
+                "count",
+                &format!("1 to {MAX_SENSORS} sensors"),
+                self.count.to_string(),
+            ));
+        }
+        if let Some(m) = &self.mounts {
+            if m.len() != self.count {
+                return Err(err(
+                    "mounts",
+                    &format!("{} mounts (count)", self.count),
+                    m.len().to_string(),
+                ));
+            }
+            for (i, s) in m.iter().enumerate() {
+                let n = Vector3::from(s.direction).norm();
+                if !(n > 1e-9 && n.is_finite()) || s.position_m.iter().any(|v| !v.is_finite()) {
+                    return Err(err(
+                        &format!("mounts[{i}]"),
+                        "a finite position and a non-zero direction",
+                        format!("{s:?}"),
+                    ));
+                }
+            }
+        }
+        if let Some(o) = &self.offsets_m {
+            if o.len() != self.count || o.iter().any(|v| !v.is_finite()) {
+                return Err(err(
+                    "offsets_m",
+                    &format!("{} finite offsets (m)", self.count),
+                    format!("{o:?}"),
+                ));
+            }
+        }
+        nonneg("ring_radius_m", self.ring_radius_m)?;
+        for (f, v) in [
+            ("ring_offset_m", self.ring_offset_m),
+            ("first_azimuth_deg", self.first_azimuth_deg),
+            ("tilt_deg", self.tilt_deg),
+        ] {
+            if !v.is_finite() {
+                return Err(err(f, "a finite number", v.to_string()));
+            }
+        }
+        if !(self.fov_deg > 0.0 && self.fov_deg < 180.0) {
+            return Err(err(
+                "fov_deg",
+                "an angle in (0, 180)",
+                self.fov_deg.to_string(),
+            ));
+        }
+        if self.rays == 0 {
+            return Err(err("rays", "at least 1", "0".into()));
+        }
+        pos("max_range_m", self.max_range_m)?;
+        pos("mode_max_m", self.mode_max_m)?;
+        if self.mode_max_m > 8.0 {
+            return Err(err(
+                "mode_max_m",
+                "at most 8 m (ranges are u16 millimetres below 8190)",
+                self.mode_max_m.to_string(),
+            ));
+        }
+        nonneg("min_range_m", self.min_range_m)?;
+        if !(self.reflectance > 0.0 && self.reflectance <= 1.0) {
+            return Err(err(
+                "reflectance",
+                "a reflectance in (0, 1]",
+                self.reflectance.to_string(),
+            ));
+        }
+        nonneg("min_signal_per_m2", self.min_signal_per_m2)?;
+        prob("near_max_fraction", self.near_max_fraction)?;
+        prob("p_out_of_bounds", self.p_out_of_bounds)?;
+        nonneg("noise_sigma0_m", self.noise_sigma0_m)?;
+        nonneg("noise_slope", self.noise_slope)?;
+        nonneg("offset_sigma_m", self.offset_sigma_m)?;
+        prob("p_dropout", self.p_dropout)?;
+        pos("rate_hz", self.rate_hz)?;
+        nonneg("latency_s", self.latency_s)?;
+        nonneg("phase_s", self.phase_s)?;
+        Ok(())
+    }
+
+    /// The mounts: the explicit list or the ring.
+    pub fn resolved_mounts(&self) -> Vec<SensorMount> {
+        if let Some(m) = &self.mounts {
+            return m.clone();
+        }
+        let (st, ct) = self.tilt_deg.to_radians().sin_cos();
+        (0..self.count)
+            .map(|i| {
+                let phi =
+                    (self.first_azimuth_deg + 360.0 * i as f64 / self.count as f64).to_radians();
+                let (s, c) = phi.sin_cos();
+                SensorMount {
+                    position_m: [
+                        self.ring_radius_m * c,
+                        self.ring_radius_m * s,
+                        self.ring_offset_m,
+                    ],
+                    direction: [ct * c, ct * s, st],
+                }
+            })
+            .collect()
+    }
+}
+
+/// Ray directions of one sensor in its own frame (z = axis): `n` directions uniform in solid
+/// angle over a cone of half angle `half_angle_rad` (sunflower pattern: equal-area rings, golden
+/// angle azimuths).
+pub fn cone_rays(n: usize, half_angle_rad: f64) -> Vec<Vector3<f64>> {
+    let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
+    let cos_max = half_angle_rad.cos();
+    (0..n)
+        .map(|k| {
+            let cos_t = if n == 1 {
+                1.0
+            } else {
+                1.0 - (k as f64 + 0.5) / n as f64 * (1.0 - cos_max)
+            };
+            let sin_t = (1.0 - cos_t * cos_t).max(0.0).sqrt();
+            let (s, c) = (k as f64 * golden).sin_cos();
+            Vector3::new(sin_t * c, sin_t * s, cos_t)
+        })
+        .collect()
+}
+
+/// One sensor's delivered reading, with the geometry it was taken at.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Reading {
+    /// Range (m) as reported (`8192 − status` mm when there is no target).
+    pub range_m: f64,
+    /// Range status (0 valid).
+    pub status: u8,
+    /// Sensor aperture at the sample (m, base frame).
+    pub origin_m: [f64; 3],
+    /// Unit viewing direction at the sample (base frame).
+    pub direction: [f64; 3],
+}
+
+impl Reading {
+    /// Whether the host uses this reading: status 0 within `max_range_m`.
+    pub fn usable(&self, max_range_m: f64) -> bool {
+        self.status == STATUS_VALID && self.range_m <= max_range_m
+    }
+
+    /// The obstacle point the reading implies: aperture + range along the axis (m, base frame).
+    pub fn point_m(&self) -> [f64; 3] {
+        [0, 1, 2].map(|i| self.origin_m[i] + self.direction[i] * self.range_m)
+    }
+}
+
+struct Mount {
+    origin: Point3<f64>,
+    axis: Unit<Vector3<f64>>,
+    rot: UnitQuaternion<f64>,
+}
+
+struct Pending {
+    deliver_s: f64,
+    bytes: Vec<u8>,
+    tcp: Isometry3<f64>,
+}
+
+/// The simulated head: chip model, sampling clock, serial frames and delivery.
+pub struct SensorHead {
+    cfg: SensorHeadConfig,
+    mounts: Vec<Mount>,
+    rays: Vec<Vector3<f64>>,
+    offsets: Vec<f64>,
+    rng: ChaCha8Rng,
+    next_k: u64,
+    seq: u16,
+    last_raw: Vec<RawReading>,
+    pending: VecDeque<Pending>,
+    decoder: FrameDecoder,
+    current: Vec<Reading>,
+    frames_delivered: u64,
+    /// Scratch: bounding spheres (centre, radius; m) of the present parts.
+    spheres: Vec<(Vector3<f64>, f64)>,
+    /// Scratch: the parts that may lie inside the current sensor's cone.
+    candidates: Vec<(parry3d::math::Pose, parry3d::shape::SharedShape)>,
+}
+
+impl SensorHead {
+    /// Builds a head from a validated configuration; `seed` seeds offsets, noise and dropouts.
+    pub fn new(cfg: SensorHeadConfig, seed: u64) -> Result<Self, HeadConfigError> {
+        cfg.validate()?;
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let mounts = cfg
+            .resolved_mounts()
+            .iter()
+            .map(|m| {
+                let axis = Unit::new_normalize(Vector3::from(m.direction));
+                let rot =
+                    UnitQuaternion::rotation_between(&Vector3::z(), &axis).unwrap_or_else(|| {
+                        // Axis exactly −z: any half turn about a perpendicular axis.
+                        UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI)
+                    });
+                Mount {
+                    origin: Point3::from(Vector3::from(m.position_m)),
+                    axis,
+                    rot,
+                }
+            })
+            .collect();
+        let offsets = match &cfg.offsets_m {
+            Some(o) => o.clone(),
+            None => {
+                let n = Normal::new(0.0, cfg.offset_sigma_m.max(0.0))
+                    .unwrap_or_else(|_| Normal::new(0.0, 0.0).expect("σ = 0 is valid"));
+                (0..cfg.count).map(|_| n.sample(&mut rng)).collect()
+            }
+        };
+        let rays = cone_rays(cfg.rays, cfg.fov_deg.to_radians() / 2.0);
+        let n = cfg.count;
+        Ok(Self {
+            mounts,
+            rays,
+            offsets,
+            rng,
+            next_k: 0,
+            seq: 0,
+            last_raw: vec![
+                RawReading {
+                    range_mm: no_target_mm(STATUS_SIGNAL_FAIL),
+                    status: STATUS_SIGNAL_FAIL,
+                };
+                n
+            ],
+            pending: VecDeque::new(),
+            decoder: FrameDecoder::expecting(n),
+            current: Vec::new(),
+            frames_delivered: 0,
+            spheres: Vec::new(),
+            candidates: Vec::new(),
+            cfg,
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &SensorHeadConfig {
+        &self.cfg
+    }
+
+    /// Number of sensors.
+    pub fn count(&self) -> usize {
+        self.mounts.len()
+    }
+
+    /// The fixed per-sensor offsets (m).
+    pub fn offsets_m(&self) -> &[f64] {
+        &self.offsets
+    }
+
+    /// Sensor `i`'s aperture and unit axis in the base frame for the TCP pose `tcp`.
+    pub fn sensor_pose(&self, i: usize, tcp: &Isometry3<f64>) -> (Point3<f64>, Vector3<f64>) {
+        let m = &self.mounts[i];
+        (tcp * m.origin, tcp.rotation * m.axis.into_inner())
+    }
+
+    /// Sensor `i`'s ray directions (unit, base frame) for the TCP pose `tcp`.
+    pub fn ray_directions(&self, i: usize, tcp: &Isometry3<f64>) -> Vec<Vector3<f64>> {
+        let rot = tcp.rotation * self.mounts[i].rot;
+        self.rays.iter().map(|r| rot * r).collect()
+    }
+
+    /// One instantaneous reading of every sensor (the chip model, with noise) for the TCP at
+    /// `tcp` and the obstacles present in `scene`. Only obstacles are cast against: the head
+    /// never sees the robot.
+    pub fn measure(&mut self, tcp: &Isometry3<f64>, scene: &Scene) -> Vec<RawReading> {
+        let Self {
+            cfg: c,
+            mounts,
+            rays,
+            offsets,
+            rng,
+            spheres,
+            candidates,
+            ..
+        } = self;
+        // Bounding spheres of the present parts, once per sample.
+        spheres.clear();
+        spheres.extend(scene.present_parts().map(|(pose, shape)| {
+            let bb = shape.compute_aabb(pose);
+            let centre = Vector3::new(
+                f64::from(bb.mins.x + bb.maxs.x) / 2.0,
+                f64::from(bb.mins.y + bb.maxs.y) / 2.0,
+                f64::from(bb.mins.z + bb.maxs.z) / 2.0,
+            );
+            (centre, f64::from((bb.maxs - bb.mins).length()) / 2.0)
+        }));
+        let half = c.fov_deg.to_radians() / 2.0;
+        let mut out = Vec::with_capacity(mounts.len());
+        for (i, m) in mounts.iter().enumerate() {
+            let origin = tcp * m.origin;
+            let axis = tcp.rotation * m.axis.into_inner();
+            let rot = tcp.rotation * m.rot;
+            let o32 = parry3d::math::Vector::new(origin.x as f32, origin.y as f32, origin.z as f32);
+            // Cull parts whose bounding sphere lies outside the cone or beyond the mode range.
+            candidates.clear();
+            candidates.extend(
+                scene
+                    .present_parts()
+                    .zip(spheres.iter())
+                    .filter(|(_, (centre, radius))| {
+                        let to = centre - origin.coords;
+                        let d = to.norm();
+                        if d <= *radius {
+                            return true;
+                        }
+                        if d - radius > c.mode_max_m {
+                            return false;
+                        }
+                        let angle = (to.dot(&axis) / d).clamp(-1.0, 1.0).acos();
+                        angle - (radius / d).asin() <= half
+                    })
+                    .map(|(part, _)| part.clone()),
+            );
+            let (mut sw, mut swr) = (0.0f64, 0.0f64);
+            if !candidates.is_empty() {
+                for r in rays.iter() {
+                    let d = rot * r;
+                    let ray = parry3d::query::Ray::new(
+                        o32,
+                        parry3d::math::Vector::new(d.x as f32, d.y as f32, d.z as f32),
+                    );
+                    let mut best: Option<(f64, f64)> = None;
+                    for (pose, shape) in candidates.iter() {
+                        if let Some(hit) =
+                            shape.cast_ray_and_get_normal(pose, &ray, c.mode_max_m as f32, true)
+                        {
+                            let toi = f64::from(hit.time_of_impact);
+                            if best.is_none_or(|(b, _)| toi < b) {
+                                let n = hit.normal;
+                                let cos_inc = -(f64::from(n.x) * d.x
+                                    + f64::from(n.y) * d.y
+                                    + f64::from(n.z) * d.z);
+                                best = Some((toi, cos_inc.clamp(0.0, 1.0)));
+                            }
+                        }
+                    }
+                    if let Some((r, cos_inc)) = best {
+                        // A ray starting inside an obstacle (r = 0) counts as the nearest
+                        // possible return.
+                        let r = r.max(1e-4);
+                        let w = c.reflectance * cos_inc.max(1e-3) / (r * r);
+                        sw += w;
+                        swr += w * r;
+                    }
+                }
+            }
+            let signal = sw / rays.len() as f64;
+            let no_target = RawReading {
+                range_mm: no_target_mm(STATUS_SIGNAL_FAIL),
+                status: STATUS_SIGNAL_FAIL,
+            };
+            let reading = if sw <= 0.0 || signal < c.min_signal_per_m2 {
+                no_target
+            } else {
+                let r_mean = swr / sw;
+                if r_mean < c.min_range_m {
+                    match c.below_min {
+                        BelowMin::Clamp => RawReading {
+                            range_mm: (c.min_range_m * 1e3).round() as u16,
+                            status: STATUS_VALID,
+                        },
+                        BelowMin::SignalFail => no_target,
+                    }
+                } else if r_mean > c.mode_max_m {
+                    no_target
+                } else {
+                    let sigma = c.noise_sigma0_m + c.noise_slope * r_mean;
+                    let noise = if sigma > 0.0 {
+                        Normal::new(0.0, sigma)
+                            .map(|n| n.sample(rng))
+                            .unwrap_or(0.0)
+                    } else {
+                        0.0
+                    };
+                    let value = (r_mean + offsets[i] + noise).max(0.0);
+                    let status = if r_mean > c.near_max_fraction * c.mode_max_m
+                        && rng.random::<f64>() < c.p_out_of_bounds
+                    {
+                        STATUS_OUT_OF_BOUNDS
+                    } else {
+                        STATUS_VALID
+                    };
+                    RawReading {
+                        range_mm: (value * 1e3).round().min(8000.0) as u16,
+                        status,
+                    }
+                }
+            };
+            out.push(reading);
+        }
+        out
+    }
+
+    fn period_s(&self) -> f64 {
+        1.0 / self.cfg.rate_hz
+    }
+
+    fn sample_time(&self, k: u64) -> f64 {
+        self.cfg.phase_s + k as f64 * self.period_s()
+    }
+
+    /// Starts an episode at time 0: the head has been running, so a frame of the current scene is
+    /// available at once; the next sample is taken at `phase_s` (or one period later when the
+    /// phase is 0).
+    pub fn reset(&mut self, tcp: &Isometry3<f64>, scene: &Scene) {
+        self.pending.clear();
+        self.decoder = FrameDecoder::expecting(self.count());
+        let raw = self.measure(tcp, scene);
+        self.enqueue(0.0, raw, *tcp, true);
+        self.deliver(0.0);
+        self.next_k = u64::from(self.cfg.phase_s <= 0.0);
+    }
+
+    /// Takes every sample due in `[from_s, to_s)` from the state given (the simulated state at
+    /// `from_s`, the latest one at or before those instants).
+    pub fn sample_due(&mut self, from_s: f64, to_s: f64, tcp: &Isometry3<f64>, scene: &Scene) {
+        while self.sample_time(self.next_k) < to_s - 1e-12 {
+            let ts = self.sample_time(self.next_k).max(from_s);
+            let raw = if self.rng.random::<f64>() < self.cfg.p_dropout {
+                self.last_raw.clone()
+            } else {
+                self.measure(tcp, scene)
+            };
+            self.enqueue(ts, raw, *tcp, false);
+            self.next_k += 1;
+        }
+    }
+
+    fn enqueue(&mut self, ts: f64, raw: Vec<RawReading>, tcp: Isometry3<f64>, immediate: bool) {
+        let frame = HeadFrame {
+            seq: self.seq,
+            time_us: ((ts * 1e6) as u64 & 0xFFFF_FFFF) as u32,
+            readings: raw.clone(),
+        };
+        self.seq = self.seq.wrapping_add(1);
+        self.last_raw = raw;
+        let mut bytes = Vec::with_capacity(head_frame::frame_len(frame.readings.len()));
+        if head_frame::encode(&frame, &mut bytes).is_ok() {
+            let deliver_s = if immediate {
+                ts
+            } else {
+                ts + self.cfg.latency_s
+            };
+            self.pending.push_back(Pending {
+                deliver_s,
+                bytes,
+                tcp,
+            });
+        }
+    }
+
+    /// Delivers every frame that has arrived by `now_s`; the latest becomes the held reading.
+    pub fn deliver(&mut self, now_s: f64) {
+        while self
+            .pending
+            .front()
+            .is_some_and(|p| p.deliver_s <= now_s + 1e-12)
+        {
+            let Some(p) = self.pending.pop_front() else {
+                break;
+            };
+            for frame in self.decoder.push(&p.bytes) {
+                self.current = frame
+                    .readings
+                    .iter()
+                    .enumerate()
+                    .map(|(i, r)| {
+                        let (o, d) = self.sensor_pose(i, &p.tcp);
+                        Reading {
+                            range_m: f64::from(r.range_mm) * 1e-3,
+                            status: r.status,
+                            origin_m: o.coords.into(),
+                            direction: d.into(),
+                        }
+                    })
+                    .collect();
+                self.frames_delivered += 1;
+            }
+        }
+    }
+
+    /// The held readings (the latest delivered frame).
+    pub fn readings(&self) -> &[Reading] {
+        &self.current
+    }
+
+    /// Frames delivered since construction.
+    pub fn frames_delivered(&self) -> u64 {
+        self.frames_delivered
+    }
+
+    /// The host's `d_obs`: the smallest usable reading (m) and the vector from that sensor's
+    /// aperture to the point it implies (m, base frame); `None` when no sensor sees a target.
+    pub fn nearest(&self) -> Option<(f64, [f64; 3])> {
+        self.current
+            .iter()
+            .filter(|r| r.usable(self.cfg.max_range_m))
+            .min_by(|a, b| a.range_m.total_cmp(&b.range_m))
+            .map(|r| (r.range_m, r.direction.map(|d| d * r.range_m)))
+    }
+}

@@ -311,9 +311,17 @@ impl Scene {
     }
 
     /// Moves obstacles to their pose at `step` (time `step · dt_s`); an obstacle appears at its
-    /// `appear_step` and stays present.
+    /// `appear_step` and stays present (one with `appear_after` never appears here; see
+    /// [`Scene::update_gated`]).
     pub fn update(&mut self, step: u32, dt_s: f64) {
-        self.update_gated(step, dt_s, |_, _| true);
+        // Only the environment knows whether the TCP has passed an obstacle: one that waits
+        // for that (`appear_after`) appears only through `update_gated`.
+        let waits: Vec<bool> = self
+            .specs
+            .iter()
+            .map(|s| s.appear_after.is_some())
+            .collect();
+        self.update_gated(step, dt_s, |i, _| !waits[i]);
     }
 
     /// As [`Scene::update`], but a due obstacle appears only once `admit` accepts its world parts

@@ -70,11 +70,7 @@ pub fn redraw_obstacles(
 ) -> Result<EpisodeSpec, EnvError> {
     let e = &cfg.episode;
     let r = &e.obstacle_region;
-    let pose_q = |p: [f64; 3]| {
-        let target = Isometry3::from_parts(Translation3::new(p[0], p[1], p[2]), tool_rot);
-        let sol = model.ik(&target, home, home, &cfg.robot.ik);
-        sol.converged.then_some(sol.q)
-    };
+    let pose_q = |p: [f64; 3]| ik_at(cfg, model, home, tool_rot, p);
     let (Some(q_goal), Some(q_start)) = (pose_q(spec.goal_m), pose_q(spec.start_m)) else {
         return Err(EnvError::Failed(format!(
             "start {:?} or goal {:?} is not reachable",
@@ -126,6 +122,20 @@ pub fn redraw_obstacles(
         obstacles,
         ..spec.clone()
     })
+}
+
+/// Joint angles (rad) that put the TCP at `p` (m) with the fixed tool orientation, solved from
+/// home; `None` when IK does not converge.
+fn ik_at(
+    cfg: &EnvConfig,
+    model: &RobotModel,
+    home: &[f64],
+    tool_rot: UnitQuaternion<f64>,
+    p: [f64; 3],
+) -> Option<Vec<f64>> {
+    let target = Isometry3::from_parts(Translation3::new(p[0], p[1], p[2]), tool_rot);
+    let sol = model.ik(&target, home, home, &cfg.robot.ik);
+    sol.converged.then_some(sol.q)
 }
 
 /// Whether any arm collider at joint angles `q` comes closer than `margin` (m; 0 = touches) to an
@@ -223,11 +233,7 @@ pub fn sample(
 ) -> Result<EpisodeSpec, EnvError> {
     let e = &cfg.episode;
     let ws = &e.workspace;
-    let reachable = |p: [f64; 3]| -> Option<Vec<f64>> {
-        let target = Isometry3::from_parts(Translation3::new(p[0], p[1], p[2]), tool_rot);
-        let sol = model.ik(&target, home, home, &cfg.robot.ik);
-        sol.converged.then_some(sol.q)
-    };
+    let reachable = |p: [f64; 3]| ik_at(cfg, model, home, tool_rot, p);
     let point = |rng: &mut ChaCha8Rng, y: (f64, f64)| -> [f64; 3] {
         [
             uniform(rng, ws.min_m[0], ws.max_m[0]),

@@ -329,6 +329,34 @@ pub fn cone_rays(n: usize, half_angle_rad: f64) -> Vec<Vector3<f64>> {
         .collect()
 }
 
+/// Whether the ray `origin + t·dir`, `0 ≤ t ≤ t_max`, meets the box `[lo, hi]` (slab test).
+fn ray_meets_box(
+    origin: &Vector3<f64>,
+    dir: &Vector3<f64>,
+    lo: &Vector3<f64>,
+    hi: &Vector3<f64>,
+    t_max: f64,
+) -> bool {
+    let (mut t0, mut t1) = (0.0f64, t_max);
+    for k in 0..3 {
+        if dir[k].abs() < 1e-12 {
+            if origin[k] < lo[k] || origin[k] > hi[k] {
+                return false;
+            }
+            continue;
+        }
+        let inv = 1.0 / dir[k];
+        let (a, b) = ((lo[k] - origin[k]) * inv, (hi[k] - origin[k]) * inv);
+        let (a, b) = if a <= b { (a, b) } else { (b, a) };
+        t0 = t0.max(a);
+        t1 = t1.min(b);
+        if t0 > t1 + 1e-9 {
+            return false;
+        }
+    }
+    true
+}
+
 /// One sensor's delivered reading, with the geometry it was taken at.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Reading {
@@ -380,10 +408,15 @@ pub struct SensorHead {
     decoder: FrameDecoder,
     current: Vec<Reading>,
     frames_delivered: u64,
-    /// Scratch: bounding spheres (centre, radius; m) of the present parts.
-    spheres: Vec<(Vector3<f64>, f64)>,
-    /// Scratch: the parts that may lie inside the current sensor's cone.
-    candidates: Vec<(parry3d::math::Pose, parry3d::shape::SharedShape)>,
+    /// Scratch: world AABBs (min, max corner; m) of the present parts.
+    spheres: Vec<(Vector3<f64>, Vector3<f64>)>,
+    /// Scratch: the parts in front of the current sensor, with their AABBs.
+    candidates: Vec<(
+        parry3d::math::Pose,
+        parry3d::shape::SharedShape,
+        Vector3<f64>,
+        Vector3<f64>,
+    )>,
 }
 
 impl SensorHead {
@@ -483,44 +516,37 @@ impl SensorHead {
             candidates,
             ..
         } = self;
-        // Bounding spheres of the present parts, once per sample.
+        // World AABBs of the present parts, once per sample: the cheap tests below skip parry
+        // for every sensor and ray that cannot hit a part.
         spheres.clear();
         spheres.extend(scene.present_parts().map(|(pose, shape)| {
             let bb = shape.compute_aabb(pose);
-            let centre = Vector3::new(
-                f64::from(bb.mins.x + bb.maxs.x) / 2.0,
-                f64::from(bb.mins.y + bb.maxs.y) / 2.0,
-                f64::from(bb.mins.z + bb.maxs.z) / 2.0,
-            );
-            (centre, f64::from((bb.maxs - bb.mins).length()) / 2.0)
+            let v = |p: parry3d::math::Vector| {
+                Vector3::new(f64::from(p.x), f64::from(p.y), f64::from(p.z))
+            };
+            (v(bb.mins), v(bb.maxs))
         }));
-        let half = c.fov_deg.to_radians() / 2.0;
         let mut out = Vec::with_capacity(mounts.len());
         for (i, m) in mounts.iter().enumerate() {
             let origin = tcp * m.origin;
             let axis = tcp.rotation * m.axis.into_inner();
-            let rot = tcp.rotation * m.rot;
+            let rot = (tcp.rotation * m.rot).to_rotation_matrix();
             let o32 = parry3d::math::Vector::new(origin.x as f32, origin.y as f32, origin.z as f32);
-            // Cull parts whose bounding sphere lies outside the cone or beyond the mode range.
+            // A part can be seen only if some corner of its box lies in front of the aperture.
             candidates.clear();
-            candidates.extend(
-                scene
-                    .present_parts()
-                    .zip(spheres.iter())
-                    .filter(|(_, (centre, radius))| {
-                        let to = centre - origin.coords;
-                        let d = to.norm();
-                        if d <= *radius {
-                            return true;
-                        }
-                        if d - radius > c.mode_max_m {
-                            return false;
-                        }
-                        let angle = (to.dot(&axis) / d).clamp(-1.0, 1.0).acos();
-                        angle - (radius / d).asin() <= half
-                    })
-                    .map(|(part, _)| part.clone()),
-            );
+            for (part, (lo, hi)) in scene.present_parts().zip(spheres.iter()) {
+                let in_front = (0..8).any(|k| {
+                    let corner = Vector3::new(
+                        if k & 1 == 0 { lo.x } else { hi.x },
+                        if k & 2 == 0 { lo.y } else { hi.y },
+                        if k & 4 == 0 { lo.z } else { hi.z },
+                    );
+                    (corner - origin.coords).dot(&axis) > 0.0
+                });
+                if in_front {
+                    candidates.push((part.0, part.1.clone(), *lo, *hi));
+                }
+            }
             let (mut sw, mut swr) = (0.0f64, 0.0f64);
             if !candidates.is_empty() {
                 for r in rays.iter() {
@@ -530,9 +556,13 @@ impl SensorHead {
                         parry3d::math::Vector::new(d.x as f32, d.y as f32, d.z as f32),
                     );
                     let mut best: Option<(f64, f64)> = None;
-                    for (pose, shape) in candidates.iter() {
+                    for (pose, shape, lo, hi) in candidates.iter() {
+                        let limit = best.map_or(c.mode_max_m, |(b, _)| b);
+                        if !ray_meets_box(&origin.coords, &d, lo, hi, limit) {
+                            continue;
+                        }
                         if let Some(hit) =
-                            shape.cast_ray_and_get_normal(pose, &ray, c.mode_max_m as f32, true)
+                            shape.cast_ray_and_get_normal(pose, &ray, limit as f32, true)
                         {
                             let toi = f64::from(hit.time_of_impact);
                             if best.is_none_or(|(b, _)| toi < b) {

@@ -39,9 +39,9 @@ fn a_moving_obstacle_stands_still_after_its_move_steps() {
             s.distance_to_point(&probe).unwrap()
         })
         .collect();
-    for k in 0..10 {
+    for (k, dk) in d.iter().enumerate() {
         let want = 2.0 - 0.8 * dt * (k.min(5) as f64) - 0.05;
-        assert!((d[k] - want).abs() < 1e-5, "step {k}: {} want {want}", d[k]);
+        assert!((dk - want).abs() < 1e-5, "step {k}: {dk} want {want}");
     }
 }
 
@@ -112,8 +112,8 @@ fn random_shapes_stand_on_the_floor_within_their_ranges() {
             }
             ShapeSpec::Cuboid { size_m } => {
                 cub += 1;
-                for i in 0..3 {
-                    assert!((rs.cuboid_min_m[i]..=rs.cuboid_max_m[i]).contains(&size_m[i]));
+                for (i, s) in size_m.iter().enumerate() {
+                    assert!((rs.cuboid_min_m[i]..=rs.cuboid_max_m[i]).contains(s));
                 }
                 assert!(
                     (o.position_m[2] - size_m[2] / 2.0).abs() < 1e-6,

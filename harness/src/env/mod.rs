@@ -543,13 +543,21 @@ impl GoalEnv for ReachAvoidEnv {
         // One with `appear_after` also waits until the TCP has passed that earlier obstacle.
         let clearance = self.cfg.episode.appear_clearance_m;
         let (shapes, poses) = (&self.arm.model().shapes, self.arm.link_poses());
-        let tcp = self.arm.tcp().translation.vector;
-        let passed = passed_obstacles(&ep.spec, &ep.scene, &tcp, ep.t, dt);
-        let specs = ep.spec.obstacles.clone();
+        // Per obstacle: may it appear as far as `appear_after` goes (empty = no such obstacle,
+        // the common case, which then costs nothing).
+        let after_ok: Vec<bool> = if ep.spec.obstacles.iter().any(|o| o.appear_after.is_some()) {
+            let tcp = self.arm.tcp().translation.vector;
+            let passed = passed_obstacles(&ep.spec, &ep.scene, &tcp, ep.t, dt);
+            ep.spec
+                .obstacles
+                .iter()
+                .map(|o| o.appear_after.is_none_or(|j| passed.get(j) == Some(&true)))
+                .collect()
+        } else {
+            Vec::new()
+        };
         ep.scene.update_gated(ep.t, dt, |i, parts| {
-            specs[i]
-                .appear_after
-                .is_none_or(|j| passed.get(j) == Some(&true))
+            after_ok.get(i).copied().unwrap_or(true)
                 && (clearance <= 0.0 || Scene::link_clearance(shapes, poses, parts) >= clearance)
         });
         let t = ep.t;

@@ -409,7 +409,7 @@ pub struct SensorHead {
     current: Vec<Reading>,
     frames_delivered: u64,
     /// Scratch: world AABBs (min, max corner; m) of the present parts.
-    spheres: Vec<(Vector3<f64>, Vector3<f64>)>,
+    boxes: Vec<(Vector3<f64>, Vector3<f64>)>,
     /// Scratch: the parts in front of the current sensor, with their AABBs.
     candidates: Vec<(
         parry3d::math::Pose,
@@ -469,7 +469,7 @@ impl SensorHead {
             decoder: FrameDecoder::expecting(n),
             current: Vec::new(),
             frames_delivered: 0,
-            spheres: Vec::new(),
+            boxes: Vec::new(),
             candidates: Vec::new(),
             cfg,
         })
@@ -512,14 +512,14 @@ impl SensorHead {
             rays,
             offsets,
             rng,
-            spheres,
+            boxes,
             candidates,
             ..
         } = self;
         // World AABBs of the present parts, once per sample: the cheap tests below skip parry
         // for every sensor and ray that cannot hit a part.
-        spheres.clear();
-        spheres.extend(scene.present_parts().map(|(pose, shape)| {
+        boxes.clear();
+        boxes.extend(scene.present_parts().map(|(pose, shape)| {
             let bb = shape.compute_aabb(pose);
             let v = |p: parry3d::math::Vector| {
                 Vector3::new(f64::from(p.x), f64::from(p.y), f64::from(p.z))
@@ -534,7 +534,7 @@ impl SensorHead {
             let o32 = parry3d::math::Vector::new(origin.x as f32, origin.y as f32, origin.z as f32);
             // A part can be seen only if some corner of its box lies in front of the aperture.
             candidates.clear();
-            for (part, (lo, hi)) in scene.present_parts().zip(spheres.iter()) {
+            for (part, (lo, hi)) in scene.present_parts().zip(boxes.iter()) {
                 let in_front = (0..8).any(|k| {
                     let corner = Vector3::new(
                         if k & 1 == 0 { lo.x } else { hi.x },

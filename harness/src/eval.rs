@@ -167,6 +167,8 @@ pub struct StepRow {
     pub reward: f32,
     /// Agent that acted (1 or 2; 0 for single controllers).
     pub acting: u8,
+    /// Obstacles present after the step.
+    pub obstacles_present: u32,
 }
 
 /// Runs `ctrl` on every episode; per-step rows are appended to `steps` when given.
@@ -256,6 +258,7 @@ pub fn evaluate_recording(
                     min_link_dist_m: r.meas.min_link_dist_m,
                     reward: s.reward,
                     acting,
+                    obstacles_present: r.meas.present as u32,
                 });
             }
             obs = s.obs;

@@ -235,3 +235,42 @@ fn episode_generation_is_unchanged_when_the_zoo_features_are_off() {
     assert_eq!(text, committed);
     let _ = ReachAvoidEnv::new(cfg, 0).unwrap().spec();
 }
+
+#[test]
+fn a_footprint_is_the_exact_top_view_outline_of_the_obstacle_where_it_stands() {
+    // A yawed cuboid: the outline is its four corners.
+    let cub = ObstacleSpec {
+        shape: ShapeSpec::Cuboid {
+            size_m: [0.2, 0.1, 1.0],
+        },
+        yaw_rad: std::f64::consts::FRAC_PI_2,
+        ..pillar([1.0, 0.0, 0.5])
+    };
+    let f = cub.footprint_xy(0.0, 48);
+    assert_eq!(f.len(), 1);
+    let mut corners: Vec<(i64, i64)> = f[0]
+        .xy_m
+        .iter()
+        .map(|p| ((p[0] * 1e4).round() as i64, (p[1] * 1e4).round() as i64))
+        .collect();
+    corners.sort_unstable();
+    corners.dedup();
+    assert_eq!(
+        corners,
+        [(9500, -1000), (9500, 1000), (10500, -1000), (10500, 1000)],
+        "yawed by 90°: 0.1 m along x, 0.2 m along y"
+    );
+    assert!((f[0].z_m[0] - 0.0).abs() < 1e-6 && (f[0].z_m[1] - 1.0).abs() < 1e-6);
+    // A walking cylinder: every outline point lies on its circle where it stands after 0.5 s.
+    let walker = ObstacleSpec {
+        velocity_mps: [-0.8, 0.0, 0.0],
+        move_steps: Some(5),
+        ..pillar([2.0, 0.1, 0.6])
+    };
+    let f = walker.footprint_xy(0.5, 32);
+    assert_eq!(f[0].xy_m.len(), 32);
+    for p in &f[0].xy_m {
+        let r = (p[0] - 1.6).hypot(p[1] - 0.1);
+        assert!((r - 0.05).abs() < 1e-5, "{p:?} at radius {r}");
+    }
+}

@@ -50,10 +50,41 @@ enum Cmd {
     Train(SweepArgs),
     /// Run only the eval jobs (checkpoints of finished train jobs are reused).
     Eval(SweepArgs),
-    /// Aggregate a run directory into report.md, summary.csv and summary.json.
+    /// Aggregate run directories into report.md, summary.csv, summary.json, figures (SVG and
+    /// PNG) and a self-contained index.html.
     Report {
-        /// Run directory (e.g. runs/quickstart).
+        /// Run directories (e.g. runs/quickstart); several make one page with a section each.
+        #[arg(required = true)]
+        run_dirs: Vec<PathBuf>,
+        /// Output directory (default: the run directory; required with several runs).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Trajectory figures per scenario and cell (plus the first episode with a contact).
+        #[arg(long, default_value_t = 2)]
+        trajectories: usize,
+        /// Write SVG figures only (smaller, for committed reports).
+        #[arg(long)]
+        no_png: bool,
+    },
+    /// Draw one episode's trajectory figure (SVG and PNG) from a run with recorded steps.
+    Plot {
+        /// Run directory.
         run_dir: PathBuf,
+        /// Episode id in the test set.
+        #[arg(long)]
+        episode: usize,
+        /// Scenario name (default: the first with recorded steps).
+        #[arg(long)]
+        scenario: Option<String>,
+        /// Cell id, e.g. cell-1 (default: the first).
+        #[arg(long)]
+        cell: Option<String>,
+        /// Controller, e.g. `two_agent:avoid,reach` (default: the first two-agent one).
+        #[arg(long)]
+        controller: Option<String>,
+        /// Output directory.
+        #[arg(long, default_value = ".")]
+        out: PathBuf,
     },
     /// Compare a run with a baseline using the scenarios' [[regress]] rules; exit 100 on a regression.
     Check {
@@ -128,6 +159,9 @@ struct SweepArgs {
     /// collision_episodes, episodes, …) instead of the Markdown table.
     #[arg(long)]
     json: bool,
+    /// Skip the figures and index.html (the tables are always written).
+    #[arg(long)]
+    no_figures: bool,
 }
 
 #[derive(Clone, Copy, ValueEnum, PartialEq)]
@@ -209,14 +243,58 @@ fn run(cli: Cli) -> Result<(), Failure> {
         Cmd::Sweep(a) => sweep(a, None),
         Cmd::Train(a) => sweep(a, Some(true)),
         Cmd::Eval(a) => sweep(a, Some(false)),
-        Cmd::Report { run_dir } => {
-            let md =
-                harness::report::write_report(&run_dir).map_err(|e| Failure::Config(e.into()))?;
-            print!("{md}");
+        Cmd::Report {
+            run_dirs,
+            out,
+            trajectories,
+            no_png,
+        } => {
+            let out = match (out, run_dirs.as_slice()) {
+                (Some(o), _) => o,
+                (None, [one]) => one.clone(),
+                (None, _) => {
+                    return Err(Failure::Config(anyhow::anyhow!(
+                        "several run directories need --out DIR for the combined page"
+                    )))
+                }
+            };
+            let opts = harness::report::figures::select::FigureOptions {
+                trajectories,
+                png: !no_png,
+            };
+            let page = harness::report::write_page(&run_dirs, &out, opts)
+                .map_err(|e| Failure::Config(e.into()))?;
+            print!("{}", page.markdown);
             eprintln!(
-                "wrote {}/report.md, summary.csv, summary.json",
-                run_dir.display()
+                "wrote {}/report.md, {} figures under {}/figures and {}",
+                out.display(),
+                page.figures.len(),
+                out.display(),
+                page.index.display()
             );
+            Ok(())
+        }
+        Cmd::Plot {
+            run_dir,
+            episode,
+            scenario,
+            cell,
+            controller,
+            out,
+        } => {
+            let fig = harness::report::figures::select::plot_episode(
+                &run_dir,
+                scenario.as_deref(),
+                cell.as_deref(),
+                episode,
+                controller.as_deref(),
+                &out,
+            )
+            .map_err(|e| Failure::Config(e.into()))?;
+            println!("{}", fig.svg.display());
+            if let Some(png) = &fig.png {
+                println!("{}", png.display());
+            }
             Ok(())
         }
         Cmd::Check { run_dir, baseline } => check(&run_dir, &baseline),
@@ -508,6 +586,17 @@ fn sweep(a: SweepArgs, only_train: Option<bool>) -> Result<(), Failure> {
     }
     if only_train != Some(true) {
         let run_dir = a.out.join(&name);
+        if !a.no_figures {
+            let opts = harness::report::figures::select::FigureOptions::default();
+            match harness::report::write_page(std::slice::from_ref(&run_dir), &run_dir, opts) {
+                Ok(p) => eprintln!(
+                    "report page: {} ({} figures)",
+                    p.index.display(),
+                    p.figures.len()
+                ),
+                Err(e) => eprintln!("no figures: {e}"),
+            }
+        }
         match harness::report::write_report(&run_dir) {
             Ok(md) if !a.json => print!("{md}"),
             Ok(_) => {

@@ -476,6 +476,12 @@ fn run_eval(job: &Job) -> Result<(), String> {
         }
     }
     results::write_episodes(&job.dir, &rows)?;
+    results::write_obstacles(
+        &job.dir,
+        &episodes,
+        sc.env.control.control_dt_s,
+        sc.env.episode.max_steps,
+    )?;
     if sc.eval.record_steps {
         results::write_steps(&job.dir, job, &steps)?;
     }

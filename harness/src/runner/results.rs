@@ -6,6 +6,7 @@ use std::path::Path;
 use super::Job;
 use crate::env::EpisodeSpec;
 use crate::eval::{EpisodeResult, StepRow};
+use crate::sim::obstacle::PartFootprint;
 
 /// Writes `data` to `path` through a temporary file and a rename, so that readers never see a
 /// partial file.
@@ -289,6 +290,7 @@ pub fn write_steps(
         col!(steps, "min_link_dist_m", |s| s.2.min_link_dist_m),
         col!(steps, "reward", |s| s.2.reward),
         col!(steps, "acting", |s| u32::from(s.2.acting)),
+        col!(steps, "obstacles_present", |s| s.2.obstacles_present),
     ];
     let head = |r: &StepRow, i: usize| {
         r.head
@@ -304,7 +306,7 @@ pub fn write_steps(
             f64::NAN
         }
     };
-    let mut header = String::from("scenario,cell,controller,variant,seed,episode,t,action_x,action_y,action_z,tcp_x,tcp_y,tcp_z,d_obs_m,d_obs_truth_m,contact,min_link_dist_m,reward,acting");
+    let mut header = String::from("scenario,cell,controller,variant,seed,episode,t,action_x,action_y,action_z,tcp_x,tcp_y,tcp_z,d_obs_m,d_obs_truth_m,contact,min_link_dist_m,reward,acting,obstacles_present");
     for i in 0..n_head {
         cols.push(col!(steps, (format!("s{i}_range_m")), |s| head(&s.2, i).0));
         cols.push(col!(steps, (format!("s{i}_status")), |s| u32::from(
@@ -325,7 +327,7 @@ pub fn write_steps(
     s.push('\n');
     for (c, v, r) in steps {
         s.push_str(&format!(
-            "{},{},{},{},{},{},{},{:?},{:?},{:?},{:?},{:?},{:?},{:?},{:?},{},{:?},{:?},{}",
+            "{},{},{},{},{},{},{},{:?},{:?},{:?},{:?},{:?},{:?},{:?},{:?},{},{:?},{:?},{},{}",
             quote(&job.scenario.name),
             job.cell.id,
             quote(c),
@@ -344,7 +346,8 @@ pub fn write_steps(
             r.contact,
             r.min_link_dist_m,
             r.reward,
-            r.acting
+            r.acting,
+            r.obstacles_present
         ));
         for i in 0..n_head {
             let (range, status, _) = head(r, i);
@@ -385,4 +388,71 @@ mod tests {
         let leftovers = std::fs::read_dir(&dir).unwrap().count();
         assert_eq!(leftovers, 1, "temp files left behind");
     }
+}
+
+/// `obstacles.json` of an eval job: every episode's obstacles as top-view outlines, so that
+/// figures can draw them without the simulator.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ObstaclesFile {
+    /// Episodes that have obstacles, in test-set order.
+    pub episodes: Vec<EpisodeObstacles>,
+}
+
+/// The obstacles of one episode.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeObstacles {
+    /// Episode id in the test set.
+    pub episode: usize,
+    /// Its obstacles, in spec order.
+    pub obstacles: Vec<ObstacleOutline>,
+}
+
+/// One obstacle's outline where it enters and where it stands at the end.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ObstacleOutline {
+    /// Shape kind (`cuboid`, `cylinder`, `human`, `set`).
+    pub kind: String,
+    /// First step at which it may be present.
+    pub appear_step: u32,
+    /// Index of the obstacle the TCP must pass first, if any.
+    pub appear_after: Option<usize>,
+    /// Outline at step 0 (m).
+    pub start: Vec<PartFootprint>,
+    /// Outline at the end of the episode (m); equal to `start` for a static obstacle.
+    pub end: Vec<PartFootprint>,
+}
+
+/// Writes `obstacles.json` for the episodes given (control period `dt_s`, `max_steps` steps).
+pub fn write_obstacles(
+    dir: &Path,
+    episodes: &[EpisodeSpec],
+    dt_s: f64,
+    max_steps: u32,
+) -> Result<(), String> {
+    let file = ObstaclesFile {
+        episodes: episodes
+            .iter()
+            .enumerate()
+            .filter(|(_, e)| !e.obstacles.is_empty())
+            .map(|(id, e)| EpisodeObstacles {
+                episode: id,
+                obstacles: e
+                    .obstacles
+                    .iter()
+                    .map(|o| {
+                        let moving = o.move_steps.unwrap_or(max_steps).min(max_steps);
+                        ObstacleOutline {
+                            kind: o.shape.kind_name().into(),
+                            appear_step: o.appear_step,
+                            appear_after: o.appear_after,
+                            start: o.footprint_xy(0.0, 48),
+                            end: o.footprint_xy(f64::from(moving) * dt_s, 48),
+                        }
+                    })
+                    .collect(),
+            })
+            .collect(),
+    };
+    let json = serde_json::to_string(&file).map_err(|e| e.to_string())?;
+    write_atomic(&dir.join("obstacles.json"), &json)
 }

@@ -113,6 +113,16 @@ impl ShapeSpec {
         }
     }
 
+    /// The `kind` tag of the shape as written in scenario files.
+    pub fn kind_name(&self) -> &'static str {
+        match self {
+            ShapeSpec::Cuboid { .. } => "cuboid",
+            ShapeSpec::Cylinder { .. } => "cylinder",
+            ShapeSpec::Human { .. } => "human",
+            ShapeSpec::Set { .. } => "set",
+        }
+    }
+
     /// Checks sizes; `field` is the path used in errors.
     pub fn validate(&self, field: &str) -> Result<(), ShapeError> {
         match self {
@@ -224,7 +234,60 @@ impl ShapeSpec {
     }
 }
 
+/// The outline of one convex obstacle part seen from above (for figures).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PartFootprint {
+    /// Convex outline of the part's projection onto the x–y plane, counter-clockwise (m).
+    pub xy_m: Vec<[f64; 2]>,
+    /// Lowest and highest z of the part (m).
+    pub z_m: [f64; 2],
+}
+
 impl ObstacleSpec {
+    /// The world pose of the reference point at `t_s` seconds of motion.
+    fn pose_at(&self, t_s: f64) -> Isometry3<f64> {
+        let p = Vector3::from(self.position_m) + Vector3::from(self.velocity_mps) * t_s;
+        Isometry3::from_parts(
+            Translation3::from(p),
+            UnitQuaternion::from_euler_angles(0.0, 0.0, self.yaw_rad),
+        )
+    }
+
+    /// Top-view outlines of the parts where the obstacle stands after `t_s` seconds of motion
+    /// (`t_s` = 0: at `position_m`). Each outline is the exact projection of a convex part,
+    /// sampled at `n_dirs` support directions in the x–y plane (the support point of a convex
+    /// body in an in-plane direction is the support point of its projection).
+    pub fn footprint_xy(&self, t_s: f64, n_dirs: usize) -> Vec<PartFootprint> {
+        let pose = self.pose_at(t_s);
+        self.shape
+            .parts()
+            .into_iter()
+            .filter_map(|(local, shape)| {
+                let world = to_parry(&(pose * local));
+                let support = shape.as_support_map()?;
+                let mut xy: Vec<[f64; 2]> = Vec::with_capacity(n_dirs);
+                for k in 0..n_dirs.max(3) {
+                    let a = std::f32::consts::TAU * k as f32 / n_dirs.max(3) as f32;
+                    let dir = parry3d::math::Vector::new(a.cos(), a.sin(), 0.0);
+                    let q = support.support_point(&world, dir);
+                    let q = [f64::from(q.x), f64::from(q.y)];
+                    // Flat faces give the same support point for a range of directions.
+                    if xy
+                        .last()
+                        .is_none_or(|l| (l[0] - q[0]).hypot(l[1] - q[1]) > 1e-6)
+                    {
+                        xy.push(q);
+                    }
+                }
+                let bb = shape.compute_aabb(&world);
+                Some(PartFootprint {
+                    xy_m: xy,
+                    z_m: [f64::from(bb.mins.z), f64::from(bb.maxs.z)],
+                })
+            })
+            .collect()
+    }
+
     /// Validates shape and numbers; `field` is the path used in errors.
     pub fn validate(&self, field: &str) -> Result<(), ShapeError> {
         self.shape.validate(&format!("{field}.shape"))?;
@@ -343,12 +406,7 @@ impl Scene {
             .enumerate()
         {
             let moving = spec.move_steps.map_or(step, |m| step.min(m));
-            let t = f64::from(moving) * dt_s;
-            let p = Vector3::from(spec.position_m) + Vector3::from(spec.velocity_mps) * t;
-            let pose = Isometry3::from_parts(
-                Translation3::from(p),
-                UnitQuaternion::from_euler_angles(0.0, 0.0, spec.yaw_rad),
-            );
+            let pose = spec.pose_at(f64::from(moving) * dt_s);
             let world: Vec<_> = parts
                 .iter()
                 .map(|(l, s)| (to_parry(&(pose * l)), s.clone()))

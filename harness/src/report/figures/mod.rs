@@ -1,0 +1,227 @@
+//! Figures drawn with plotters from result files, each saved as SVG and PNG:
+//! - [`trajectory`]: an episode's TCP path in the paper's style (Figures 8–16), coloured by the
+//!   acting agent, with and without the obstacle side by side;
+//! - [`cloud`]: the obstacle points the sensor head saw, one colour per sensor, over the path;
+//! - [`curves`]: learning curves per agent (mean and ±1 σ band across seeds);
+//! - [`distribution`]: the error distribution per group and metrics against swept parameters.
+//!
+//! Lengths are drawn in millimetres (reports use mm; results are in m). Colours: the paper's
+//! purple (Agent#1) and cyan (Agent#2) for the agents, for recognisability; everything else
+//! from colour-blind-safe palettes (Okabe–Ito for series, Paul Tol's "muted" for the ten sensors).
+
+pub mod cloud;
+pub mod curves;
+pub mod distribution;
+pub mod select;
+pub mod trajectory;
+
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use std::path::{Path, PathBuf};
+
+/// Agent#1 (obstacle avoidance, `a_obs`): the paper's purple.
+pub const AGENT1: RGBColor = RGBColor(140, 40, 170);
+/// Agent#2 (reach, `a_dtr`): the paper's cyan.
+pub const AGENT2: RGBColor = RGBColor(0, 175, 200);
+/// Okabe–Ito palette (without black), for series that are not the two agents.
+pub const OKABE_ITO: [RGBColor; 7] = [
+    RGBColor(230, 159, 0),
+    RGBColor(86, 180, 233),
+    RGBColor(0, 158, 115),
+    RGBColor(0, 114, 178),
+    RGBColor(213, 94, 0),
+    RGBColor(204, 121, 167),
+    RGBColor(240, 228, 66),
+];
+/// Paul Tol's "muted" palette (nine colours and pale grey), one per sensor of the head.
+pub const TOL_MUTED: [RGBColor; 10] = [
+    RGBColor(204, 102, 119),
+    RGBColor(51, 34, 136),
+    RGBColor(221, 204, 119),
+    RGBColor(17, 119, 51),
+    RGBColor(136, 204, 238),
+    RGBColor(136, 34, 85),
+    RGBColor(68, 170, 153),
+    RGBColor(153, 153, 51),
+    RGBColor(170, 68, 153),
+    RGBColor(120, 120, 120),
+];
+/// Obstacle fill.
+pub const OBSTACLE: RGBColor = RGBColor(150, 150, 150);
+
+/// Font family used everywhere (DejaVu Sans, embedded).
+pub const FONT: &str = "sans-serif";
+/// Title size (px).
+pub const TITLE_PX: u32 = 24;
+/// Panel caption size (px).
+pub const CAPTION_PX: u32 = 18;
+/// Axis label and tick size (px).
+pub const LABEL_PX: u32 = 15;
+
+static FONT_BYTES: &[u8] = include_bytes!("../../../assets/fonts/DejaVuSans.ttf");
+
+fn register_font() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        // The bytes are a valid TrueType font compiled into the binary; failure would mean a
+        // broken build, and text would then be missing, not the figure.
+        let _ = plotters::style::register_font(FONT, FontStyle::Normal, FONT_BYTES);
+    });
+}
+
+/// One written figure.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Figure {
+    /// Section it belongs to on the report page (e.g. a scenario name).
+    pub section: String,
+    /// One-line caption saying what the figure shows.
+    pub caption: String,
+    /// SVG file.
+    pub svg: PathBuf,
+    /// PNG file, when PNGs were asked for.
+    pub png: Option<PathBuf>,
+    /// Pixel size (width, height) of both.
+    pub size: (u32, u32),
+}
+
+/// A figure that can draw itself on any plotters backend.
+pub trait Plot {
+    /// Pixel size (width, height).
+    fn size(&self) -> (u32, u32);
+    /// Draws onto `root` (already white).
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String>;
+}
+
+/// Renders `plot` to `<dir>/<stem>.svg` and, with `png`, `<dir>/<stem>.png` (written through
+/// temporary files and renames, like every result).
+pub fn save(
+    plot: &impl Plot,
+    dir: &Path,
+    stem: &str,
+    section: &str,
+    caption: &str,
+    png: bool,
+) -> Result<Figure, String> {
+    register_font();
+    std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    let size = plot.size();
+    let svg = dir.join(format!("{stem}.svg"));
+    let png_path = dir.join(format!("{stem}.png"));
+    let mut text = String::new();
+    {
+        let root = SVGBackend::with_string(&mut text, size).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| e.to_string())?;
+        plot.draw(&root)?;
+        root.present().map_err(|e| e.to_string())?;
+    }
+    crate::runner::results::write_atomic(&svg, &text)?;
+    if png {
+        // The bitmap encoder writes to a path: draw to a temporary name, then rename.
+        let tmp = dir.join(format!(".{stem}.{}.tmp.png", std::process::id()));
+        {
+            let root = BitMapBackend::new(&tmp, size).into_drawing_area();
+            root.fill(&WHITE).map_err(|e| e.to_string())?;
+            plot.draw(&root)?;
+            root.present().map_err(|e| e.to_string())?;
+        }
+        std::fs::rename(&tmp, &png_path).map_err(|e| format!("{}: {e}", png_path.display()))?;
+    }
+    Ok(Figure {
+        section: section.into(),
+        caption: caption.into(),
+        svg,
+        png: png.then_some(png_path),
+        size,
+    })
+}
+
+/// File-name-safe form of a label.
+pub fn slug(s: &str) -> String {
+    let mut out: String = s
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() {
+                c.to_ascii_lowercase()
+            } else {
+                '-'
+            }
+        })
+        .collect();
+    while out.contains("--") {
+        out = out.replace("--", "-");
+    }
+    out.trim_matches('-').to_string()
+}
+
+/// A short, readable form of a cell label (`a.b.c="x",d=1` → `c=x, d=1`).
+pub fn short_cell(label: &str) -> String {
+    if label.is_empty() {
+        return String::new();
+    }
+    split_assignments(label)
+        .into_iter()
+        .map(|(k, v)| {
+            let k = k.rsplit('.').next().unwrap_or(&k).to_string();
+            let v = v.trim_matches('"');
+            let v = Path::new(v)
+                .file_name()
+                .and_then(|f| f.to_str())
+                .filter(|_| v.contains('/'))
+                .unwrap_or(v);
+            format!("{k}={v}")
+        })
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// Splits a cell label into (key, value) assignments, respecting quotes.
+pub fn split_assignments(label: &str) -> Vec<(String, String)> {
+    let mut parts = Vec::new();
+    let (mut cur, mut quoted) = (String::new(), false);
+    for c in label.chars() {
+        match c {
+            '"' => {
+                quoted = !quoted;
+                cur.push(c);
+            }
+            ',' if !quoted => parts.push(std::mem::take(&mut cur)),
+            _ => cur.push(c),
+        }
+    }
+    if !cur.is_empty() {
+        parts.push(cur);
+    }
+    parts
+        .into_iter()
+        .filter_map(|p| {
+            let (k, v) = p.split_once('=')?;
+            Some((k.trim().to_string(), v.trim().to_string()))
+        })
+        .collect()
+}
+
+/// A padded range around `values` (at least `min_span` wide).
+pub fn padded(values: impl Iterator<Item = f64>, min_span: f64) -> std::ops::Range<f64> {
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for v in values.filter(|v| v.is_finite()) {
+        lo = lo.min(v);
+        hi = hi.max(v);
+    }
+    if !lo.is_finite() {
+        return 0.0..1.0;
+    }
+    let span = (hi - lo).max(min_span);
+    let mid = (hi + lo) / 2.0;
+    let half = span / 2.0 * 1.08;
+    (mid - half)..(mid + half)
+}
+
+/// The colour and legend label of a step's actor.
+pub fn actor_style(acting: u8, controller: &str) -> (RGBColor, String) {
+    match acting {
+        1 => (AGENT1, "Agent#1 (a_obs)".into()),
+        2 => (AGENT2, "Agent#2 (a_dtr)".into()),
+        _ if controller == "straight_line" => (OKABE_ITO[3], "straight line (scripted)".into()),
+        _ => (OKABE_ITO[4], controller.to_string()),
+    }
+}

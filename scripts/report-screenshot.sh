@@ -1,0 +1,12 @@
+#!/usr/bin/env bash
+# Documented check of a report page (issue 8): render it in headless Chromium, no network, and
+# write a PNG screenshot to look at. Needs Debian's chromium (`apt-get install chromium`).
+#   scripts/report-screenshot.sh [PAGE] [OUT]
+# Defaults: reports/reference/index.html -> reports/reference/screenshot.png
+set -euo pipefail
+page=${1:-reports/reference/index.html}
+out=${2:-$(dirname "$page")/screenshot.png}
+command -v chromium >/dev/null || { echo "chromium not found (apt-get install chromium)" >&2; exit 1; }
+chromium --headless --no-sandbox --disable-gpu --hide-scrollbars \
+  --window-size=1500,2400 --screenshot="$out" "file://$(realpath "$page")" 2>/dev/null
+echo "$out"

@@ -274,3 +274,26 @@ fn a_footprint_is_the_exact_top_view_outline_of_the_obstacle_where_it_stands() {
         assert!((r - 0.05).abs() < 1e-5, "{p:?} at radius {r}");
     }
 }
+
+#[test]
+fn appear_step_max_draws_every_appearance_step_in_its_range_deterministically() {
+    let mut cfg = EnvConfig::paper();
+    cfg.episode.p_obs = 1.0;
+    cfg.episode.appear_step_max = Some(8);
+    let set = generate_testset(&cfg, 150, 4).unwrap();
+    let steps: Vec<u32> = set.iter().map(|e| e.obstacles[0].appear_step).collect();
+    let mut seen = steps.clone();
+    seen.sort_unstable();
+    seen.dedup();
+    assert_eq!(seen, (0..=8).collect::<Vec<u32>>(), "every step 0–8 is drawn");
+    let again: Vec<u32> = generate_testset(&cfg, 150, 4)
+        .unwrap()
+        .iter()
+        .map(|e| e.obstacles[0].appear_step)
+        .collect();
+    assert_eq!(steps, again, "same seed, same draws");
+    // Out of range is a configuration error naming the field.
+    cfg.episode.appear_step_max = Some(cfg.episode.max_steps);
+    let err = cfg.validate().unwrap_err().to_string();
+    assert!(err.contains("episode.appear_step_max"), "{err}");
+}

@@ -205,6 +205,10 @@ pub struct EpisodeConfig {
     /// rules are checked there. `None`: it moves all episode from the drawn point.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub obstacle_move_steps: Option<u32>,
+    /// Draw the sampled obstacle's appearance step uniformly from `appear_step ..= this` (training
+    /// with sudden appearances); `None`: always `appear_step`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub appear_step_max: Option<u32>,
     /// Draw the obstacle's shape at random (the stress set) instead of `obstacle_shape`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub random_shape: Option<RandomShape>,
@@ -376,6 +380,7 @@ impl Default for EpisodeConfig {
             max_draws: 10_000,
             obstacle_velocity_mps: [0.0; 3],
             obstacle_move_steps: None,
+            appear_step_max: None,
             random_shape: None,
             extra_obstacles: Vec::new(),
         }
@@ -626,6 +631,19 @@ impl EnvConfig {
         nonneg("episode.start_margin_m", e.start_margin_m)?;
         if e.max_draws == 0 {
             return Err(ConfigError::new("episode.max_draws", "at least 1", 0));
+        }
+        if let Some(m) = e.appear_step_max {
+            if m < e.appear_step || m >= e.max_steps {
+                return Err(ConfigError::new(
+                    "episode.appear_step_max",
+                    format!(
+                        "a step from appear_step ({}) to max_steps − 1 ({})",
+                        e.appear_step,
+                        e.max_steps.saturating_sub(1)
+                    ),
+                    m,
+                ));
+            }
         }
         e.obstacle_shape
             .validate("episode.obstacle_shape")

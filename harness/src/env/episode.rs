@@ -178,11 +178,16 @@ fn draw_obstacle(cfg: &EnvConfig, rng: &mut ChaCha8Rng) -> (ObstacleSpec, Obstac
     let travel = e
         .obstacle_move_steps
         .map_or(0.0, |m| f64::from(m) * cfg.control.control_dt_s);
+    // Drawn only when asked for, so that configurations without it keep their random streams.
+    let appear_step = match e.appear_step_max {
+        Some(m) if m > e.appear_step => rng.random_range(e.appear_step..=m),
+        _ => e.appear_step,
+    };
     let spec = ObstacleSpec {
         shape,
         position_m: [0, 1, 2].map(|i| stand[i] - e.obstacle_velocity_mps[i] * travel),
         yaw_rad: yaw,
-        appear_step: e.appear_step,
+        appear_step,
         velocity_mps: e.obstacle_velocity_mps,
         move_steps: e.obstacle_move_steps,
         appear_after: None,
@@ -337,7 +342,7 @@ pub fn sample(
             continue;
         }
         if e.start_link_clearance
-            && e.appear_step == 0
+            && obstacles[0].appear_step == 0
             && arm_within(cfg, model, &scene, &q_start, 0.0)
         {
             continue;

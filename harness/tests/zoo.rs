@@ -285,7 +285,11 @@ fn appear_step_max_draws_every_appearance_step_in_its_range_deterministically() 
     let mut seen = steps.clone();
     seen.sort_unstable();
     seen.dedup();
-    assert_eq!(seen, (0..=8).collect::<Vec<u32>>(), "every step 0–8 is drawn");
+    assert_eq!(
+        seen,
+        (0..=8).collect::<Vec<u32>>(),
+        "every step 0–8 is drawn"
+    );
     let again: Vec<u32> = generate_testset(&cfg, 150, 4)
         .unwrap()
         .iter()

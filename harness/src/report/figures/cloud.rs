@@ -5,7 +5,9 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use super::trajectory::{equal_aspect, ObstacleDraw, TrajPoint};
-use super::{actor_style, padded, Plot, CAPTION_PX, FONT, LABEL_PX, OBSTACLE, TITLE_PX, TOL_MUTED};
+use super::{
+    actor_style, err, padded, Plot, CAPTION_PX, FONT, LABEL_PX, OBSTACLE, TITLE_PX, TOL_MUTED,
+};
 
 /// One episode's sensor hits.
 #[derive(Debug, Clone, PartialEq)]
@@ -30,10 +32,6 @@ enum Marker {
     Dot(RGBColor),
     Cross,
     Triangle(RGBColor),
-}
-
-fn err(e: impl std::fmt::Display) -> String {
-    e.to_string()
 }
 
 impl Plot for CloudFigure {

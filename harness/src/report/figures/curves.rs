@@ -6,7 +6,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::collections::BTreeMap;
 
-use super::{padded, Plot, CAPTION_PX, FONT, LABEL_PX, OKABE_ITO, TITLE_PX};
+use super::{err, padded, Plot, CAPTION_PX, FONT, LABEL_PX, OKABE_ITO, TITLE_PX};
 use crate::report::read::{CurvePoint, TrainCurves};
 
 /// Mean and σ across seeds at each logged step.
@@ -84,10 +84,6 @@ pub struct CurvesFigure {
     pub title: String,
     /// One row per agent.
     pub agents: Vec<AgentCurves>,
-}
-
-fn err(e: impl std::fmt::Display) -> String {
-    e.to_string()
 }
 
 impl Plot for CurvesFigure {

@@ -4,7 +4,7 @@
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use super::{padded, Plot, CAPTION_PX, FONT, LABEL_PX, OKABE_ITO, TITLE_PX};
+use super::{err, padded, Plot, CAPTION_PX, FONT, LABEL_PX, OKABE_ITO, TITLE_PX};
 
 /// One box: label, colour index and the final errors (mm).
 #[derive(Debug, Clone, PartialEq)]
@@ -28,10 +28,6 @@ pub struct ErrorBoxFigure {
 
 /// Smallest e drawn (mm): the log axis needs a floor.
 pub const E_FLOOR_MM: f64 = 0.05;
-
-fn err(e: impl std::fmt::Display) -> String {
-    e.to_string()
-}
 
 fn quantile(sorted: &[f64], q: f64) -> f64 {
     if sorted.is_empty() {

@@ -69,6 +69,11 @@ fn register_font() {
     });
 }
 
+/// Plotters' drawing errors as the message the report functions return.
+fn err(e: impl std::fmt::Display) -> String {
+    e.to_string()
+}
+
 /// One written figure.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Figure {

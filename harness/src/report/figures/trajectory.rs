@@ -11,7 +11,9 @@
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use super::{actor_style, padded, Plot, CAPTION_PX, FONT, LABEL_PX, OBSTACLE, OKABE_ITO, TITLE_PX};
+use super::{
+    actor_style, err, padded, Plot, CAPTION_PX, FONT, LABEL_PX, OBSTACLE, OKABE_ITO, TITLE_PX,
+};
 
 /// One drawn point: step, TCP (mm), acting agent.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -66,10 +68,6 @@ pub struct TrajectoryFigure {
 
 /// A panel column: label, its points (when the run has them), its final error (mm).
 type Column<'a> = (&'a str, Option<&'a Vec<TrajPoint>>, Option<f64>);
-
-fn err(e: impl std::fmt::Display) -> String {
-    e.to_string()
-}
 
 impl Plot for TrajectoryFigure {
     fn size(&self) -> (u32, u32) {

@@ -91,6 +91,10 @@ pub enum EnvError {
     /// The environment could not build an episode or its simulation failed.
     #[error("environment: {0}")]
     Failed(String),
+    /// Whatever moves the arm (a robot controller, a driver process) stopped with a fault;
+    /// the run must stop, not go on to the next episode.
+    #[error("backend fault: {0}")]
+    Fault(String),
 }
 
 /// A goal-conditioned environment with batched reward and termination.

@@ -5,6 +5,7 @@
 //! z up). Millimetres appear only in printed reports.
 #![warn(missing_docs)]
 
+pub mod backend;
 pub mod bench;
 pub mod env;
 pub mod eval;

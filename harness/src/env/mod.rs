@@ -16,6 +16,8 @@ use rand_chacha::ChaCha8Rng;
 use std::path::Path;
 use std::sync::Arc;
 
+use crate::backend::sim::SimBackend;
+use crate::backend::{Backend, BackendError, BackendState, EpisodeStart};
 use crate::sim::obstacle::{Measurement, Scene};
 use crate::sim::robot::{RobotError, RobotModel};
 use crate::sim::tof::{Reading, SensorHead};
@@ -103,77 +105,107 @@ pub struct StepRecord {
 
 struct Running {
     spec: EpisodeSpec,
-    scene: Scene,
     t: u32,
     start_f32: [f32; 3],
     goal_f32: [f32; 3],
     done: bool,
 }
 
-/// The reach-avoid environment.
-pub struct ReachAvoidEnv {
+/// The reach-avoid environment, over a backend that moves the arm (the simulator unless
+/// built with [`ReachAvoidEnv::with_backend`]).
+pub struct ReachAvoidEnv<B: Backend = SimBackend> {
     cfg: EnvConfig,
-    arm: Arm,
+    model: Arc<RobotModel>,
     home: Vec<f64>,
     tool_rot: UnitQuaternion<f64>,
     rng: ChaCha8Rng,
     ep: Option<Running>,
     record: StepRecord,
-    head: Option<SensorHead>,
-    head_seed: u64,
+    backend: B,
 }
 
-fn head_for(cfg: &EnvConfig, seed: u64) -> Result<Option<SensorHead>, BuildError> {
-    if cfg.observation.d_obs_source != DObsSource::SensorHead {
-        return Ok(None);
+/// Home joint angles (rad) and the fixed tool orientation of `cfg` on `model`.
+pub fn home_and_tool(
+    cfg: &EnvConfig,
+    model: &RobotModel,
+) -> Result<(Vec<f64>, UnitQuaternion<f64>), BuildError> {
+    let home: Vec<f64> = cfg.robot.home_deg.iter().map(|d| d.to_radians()).collect();
+    if home.len() != model.dof() {
+        return Err(ConfigError::new(
+            "robot.home_deg",
+            format!("{} angles", model.dof()),
+            home.len(),
+        )
+        .into());
     }
-    SensorHead::new(cfg.sensor_head.clone(), seed)
-        .map(Some)
-        .map_err(|e| {
-            ConfigError::new(format!("sensor_head.{}", e.field), e.expected, e.found).into()
-        })
+    let tool_rot = match cfg.robot.tool_rpy_rad {
+        Some([r, p, y]) => UnitQuaternion::from_euler_angles(r, p, y),
+        None => model.fk(&home).rotation,
+    };
+    Ok((home, tool_rot))
 }
 
-impl ReachAvoidEnv {
-    /// Builds the environment; `seed` seeds episode generation.
+fn backend_error(e: BackendError) -> EnvError {
+    match e {
+        BackendError::Fault { .. } => EnvError::Fault(e.to_string()),
+        BackendError::Episode(m) => EnvError::Failed(m),
+    }
+}
+
+impl ReachAvoidEnv<SimBackend> {
+    /// Builds the simulated environment; `seed` seeds episode generation.
     pub fn new(cfg: EnvConfig, seed: u64) -> Result<Self, BuildError> {
         cfg.validate()?;
         let model = Arc::new(load_robot(&cfg.robot)?);
         Self::with_model(cfg, model, seed)
     }
 
-    /// Builds the environment around an already loaded robot (shared between environments).
+    /// Builds the simulated environment around an already loaded robot (shared between
+    /// environments).
     pub fn with_model(
         cfg: EnvConfig,
         model: Arc<RobotModel>,
         seed: u64,
     ) -> Result<Self, BuildError> {
         cfg.validate()?;
-        let home: Vec<f64> = cfg.robot.home_deg.iter().map(|d| d.to_radians()).collect();
-        if home.len() != model.dof() {
-            return Err(ConfigError::new(
-                "robot.home_deg",
-                format!("{} angles", model.dof()),
-                home.len(),
-            )
-            .into());
-        }
-        let tool_rot = match cfg.robot.tool_rpy_rad {
-            Some([r, p, y]) => UnitQuaternion::from_euler_angles(r, p, y),
-            None => model.fk(&home).rotation,
-        };
-        let mut arm = Arm::new(
-            model,
-            cfg.control.mode,
-            &cfg.control.physics,
-            cfg.control.control_dt_s,
-        )?;
-        arm.reset(&home);
+        let (home, _) = home_and_tool(&cfg, &model)?;
+        let backend = SimBackend::new(&cfg, Arc::clone(&model), &home, seed)?;
+        ReachAvoidEnv::with_backend(cfg, model, backend, seed)
+    }
+
+    /// The simulated arm.
+    pub fn arm(&self) -> &Arm {
+        self.backend.arm()
+    }
+
+    /// The running episode's obstacles.
+    pub fn scene(&self) -> Option<&Scene> {
+        self.ep.as_ref().map(|_| self.backend.world().scene())
+    }
+
+    /// The simulated sensor head, when `d_obs` comes from it.
+    pub fn sensor_head(&self) -> Option<&SensorHead> {
+        self.backend.world().head()
+    }
+}
+
+impl<B: Backend> ReachAvoidEnv<B> {
+    /// Builds the environment over `backend` (whose arm is `model`); `seed` seeds episode
+    /// generation.
+    pub fn with_backend(
+        cfg: EnvConfig,
+        model: Arc<RobotModel>,
+        backend: B,
+        seed: u64,
+    ) -> Result<Self, BuildError> {
+        cfg.validate()?;
+        let (home, tool_rot) = home_and_tool(&cfg, &model)?;
+        let tcp0 = model.fk(&home);
         let record = StepRecord {
             t: 0,
-            tcp_m: arm.tcp().translation.vector.into(),
+            tcp_m: tcp0.translation.vector.into(),
             vel_mps: [0.0; 3],
-            target_m: arm.tcp().translation.vector.into(),
+            target_m: tcp0.translation.vector.into(),
             meas: Measurement {
                 d_obs_m: cfg.absent_distance_m,
                 contact: false,
@@ -187,19 +219,31 @@ impl ReachAvoidEnv {
             d_obs_truth_m: cfg.absent_distance_m,
             head: Vec::new(),
         };
-        let head_seed = agents::seed::derive_seed(&[&seed.to_string(), "sensor_head"]);
-        let head = head_for(&cfg, head_seed)?;
         Ok(Self {
             cfg,
-            arm,
+            model,
             home,
             tool_rot,
             rng: ChaCha8Rng::seed_from_u64(seed),
             ep: None,
             record,
-            head,
-            head_seed,
+            backend,
         })
+    }
+
+    /// The backend.
+    pub fn backend(&self) -> &B {
+        &self.backend
+    }
+
+    /// Ends the backend's session (the MELFA END packet, the driver's `stop`).
+    pub fn stop(&mut self) -> Result<(), EnvError> {
+        self.backend.stop().map_err(backend_error)
+    }
+
+    /// The robot model.
+    pub fn model(&self) -> &Arc<RobotModel> {
+        &self.model
     }
 
     /// Length of the observation: the paper's 11 values plus the configured extras.
@@ -211,11 +255,6 @@ impl ReachAvoidEnv {
     /// The configuration.
     pub fn config(&self) -> &EnvConfig {
         &self.cfg
-    }
-
-    /// The arm.
-    pub fn arm(&self) -> &Arm {
-        &self.arm
     }
 
     /// Home joint angles (rad).
@@ -238,11 +277,6 @@ impl ReachAvoidEnv {
         self.ep.as_ref().map(|e| &e.spec)
     }
 
-    /// The running episode's obstacles.
-    pub fn scene(&self) -> Option<&Scene> {
-        self.ep.as_ref().map(|e| &e.scene)
-    }
-
     /// The TCP pose with the fixed tool orientation at `p` (m).
     pub fn tcp_pose_at(&self, p: [f64; 3]) -> Isometry3<f64> {
         Isometry3::from_parts(Translation3::new(p[0], p[1], p[2]), self.tool_rot)
@@ -252,7 +286,7 @@ impl ReachAvoidEnv {
     pub fn sample_episode(&mut self) -> Result<EpisodeSpec, EnvError> {
         episode::sample(
             &self.cfg,
-            self.arm.model(),
+            &self.model,
             &self.home,
             self.tool_rot,
             &mut self.rng,
@@ -264,7 +298,7 @@ impl ReachAvoidEnv {
     pub fn redraw_obstacles(&mut self, spec: &EpisodeSpec) -> Result<EpisodeSpec, EnvError> {
         episode::redraw_obstacles(
             &self.cfg,
-            self.arm.model(),
+            &self.model,
             &self.home,
             self.tool_rot,
             spec,
@@ -276,81 +310,88 @@ impl ReachAvoidEnv {
     pub fn reset_to(&mut self, spec: EpisodeSpec) -> Result<GoalObs, EnvError> {
         spec.validate()
             .map_err(|e| EnvError::Failed(e.to_string()))?;
-        let target = self.tcp_pose_at(spec.start_m);
-        let sol = self
-            .arm
-            .model()
-            .ik(&target, &self.home, &self.home, &self.cfg.robot.ik);
-        if !sol.converged {
-            return Err(EnvError::Failed(format!(
-                "start {:?} is unreachable with the fixed tool orientation (IK error {:.2} mm)",
-                spec.start_m,
-                sol.pos_err_m * 1e3
-            )));
-        }
-        self.arm.reset(&sol.q);
-        let scene = Scene::new(spec.obstacles.clone());
-        if let Some(h) = &mut self.head {
-            h.reset(self.arm.tcp(), &scene);
-        }
-        let start_f32 = f32x3(self.arm.tcp().translation.vector.into());
+        let start = EpisodeStart {
+            start_m: spec.start_m,
+            goal_m: spec.goal_m,
+            obstacles: spec.obstacles.clone(),
+        };
+        let st = self
+            .backend
+            .reset(&start, &self.tool_rot)
+            .map_err(backend_error)?;
+        let start_f32 = f32x3(st.tcp.translation.vector.into());
         let goal_f32 = f32x3(spec.goal_m);
         self.ep = Some(Running {
             spec,
-            scene,
             t: 0,
             start_f32,
             goal_f32,
             done: false,
         });
-        let (meas, d_obs_truth_m) = self.measure();
-        self.record = StepRecord {
-            t: 0,
-            tcp_m: self.arm.tcp().translation.vector.into(),
-            vel_mps: [0.0; 3],
-            target_m: self.arm.tcp().translation.vector.into(),
-            meas,
-            ik_err_m: sol.pos_err_m,
-            speed_limited: false,
-            q: self.arm.q().to_vec(),
-            d_obs_truth_m,
-            head: self.head_readings(),
-        };
+        let tcp_m: [f64; 3] = st.tcp.translation.vector.into();
+        self.record = self.record_of(0, &st, tcp_m)?;
         Ok(self.observe())
     }
 
-    /// The measurement from the configured source, and the ground-truth `d_obs` (m).
-    fn measure(&self) -> (Measurement, f64) {
-        let ep = self.ep.as_ref().expect("measure needs an episode");
+    /// The step record of backend state `st`: `d_obs` and the obstacle vector from the
+    /// configured source, ground truth kept beside it.
+    fn record_of(
+        &self,
+        t: u32,
+        st: &BackendState,
+        target_m: [f64; 3],
+    ) -> Result<StepRecord, EnvError> {
         let absent = self.cfg.absent_distance_m;
-        let mut m = ep.scene.measure(
-            &self.arm.tcp().translation.vector,
-            &self.arm.model().shapes,
-            self.arm.link_poses(),
-            absent,
-        );
-        if self.cfg.observation.obstacle_distance == ObstacleDistance::Arm {
+        let mut m = st.truth.unwrap_or(Measurement {
+            d_obs_m: absent,
+            contact: false,
+            min_link_dist_m: f64::NAN,
+            present: 0,
+            obstacle_vec_m: [0.0; 3],
+        });
+        if st.truth.is_some() && self.cfg.observation.obstacle_distance == ObstacleDistance::Arm {
             m.d_obs_m = m.min_link_dist_m.clamp(0.0, absent);
         }
-        let truth = m.d_obs_m;
-        if let Some(h) = &self.head {
-            (m.d_obs_m, m.obstacle_vec_m) = match h.nearest() {
-                Some((d, v)) if d <= absent => (d, v),
-                _ => (absent, [0.0; 3]),
-            };
+        let truth = if st.truth.is_some() {
+            m.d_obs_m
+        } else {
+            f64::NAN
+        };
+        match self.cfg.observation.d_obs_source {
+            DObsSource::SensorHead => {
+                if st.head.is_none() {
+                    return Err(EnvError::Fault(format!(
+                        "env.observation.d_obs_source = \"sensor_head\" but the {} backend \
+                         reports no sensor head",
+                        self.backend.name()
+                    )));
+                }
+                (m.d_obs_m, m.obstacle_vec_m) = match st.head_nearest {
+                    Some((d, v)) if d <= absent => (d, v),
+                    _ => (absent, [0.0; 3]),
+                };
+            }
+            DObsSource::GroundTruth if st.truth.is_none() => {
+                return Err(EnvError::Fault(format!(
+                    "env.observation.d_obs_source = \"ground_truth\" but the {} backend does \
+                     not know the obstacles (backend.obstacles = \"real\"); use the sensor head",
+                    self.backend.name()
+                )));
+            }
+            DObsSource::GroundTruth => {}
         }
-        (m, truth)
-    }
-
-    fn head_readings(&self) -> Vec<Reading> {
-        self.head
-            .as_ref()
-            .map_or_else(Vec::new, |h| h.readings().to_vec())
-    }
-
-    /// The simulated sensor head, when `d_obs` comes from it.
-    pub fn sensor_head(&self) -> Option<&SensorHead> {
-        self.head.as_ref()
+        Ok(StepRecord {
+            t,
+            tcp_m: st.tcp.translation.vector.into(),
+            vel_mps: st.vel_mps,
+            target_m,
+            meas: m,
+            d_obs_truth_m: truth,
+            head: st.head.clone().unwrap_or_default(),
+            ik_err_m: st.ik_err_m,
+            speed_limited: st.speed_limited,
+            q: st.q.clone(),
+        })
     }
 
     fn info(&self) -> [f32; INFO_DIM] {
@@ -406,29 +447,6 @@ impl ReachAvoidEnv {
     }
 }
 
-/// Per obstacle of `spec`: present in `scene` and passed by the TCP at `tcp` (m), i.e. the
-/// TCP's progress along start → goal is beyond the obstacle's reference point at `step`.
-fn passed_obstacles(
-    spec: &EpisodeSpec,
-    scene: &Scene,
-    tcp: &nalgebra::Vector3<f64>,
-    step: u32,
-    dt_s: f64,
-) -> Vec<bool> {
-    let s = nalgebra::Vector3::from(spec.start_m);
-    let u = nalgebra::Vector3::from(spec.goal_m) - s;
-    spec.obstacles
-        .iter()
-        .enumerate()
-        .map(|(i, o)| {
-            let moving = f64::from(o.move_steps.map_or(step, |m| step.min(m))) * dt_s;
-            let p = nalgebra::Vector3::from(o.position_m)
-                + nalgebra::Vector3::from(o.velocity_mps) * moving;
-            scene.has_appeared(i) && (tcp - s).dot(&u) >= (p - s).dot(&u)
-        })
-        .collect()
-}
-
 /// Batch lengths for goal dimension 3 and [`INFO_DIM`] info columns (no allocation: this runs
 /// at every step and every HER sample).
 fn check_lengths(
@@ -455,7 +473,7 @@ fn f32x3(v: [f64; 3]) -> [f32; 3] {
     [v[0] as f32, v[1] as f32, v[2] as f32]
 }
 
-impl GoalEnv for ReachAvoidEnv {
+impl<B: Backend> GoalEnv for ReachAvoidEnv<B> {
     fn spec(&self) -> EnvSpec {
         EnvSpec {
             obs_dim: self.obs_dim(),
@@ -474,9 +492,7 @@ impl GoalEnv for ReachAvoidEnv {
     fn reset(&mut self, seed: Option<u64>) -> Result<GoalObs, EnvError> {
         if let Some(s) = seed {
             self.rng = ChaCha8Rng::seed_from_u64(s);
-            self.head_seed = agents::seed::derive_seed(&[&s.to_string(), "sensor_head"]);
-            self.head =
-                head_for(&self.cfg, self.head_seed).map_err(|e| EnvError::Failed(e.to_string()))?;
+            self.backend.reseed(s).map_err(backend_error)?;
         }
         let spec = self.sample_episode()?;
         self.reset_to(spec)
@@ -503,86 +519,32 @@ impl GoalEnv for ReachAvoidEnv {
             }
             _ => {}
         }
-        let dt = self.cfg.control.control_dt_s;
         let step = self.cfg.control.max_step_m;
-        let p0: [f64; 3] = self.arm.tcp().translation.vector.into();
+        let p0 = self.record.tcp_m;
         let raw = [0, 1, 2].map(|i| p0[i] + f64::from(action[i].clamp(-1.0, 1.0)) * step);
         let target = self.cfg.episode.workspace.clip(raw);
-        let model = Arc::clone(self.arm.model());
-        let sol = model.ik(
-            &self.tcp_pose_at(target),
-            self.arm.q_cmd(),
-            &self.home,
-            &self.cfg.robot.ik,
-        );
-        // Joint speed limits: scale the whole joint step so the motion keeps its direction.
-        // The head samples the state at the start of the period (the latest simulated instant
-        // at or before its sampling times).
-        if let (Some(h), Some(ep)) = (&mut self.head, &self.ep) {
-            let t0 = f64::from(ep.t) * dt;
-            h.sample_due(t0, t0 + dt, self.arm.tcp(), &ep.scene);
-        }
-        let q0 = self.arm.q_cmd().to_vec();
-        let mut ratio: f64 = 1.0;
-        for ((qt, qc), j) in sol.q.iter().zip(&q0).zip(&model.joints) {
-            let lim = j.max_velocity * self.cfg.robot.speed_scale * dt;
-            ratio = ratio.max((qt - qc).abs() / lim);
-        }
-        let q_next: Vec<f64> = sol
-            .q
-            .iter()
-            .zip(&q0)
-            .map(|(qt, qc)| qc + (qt - qc) / ratio)
-            .collect();
-        self.arm.drive(&q_next, dt);
+        let st = match self.backend.step(&self.tcp_pose_at(target)) {
+            Ok(st) => st,
+            Err(e) => {
+                self.ep.as_mut().expect("checked above").done = true;
+                return Err(backend_error(e));
+            }
+        };
         let ep = self.ep.as_mut().expect("checked above");
         ep.t += 1;
-        // An obstacle due to appear waits until no arm collider is within
-        // `appear_clearance_m`: the paper's operator puts obstacles into free space, not into
-        // the arm (an obstacle born around a link is a collision no policy can avoid).
-        // One with `appear_after` also waits until the TCP has passed that earlier obstacle.
-        let clearance = self.cfg.episode.appear_clearance_m;
-        let (shapes, poses) = (&self.arm.model().shapes, self.arm.link_poses());
-        // Per obstacle: may it appear as far as `appear_after` goes (empty = no such obstacle,
-        // the common case, which then costs nothing).
-        let after_ok: Vec<bool> = if ep.spec.obstacles.iter().any(|o| o.appear_after.is_some()) {
-            let tcp = self.arm.tcp().translation.vector;
-            let passed = passed_obstacles(&ep.spec, &ep.scene, &tcp, ep.t, dt);
-            ep.spec
-                .obstacles
-                .iter()
-                .map(|o| o.appear_after.is_none_or(|j| passed.get(j) == Some(&true)))
-                .collect()
-        } else {
-            Vec::new()
-        };
-        ep.scene.update_gated(ep.t, dt, |i, parts| {
-            after_ok.get(i).copied().unwrap_or(true)
-                && (clearance <= 0.0 || Scene::link_clearance(shapes, poses, parts) >= clearance)
-        });
         let t = ep.t;
-        if let Some(h) = &mut self.head {
-            h.deliver(f64::from(t) * dt);
-        }
-        let (meas, d_obs_truth_m) = self.measure();
-        let p1: [f64; 3] = self.arm.tcp().translation.vector.into();
-        if p1.iter().any(|v| !v.is_finite()) {
-            self.ep.as_mut().expect("running").done = true;
+        if st.tcp.translation.vector.iter().any(|v| !v.is_finite()) {
+            ep.done = true;
             return Err(EnvError::Failed(
                 "simulation diverged (non-finite TCP)".into(),
             ));
         }
-        self.record = StepRecord {
-            t,
-            tcp_m: p1,
-            vel_mps: [0, 1, 2].map(|i| (p1[i] - p0[i]) / dt),
-            target_m: target,
-            meas,
-            ik_err_m: sol.pos_err_m,
-            speed_limited: ratio > 1.0,
-            q: self.arm.q().to_vec(),
-            d_obs_truth_m,
-            head: self.head_readings(),
+        self.record = match self.record_of(t, &st, target) {
+            Ok(r) => r,
+            Err(e) => {
+                self.ep.as_mut().expect("running").done = true;
+                return Err(e);
+            }
         };
         let obs = self.observe();
         let info = self.info();

@@ -2,3 +2,4 @@
 //! frame. They know nothing of environments, runs or reports.
 
 pub mod head_frame;
+pub mod mxt;

@@ -5,6 +5,7 @@ pub mod obstacle;
 pub mod physics;
 pub mod robot;
 pub mod tof;
+pub mod world;
 
 use nalgebra::Isometry3;
 use std::sync::Arc;
@@ -146,5 +147,48 @@ impl Arm {
             self.link_poses
                 .push(to_parry(&(self.frames[s.frame] * s.local)));
         }
+    }
+}
+
+/// One control step's joint target (see [`plan_step`]).
+#[derive(Debug, Clone)]
+pub struct StepPlan {
+    /// Joint target at the end of the step (rad), within the joint and speed limits.
+    pub q_next: Vec<f64>,
+    /// Remaining IK position error of the Cartesian target (m).
+    pub ik_err_m: f64,
+    /// Whether the joint speed limits shortened the step.
+    pub speed_limited: bool,
+}
+
+/// The joint target of one control step of `dt_s` (s) towards the TCP pose `target`: IK warm
+/// started at the last command `q_cmd`, then the whole joint step scaled so that no joint
+/// exceeds `speed_scale` of its URDF speed limit (the motion keeps its direction). The simulator
+/// and every hardware backend plan steps with this one function, so they agree on where the arm
+/// is sent.
+pub fn plan_step(
+    model: &RobotModel,
+    target: &Isometry3<f64>,
+    q_cmd: &[f64],
+    home: &[f64],
+    ik: &robot::IkOptions,
+    speed_scale: f64,
+    dt_s: f64,
+) -> StepPlan {
+    let sol = model.ik(target, q_cmd, home, ik);
+    let mut ratio: f64 = 1.0;
+    for ((qt, qc), j) in sol.q.iter().zip(q_cmd).zip(&model.joints) {
+        let lim = j.max_velocity * speed_scale * dt_s;
+        ratio = ratio.max((qt - qc).abs() / lim);
+    }
+    StepPlan {
+        q_next: sol
+            .q
+            .iter()
+            .zip(q_cmd)
+            .map(|(qt, qc)| qc + (qt - qc) / ratio)
+            .collect(),
+        ik_err_m: sol.pos_err_m,
+        speed_limited: ratio > 1.0,
     }
 }

@@ -4,6 +4,7 @@
 use agents::{EnvError, GoalEnv};
 use serde::Serialize;
 
+use crate::backend::Backend;
 use crate::env::config::EnvConfig;
 use crate::env::{BuildError, EpisodeSpec, ReachAvoidEnv};
 
@@ -172,8 +173,8 @@ pub struct StepRow {
 }
 
 /// Runs `ctrl` on every episode; per-step rows are appended to `steps` when given.
-pub fn evaluate(
-    env: &mut ReachAvoidEnv,
+pub fn evaluate<B: Backend>(
+    env: &mut ReachAvoidEnv<B>,
     episodes: &[EpisodeSpec],
     ctrl: &mut dyn Controller,
 ) -> Result<Vec<EpisodeResult>, EnvError> {
@@ -181,8 +182,8 @@ pub fn evaluate(
 }
 
 /// [`evaluate`] with optional per-step recording.
-pub fn evaluate_recording(
-    env: &mut ReachAvoidEnv,
+pub fn evaluate_recording<B: Backend>(
+    env: &mut ReachAvoidEnv<B>,
     episodes: &[EpisodeSpec],
     ctrl: &mut dyn Controller,
     mut steps_out: Option<&mut Vec<StepRow>>,

@@ -7,6 +7,7 @@
 
 pub mod backend;
 pub mod bench;
+pub mod emulate;
 pub mod env;
 pub mod eval;
 pub mod protocol;

@@ -216,3 +216,18 @@ impl BackendConfig {
         Ok(())
     }
 }
+
+/// The backend of `cfg` for an environment `env` on `model` at rest at `home` (rad).
+pub fn build(
+    cfg: &BackendConfig,
+    env: &crate::env::config::EnvConfig,
+    model: std::sync::Arc<crate::sim::robot::RobotModel>,
+    home: &[f64],
+    env_seed: u64,
+) -> Result<Box<dyn Backend>, crate::env::BuildError> {
+    Ok(match cfg.kind {
+        BackendKind::Sim => Box::new(sim::SimBackend::new(env, model, home, env_seed)?),
+        BackendKind::Melfa => Box::new(melfa::MelfaBackend::new(env, cfg, model, home, env_seed)?),
+        BackendKind::Process => Box::new(process::ProcessBackend::new(env, cfg, model)?),
+    })
+}

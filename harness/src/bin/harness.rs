@@ -109,6 +109,12 @@ enum Cmd {
         #[command(subcommand)]
         what: BenchCmd,
     },
+    /// Emulators of the hardware behind the hardware backends, for tests and demos over
+    /// loopback.
+    Emulate {
+        #[command(subcommand)]
+        what: EmulateCmd,
+    },
     /// Generate a fixed test set with Algorithm 1 as CSV (metres).
     Testset {
         /// Scenario whose env.episode rules are used; the paper defaults when absent.
@@ -162,6 +168,91 @@ struct SweepArgs {
     /// Skip the figures and index.html (the tables are always written).
     #[arg(long)]
     no_figures: bool,
+}
+
+#[derive(Subcommand)]
+enum EmulateCmd {
+    /// A MELFA controller in real-time external control mode (UDP). Prints `listening on
+    /// ADDR` first; with --log, writes its counters and every limit violation it found.
+    Melfa {
+        /// Address to listen on (port 0: any free port).
+        #[arg(long, default_value = "127.0.0.1:10000")]
+        bind: String,
+        /// Scenario giving the robot, its home pose, the workspace and `backend.melfa`
+        /// (period, margin, per-cycle limit); the paper defaults when absent.
+        #[arg(long)]
+        scenario: Option<PathBuf>,
+        /// Overrides for that scenario.
+        #[arg(short = 's', long = "set")]
+        set: Vec<String>,
+        /// Answer at the controller's period (otherwise at once).
+        #[arg(long)]
+        realtime: bool,
+        /// Mxt filter time constant (ms; 0: none).
+        #[arg(long, default_value_t = 0.0)]
+        filter_ms: f64,
+        /// Injected fault: drop every n-th reply.
+        #[arg(long, default_value_t = 0)]
+        drop_every: u64,
+        /// Injected fault: drop the replies from packet K on...
+        #[arg(long, default_value_t = 0)]
+        drop_from: u64,
+        /// ...for this many packets.
+        #[arg(long, default_value_t = 0)]
+        drop_count: u64,
+        /// Injected fault: stop replying after this many packets.
+        #[arg(long, default_value_t = 0)]
+        stop_after: u64,
+        /// Injected fault: corrupt every n-th reply.
+        #[arg(long, default_value_t = 0)]
+        corrupt_every: u64,
+        /// Injected fault: send every n-th reply twice.
+        #[arg(long, default_value_t = 0)]
+        duplicate_every: u64,
+        /// Injected fault: delay every n-th reply...
+        #[arg(long, default_value_t = 0)]
+        delay_every: u64,
+        /// ...by this long (ms).
+        #[arg(long, default_value_t = 0.0)]
+        delay_ms: f64,
+        /// Write the log (JSON, atomically) here after every session and at exit.
+        #[arg(long)]
+        log: Option<PathBuf>,
+        /// Exit after this many sessions have ended (0: run until killed).
+        #[arg(long, default_value_t = 0)]
+        sessions: u64,
+    },
+    /// The wrist sensor head: frames from the simulated head looking at a simulated scene, at
+    /// 15 Hz, over a new pseudo-terminal (its path is printed) or a TCP socket.
+    Head {
+        /// Scenario whose env.sensor_head and test set are used; the paper defaults when absent.
+        #[arg(long)]
+        scenario: Option<PathBuf>,
+        /// Overrides for that scenario.
+        #[arg(short = 's', long = "set")]
+        set: Vec<String>,
+        /// Test-set episode whose obstacles are shown (all present).
+        #[arg(long, default_value_t = 0)]
+        episode: usize,
+        /// TCP position x,y,z (m); default the episode's start.
+        #[arg(long, value_delimiter = ',')]
+        tcp_m: Vec<f64>,
+        /// Serve one TCP client at this address instead of a pseudo-terminal.
+        #[arg(long)]
+        bind: Option<String>,
+        /// Stop sending after this many frames (the host must call the head stale).
+        #[arg(long, default_value_t = 0)]
+        frames: u64,
+        /// Garbage bytes before every n-th frame (the host must resynchronise).
+        #[arg(long, default_value_t = 0)]
+        garbage_every: u64,
+        /// Frame rate (Hz).
+        #[arg(long, default_value_t = 15.0)]
+        rate_hz: f64,
+    },
+    /// The reference driver of the external-process plugin protocol (JSON lines on
+    /// stdin/stdout, docs/plugins.md), wrapping the simulator.
+    Driver,
 }
 
 #[derive(Clone, Copy, ValueEnum, PartialEq)]
@@ -240,6 +331,7 @@ fn write_atomic(path: &Path, data: &str) -> Result<()> {
 fn run(cli: Cli) -> Result<(), Failure> {
     match cli.cmd {
         Cmd::Validate { paths, set } => validate(&paths, &set),
+        Cmd::Emulate { what } => emulate(what),
         Cmd::Sweep(a) => sweep(a, None),
         Cmd::Train(a) => sweep(a, Some(true)),
         Cmd::Eval(a) => sweep(a, Some(false)),
@@ -566,6 +658,18 @@ fn sweep(a: SweepArgs, only_train: Option<bool>) -> Result<(), Failure> {
             bar.set_message(format!("{job}: {what}"));
         }
     };
+    if jobs.iter().any(|j| j.scenario.backend.exclusive()) {
+        // A hardware session ends with END on Ctrl-C (the job then fails naming it); a second
+        // Ctrl-C exits at once.
+        use harness::backend::melfa::INTERRUPTED;
+        use std::sync::atomic::Ordering;
+        let _ = ctrlc::set_handler(|| {
+            if INTERRUPTED.swap(true, Ordering::SeqCst) {
+                std::process::exit(130);
+            }
+            eprintln!("interrupted: ending the hardware session (Ctrl-C again to exit at once)");
+        });
+    }
     let t0 = std::time::Instant::now();
     let summary = runner::run(&jobs, threads, &progress).map_err(|e| match e {
         runner::RunError::Changed { .. } | runner::RunError::Scenario(_) => {
@@ -654,5 +758,199 @@ fn main() -> ExitCode {
             ExitCode::from(EXIT_RUN)
         }
         Err(Failure::Regression) => ExitCode::from(EXIT_REGRESSION),
+    }
+}
+
+fn scenario_or_default(
+    file: Option<&Path>,
+    set: &[String],
+) -> Result<Option<scenario::Scenario>, Failure> {
+    let overrides = parse_sets(set)?;
+    file.map(|f| scenario::load(f, &overrides).map_err(|e| Failure::Config(e.into())))
+        .transpose()
+}
+
+fn emulate(what: EmulateCmd) -> Result<(), Failure> {
+    use harness::emulate;
+    use std::sync::atomic::AtomicBool;
+    use std::sync::Arc;
+    let cfg_err = |e: &dyn std::fmt::Display| Failure::Config(anyhow::anyhow!("{e}"));
+    match what {
+        EmulateCmd::Driver => {
+            let stdin = std::io::stdin();
+            emulate::driver::serve(stdin.lock(), std::io::stdout().lock())
+                .map_err(|e| Failure::Run(anyhow::anyhow!("driver: {e}")))
+        }
+        EmulateCmd::Melfa {
+            bind,
+            scenario,
+            set,
+            realtime,
+            filter_ms,
+            drop_every,
+            drop_from,
+            drop_count,
+            stop_after,
+            corrupt_every,
+            duplicate_every,
+            delay_every,
+            delay_ms,
+            log,
+            sessions,
+        } => {
+            let sc = scenario_or_default(scenario.as_deref(), &set)?;
+            let env = sc
+                .as_ref()
+                .map_or_else(EnvConfig::default, |s| s.env.clone());
+            let melfa = sc
+                .as_ref()
+                .map(|s| s.backend.melfa.clone())
+                .unwrap_or_default();
+            let model = Arc::new(harness::env::load_robot(&env.robot).map_err(|e| cfg_err(&e))?);
+            let (home, _) = harness::env::home_and_tool(&env, &model).map_err(|e| cfg_err(&e))?;
+            let limits = harness::backend::melfa::Limits::new(&model, &env, &melfa);
+            let cfg = emulate::melfa::EmulatorConfig {
+                model,
+                initial_q: home,
+                period_s: melfa.period_s,
+                realtime,
+                filter_s: filter_ms * 1e-3,
+                safety_box: limits.safety_box,
+                cycle_speed_fraction: melfa.cycle_speed_fraction,
+                faults: emulate::melfa::Faults {
+                    drop_every,
+                    drop_from,
+                    drop_count,
+                    stop_after,
+                    corrupt_every,
+                    duplicate_every,
+                    delay_every,
+                    delay_s: delay_ms * 1e-3,
+                },
+            };
+            let emu = emulate::melfa::Emulator::start(&bind, cfg)
+                .map_err(|e| Failure::Run(anyhow::anyhow!("bind {bind}: {e}")))?;
+            println!("listening on {}", emu.addr());
+            use std::io::Write as _;
+            let _ = std::io::stdout().flush();
+            let write_log = |l: &emulate::melfa::EmulatorLog| -> Result<(), Failure> {
+                if let Some(p) = &log {
+                    let mut l = l.clone();
+                    l.moves.clear(); // counts and violations only; the targets stay in memory
+                    let text =
+                        serde_json::to_string_pretty(&l).map_err(|e| Failure::Run(e.into()))?;
+                    write_atomic(p, &text).map_err(Failure::Run)?;
+                }
+                Ok(())
+            };
+            let mut ends = 0;
+            loop {
+                std::thread::sleep(std::time::Duration::from_millis(100));
+                let l = emu.log();
+                if l.ends != ends {
+                    ends = l.ends;
+                    write_log(&l)?;
+                }
+                if sessions > 0 && l.ends >= sessions {
+                    break;
+                }
+            }
+            let l = emu.stop();
+            write_log(&l)?;
+            eprintln!(
+                "emulator: {} sessions, {} moves, {} violations",
+                l.sessions,
+                l.move_count,
+                l.violations.len()
+            );
+            Ok(())
+        }
+        EmulateCmd::Head {
+            scenario,
+            set,
+            episode,
+            tcp_m,
+            bind,
+            frames,
+            garbage_every,
+            rate_hz,
+        } => {
+            let sc = scenario_or_default(scenario.as_deref(), &set)?;
+            let env = sc
+                .as_ref()
+                .map_or_else(EnvConfig::default, |s| s.env.clone());
+            let obstacles = match (&sc, &scenario) {
+                (Some(s), Some(f)) => s
+                    .episodes(f)
+                    .map_err(|e| cfg_err(&e))?
+                    .get(episode)
+                    .ok_or_else(|| cfg_err(&format!("--episode {episode}: not in the test set")))?
+                    .clone(),
+                _ => harness::env::EpisodeSpec {
+                    start_m: [0.9, 0.0, 0.75],
+                    goal_m: [0.9, 0.0, 0.75],
+                    obstacles: Vec::new(),
+                },
+            };
+            let model = harness::env::load_robot(&env.robot).map_err(|e| cfg_err(&e))?;
+            let (home, tool) =
+                harness::env::home_and_tool(&env, &model).map_err(|e| cfg_err(&e))?;
+            let _ = home;
+            let p = match tcp_m.as_slice() {
+                [x, y, z] => [*x, *y, *z],
+                [] => obstacles.start_m,
+                _ => return Err(cfg_err(&"--tcp-m: expected x,y,z (m)")),
+            };
+            let tcp = nalgebra::Isometry3::from_parts(
+                nalgebra::Translation3::new(p[0], p[1], p[2]),
+                tool,
+            );
+            let mut scene = harness::sim::obstacle::Scene::new(
+                obstacles
+                    .obstacles
+                    .iter()
+                    .map(|o| harness::sim::obstacle::ObstacleSpec {
+                        appear_step: 0,
+                        appear_after: None,
+                        ..o.clone()
+                    })
+                    .collect(),
+            );
+            scene.update(0, 0.0);
+            let head = harness::sim::tof::SensorHead::new(env.sensor_head.clone(), 1)
+                .map_err(|e| cfg_err(&format!("sensor_head.{}: {}", e.field, e.expected)))?;
+            let mut stream = emulate::head::HeadStream {
+                head,
+                scene,
+                tcp,
+                rate_hz,
+                max_frames: frames,
+                garbage_every,
+            };
+            let stop = AtomicBool::new(false);
+            use std::io::Write as _;
+            match bind {
+                Some(addr) => {
+                    let l = std::net::TcpListener::bind(&addr)
+                        .map_err(|e| Failure::Run(anyhow::anyhow!("bind {addr}: {e}")))?;
+                    let local = l.local_addr().map_err(|e| Failure::Run(e.into()))?;
+                    println!("listening on tcp://{local}");
+                    let _ = std::io::stdout().flush();
+                    let (mut sock, _) = l.accept().map_err(|e| Failure::Run(e.into()))?;
+                    let n = stream.run(&mut sock, &stop);
+                    eprintln!("head: {n} frames sent");
+                }
+                None => {
+                    let (mut master, slave) = serialport::TTYPort::pair()
+                        .map_err(|e| Failure::Run(anyhow::anyhow!("pseudo-terminal: {e}")))?;
+                    let name = serialport::SerialPort::name(&slave).unwrap_or_default();
+                    println!("pty {name}");
+                    let _ = std::io::stdout().flush();
+                    let n = stream.run(&mut master, &stop);
+                    eprintln!("head: {n} frames sent");
+                }
+            }
+            Ok(())
+        }
     }
 }

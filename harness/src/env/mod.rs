@@ -236,6 +236,11 @@ impl<B: Backend> ReachAvoidEnv<B> {
         &self.backend
     }
 
+    /// Takes the backend out (to reuse one hardware session across environments).
+    pub fn into_backend(self) -> B {
+        self.backend
+    }
+
     /// Ends the backend's session (the MELFA END packet, the driver's `stop`).
     pub fn stop(&mut self) -> Result<(), EnvError> {
         self.backend.stop().map_err(backend_error)

@@ -3,3 +3,4 @@
 
 pub mod head_frame;
 pub mod mxt;
+pub mod plugin;

@@ -292,12 +292,7 @@ impl Packet {
             bit_mask: get16(b, BIT_MASK),
             io_data: get16(b, IO_DATA),
             tcount: get16(b, TCOUNT),
-            ccount: u32::from_le_bytes([
-                b[CCOUNT],
-                b[CCOUNT + 1],
-                b[CCOUNT + 2],
-                b[CCOUNT + 3],
-            ]),
+            ccount: u32::from_le_bytes([b[CCOUNT], b[CCOUNT + 1], b[CCOUNT + 2], b[CCOUNT + 3]]),
             recv_type_n: [
                 typ("RecvType1", RECV_TYPE_N[0])?,
                 typ("RecvType2", RECV_TYPE_N[1])?,

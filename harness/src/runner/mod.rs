@@ -13,11 +13,13 @@ use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use crate::env::ReachAvoidEnv;
+use crate::backend::{self, Backend, BackendKind};
+use crate::env::{home_and_tool, load_robot, ReachAvoidEnv};
 use crate::eval::{evaluate_recording, Controller, LearnedPolicy, StraightLine, TwoAgent};
 use crate::scenario::{self, Scenario, ScenarioError};
 use agents::seed::derive_seed;
 use results::{write_atomic, EpisodeRow};
+use std::sync::Arc;
 
 /// One point of the sweep's grid × zip product.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -420,6 +422,7 @@ fn run_eval(job: &Job) -> Result<(), String> {
     let obs_dim = ReachAvoidEnv::new(sc.env.clone(), job.seed)
         .map_err(|e| e.to_string())?
         .obs_dim();
+    let mut hardware: Option<Box<dyn Backend>> = None;
     for controller in &sc.eval.controllers {
         let actor = |name: &str| -> Result<agents::nn::Mlp, String> {
             let path = sc
@@ -457,15 +460,35 @@ fn run_eval(job: &Job) -> Result<(), String> {
             })
         };
         for (variant, eps) in &variants {
-            let mut env =
-                ReachAvoidEnv::new(sc.env.clone(), job.seed).map_err(|e| e.to_string())?;
             let mut st = Vec::new();
-            let res = evaluate_recording(
-                &mut env,
-                eps,
-                ctrl.as_mut(),
-                sc.eval.record_steps.then_some(&mut st),
-            )
+            let rec = sc.eval.record_steps.then_some(&mut st);
+            let res = if sc.backend.kind == BackendKind::Sim {
+                let mut env =
+                    ReachAvoidEnv::new(sc.env.clone(), job.seed).map_err(|e| e.to_string())?;
+                evaluate_recording(&mut env, eps, ctrl.as_mut(), rec)
+            } else {
+                // One hardware session for the whole job (a real controller's program runs
+                // once); reseeded per pass so each pass sees the noise a fresh one would.
+                let backend = match hardware.take() {
+                    Some(mut b) => {
+                        b.reseed(job.seed).map_err(|e| e.to_string())?;
+                        b
+                    }
+                    None => {
+                        let model = Arc::new(load_robot(&sc.env.robot).map_err(|e| e.to_string())?);
+                        let (home, _) =
+                            home_and_tool(&sc.env, &model).map_err(|e| e.to_string())?;
+                        backend::build(&sc.backend, &sc.env, model, &home, job.seed)
+                            .map_err(|e| e.to_string())?
+                    }
+                };
+                let model = Arc::new(load_robot(&sc.env.robot).map_err(|e| e.to_string())?);
+                let mut env = ReachAvoidEnv::with_backend(sc.env.clone(), model, backend, job.seed)
+                    .map_err(|e| e.to_string())?;
+                let r = evaluate_recording(&mut env, eps, ctrl.as_mut(), rec);
+                hardware = Some(env.into_backend());
+                r
+            }
             .map_err(|e| e.to_string())?;
             for r in &res {
                 rows.push(EpisodeRow::new(job, controller, variant, &eps[r.id], r));
@@ -474,6 +497,9 @@ fn run_eval(job: &Job) -> Result<(), String> {
                 steps.push((controller.clone(), variant.to_string(), s));
             }
         }
+    }
+    if let Some(mut b) = hardware {
+        b.stop().map_err(|e| e.to_string())?;
     }
     results::write_episodes(&job.dir, &rows)?;
     results::write_obstacles(
@@ -573,22 +599,37 @@ pub fn run(
             .iter()
             .filter(|j| matches!(j.kind, JobKind::Train { .. }) == phase)
             .collect();
-        let outcomes: Vec<Result<Outcome, RunError>> = pool.install(|| {
-            phase_jobs
-                .par_iter()
-                .map(|j| {
-                    let r = run_job(j, &git);
-                    let n = finished.fetch_add(1, Ordering::SeqCst) + 1;
-                    let what = match &r {
-                        Ok(Outcome::Done) => "done".to_string(),
-                        Ok(Outcome::Skipped) => "skipped (already done)".to_string(),
-                        Err(e) => format!("FAILED: {e}"),
-                    };
-                    progress(n, total, &j.name(), &what);
-                    r
-                })
-                .collect()
-        });
+        let one = |j: &Job| {
+            let r = run_job(j, &git);
+            let n = finished.fetch_add(1, Ordering::SeqCst) + 1;
+            let what = match &r {
+                Ok(Outcome::Done) => "done".to_string(),
+                Ok(Outcome::Skipped) => "skipped (already done)".to_string(),
+                Err(e) => format!("FAILED: {e}"),
+            };
+            progress(n, total, &j.name(), &what);
+            r
+        };
+        // Jobs on hardware backends run one after another (one robot), and none starts after
+        // one of them failed: a fault on a real arm wants a person, not the next job.
+        let (exclusive, parallel): (Vec<&Job>, Vec<&Job>) = phase_jobs
+            .into_iter()
+            .partition(|j| j.scenario.backend.exclusive() && matches!(j.kind, JobKind::Eval));
+        let mut outcomes: Vec<Result<Outcome, RunError>> =
+            pool.install(|| parallel.par_iter().map(|j| one(j)).collect());
+        let mut stopped = false;
+        for j in exclusive {
+            if stopped {
+                outcomes.push(Err(RunError::Job {
+                    job: j.name(),
+                    why: "not started after an earlier hardware job failed".into(),
+                }));
+                continue;
+            }
+            let r = one(j);
+            stopped = r.is_err();
+            outcomes.push(r);
+        }
         for o in outcomes {
             match o {
                 Ok(Outcome::Done) => summary.done += 1,

@@ -233,6 +233,13 @@ pub struct Scenario {
     /// Regression rules.
     #[serde(default)]
     pub regress: Vec<RegressRule>,
+    /// What moves the arm during evaluation (training always uses the simulator). Default: the
+    /// simulator; not written into frozen configurations while it is the default.
+    #[serde(
+        default,
+        skip_serializing_if = "crate::backend::BackendConfig::is_default"
+    )]
+    pub backend: crate::backend::BackendConfig,
 }
 
 /// Metrics a regression rule may name.
@@ -515,6 +522,9 @@ impl Scenario {
         self.env
             .validate()
             .map_err(|e| ScenarioError::from_config(file, "env.", e))?;
+        self.backend
+            .validate()
+            .map_err(|e| ScenarioError::from_config(file, "", e))?;
         let ts = &self.testset;
         let sources = usize::from(ts.file.is_some())
             + usize::from(ts.generate.is_some())

@@ -140,14 +140,25 @@ impl Arm {
     }
 
     fn refresh(&mut self) {
-        self.model.frames(&self.q, &mut self.frames);
-        self.tcp = self.frames[self.model.dof()] * self.model.tool;
-        self.link_poses.clear();
-        for s in &self.model.shapes {
-            self.link_poses
-                .push(to_parry(&(self.frames[s.frame] * s.local)));
-        }
+        self.tcp = pose_links(&self.model, &self.q, &mut self.frames, &mut self.link_poses);
     }
+}
+
+/// Forward kinematics of the whole arm at `q` (rad): the world poses of the model's link
+/// shapes into `link_poses` (same order as `model.shapes`) and the TCP pose returned; `frames`
+/// is scratch space.
+pub fn pose_links(
+    model: &RobotModel,
+    q: &[f64],
+    frames: &mut Vec<Isometry3<f64>>,
+    link_poses: &mut Vec<parry3d::math::Pose>,
+) -> Isometry3<f64> {
+    model.frames(q, frames);
+    link_poses.clear();
+    for s in &model.shapes {
+        link_poses.push(to_parry(&(frames[s.frame] * s.local)));
+    }
+    frames[model.dof()] * model.tool
 }
 
 /// One control step's joint target (see [`plan_step`]).

@@ -121,7 +121,8 @@ impl World {
         let clearance = self.appear_clearance_m;
         self.scene.update_gated(t, dt, |i, parts| {
             after_ok.get(i).copied().unwrap_or(true)
-                && (clearance <= 0.0 || Scene::link_clearance(shapes, link_poses, parts) >= clearance)
+                && (clearance <= 0.0
+                    || Scene::link_clearance(shapes, link_poses, parts) >= clearance)
         });
         if let Some(h) = &mut self.head {
             h.deliver(f64::from(t) * dt);

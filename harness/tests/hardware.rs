@@ -540,3 +540,226 @@ fn a_driver_that_exits_or_hangs_stops_the_run_with_a_fault_naming_it() {
         );
     }
 }
+
+mod head {
+    use super::*;
+    use harness::backend::head_link::{HeadLink, HeadLinkConfig, HeadLinkKind};
+    use harness::backend::ObstacleSource;
+    use harness::emulate::head::HeadStream;
+    use harness::env::config::DObsSource;
+    use harness::sim::obstacle::{ObstacleSpec, Scene, ShapeSpec};
+    use harness::sim::tof::SensorHead;
+    use std::sync::atomic::AtomicBool;
+
+    /// A head stream over TCP looking from `tcp_m` at a wall whose face is `face_m` ahead in +x
+    /// (no wall when `None`); returns the address and the stop flag.
+    fn stream(
+        env: &harness::env::config::EnvConfig,
+        tcp_m: [f64; 3],
+        face_m: Option<f64>,
+        max_frames: u64,
+        garbage_every: u64,
+    ) -> (String, Arc<AtomicBool>) {
+        let model = load_robot(&env.robot).unwrap();
+        let (_, tool) = home_and_tool(env, &model).unwrap();
+        let obstacles = face_m
+            .map(|f| ObstacleSpec {
+                shape: ShapeSpec::Cuboid {
+                    size_m: [0.4, 1.0, 1.2],
+                },
+                position_m: [tcp_m[0] + f + 0.2, tcp_m[1], 0.3],
+                yaw_rad: 0.0,
+                appear_step: 0,
+                velocity_mps: [0.0; 3],
+                move_steps: None,
+                appear_after: None,
+            })
+            .into_iter()
+            .collect();
+        let mut scene = Scene::new(obstacles);
+        scene.update(0, 0.0);
+        let mut s = HeadStream {
+            head: SensorHead::new(env.sensor_head.clone(), 3).unwrap(),
+            scene,
+            tcp: nalgebra::Isometry3::from_parts(
+                nalgebra::Translation3::new(tcp_m[0], tcp_m[1], tcp_m[2]),
+                tool,
+            ),
+            rate_hz: 15.0,
+            max_frames,
+            garbage_every,
+        };
+        let l = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+        let addr = format!("tcp://{}", l.local_addr().unwrap());
+        let stop = Arc::new(AtomicBool::new(false));
+        let st = Arc::clone(&stop);
+        std::thread::spawn(move || {
+            if let Ok((mut sock, _)) = l.accept() {
+                s.run(&mut sock, &st);
+            }
+        });
+        (addr, stop)
+    }
+
+    /// The sensor-head cell of Table 2 on a real-obstacle MELFA backend reading `port`.
+    fn run_real(
+        port: &str,
+        emu: &Emulator,
+    ) -> (Result<Vec<EpisodeResult>, agents::EnvError>, Duration) {
+        let job = &table2_jobs()[1];
+        assert_eq!(
+            job.scenario.env.observation.d_obs_source,
+            DObsSource::SensorHead
+        );
+        let mut cfg = melfa_cfg(emu);
+        cfg.obstacles = ObstacleSource::Real;
+        cfg.head = HeadLinkConfig {
+            kind: HeadLinkKind::Serial,
+            port: port.into(),
+            ..HeadLinkConfig::default()
+        };
+        let eps = episodes(job, &[0, 1]);
+        let t0 = Instant::now();
+        let r = run_melfa(job, &cfg, &eps);
+        (r, t0.elapsed())
+    }
+
+    fn realtime_emulator() -> Emulator {
+        let job = &table2_jobs()[1];
+        let env = &job.scenario.env;
+        let model = Arc::new(load_robot(&env.robot).unwrap());
+        let (home, _) = home_and_tool(env, &model).unwrap();
+        let melfa = MelfaConfig::default();
+        let limits = Limits::new(&model, env, &melfa);
+        Emulator::start(
+            "127.0.0.1:0",
+            EmulatorConfig {
+                model,
+                initial_q: home,
+                period_s: melfa.period_s,
+                realtime: true,
+                filter_s: 0.0,
+                safety_box: limits.safety_box,
+                cycle_speed_fraction: 1.0,
+                faults: Faults::default(),
+            },
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn a_sensor_head_that_goes_silent_stops_the_run_as_stale_with_end() {
+        let job = &table2_jobs()[1];
+        let start = episodes(job, &[0])[0].start_m;
+        let (port, stop) = stream(&job.scenario.env, start, None, 5, 0);
+        let emu = realtime_emulator();
+        let (r, took) = run_real(&port, &emu);
+        stop.store(true, std::sync::atomic::Ordering::SeqCst);
+        std::thread::sleep(Duration::from_millis(100));
+        let log = emu.stop();
+        match r {
+            Err(agents::EnvError::Fault(m)) => assert!(m.contains("stale"), "{m}"),
+            other => panic!(
+                "expected a stale-head fault, got {:?}",
+                other.map(|v| v.len())
+            ),
+        }
+        assert_safe(&log);
+        // Five frames last 0.33 s, then 0.2 s (stale_after_s) plus at most one control step.
+        assert!(took < Duration::from_secs(3), "took {took:?}");
+    }
+
+    #[test]
+    fn a_reading_below_the_hard_clearance_is_an_emergency_stop_with_end() {
+        let job = &table2_jobs()[1];
+        let start = episodes(job, &[0])[0].start_m;
+        // The wall 0.085 m ahead of the TCP: the +x sensor (0.045 m off the axis) reads ~40 mm.
+        let (port, stop) = stream(&job.scenario.env, start, Some(0.085), 0, 0);
+        let emu = realtime_emulator();
+        let (r, took) = run_real(&port, &emu);
+        stop.store(true, std::sync::atomic::Ordering::SeqCst);
+        std::thread::sleep(Duration::from_millis(100));
+        let log = emu.stop();
+        match r {
+            Err(agents::EnvError::Fault(m)) => {
+                assert!(
+                    m.contains("emergency stop") && m.contains("hard clearance"),
+                    "{m}"
+                )
+            }
+            other => panic!(
+                "expected an emergency stop, got {:?}",
+                other.map(|v| v.len())
+            ),
+        }
+        assert_safe(&log);
+        assert!(took < Duration::from_secs(5), "took {took:?}");
+    }
+
+    #[test]
+    fn the_head_link_resynchronises_after_garbage_on_a_pseudo_terminal() {
+        let job = &table2_jobs()[1];
+        let env = &job.scenario.env;
+        let (mut master, slave) = serialport::TTYPort::pair().unwrap();
+        let path = serialport::SerialPort::name(&slave).unwrap();
+        let start = episodes(job, &[0])[0].start_m;
+        let model = load_robot(&env.robot).unwrap();
+        let (_, tool) = home_and_tool(env, &model).unwrap();
+        let tcp = nalgebra::Isometry3::from_parts(
+            nalgebra::Translation3::new(start[0], start[1], start[2]),
+            tool,
+        );
+        let mut scene = Scene::new(vec![ObstacleSpec {
+            shape: ShapeSpec::Cuboid {
+                size_m: [0.4, 1.0, 1.2],
+            },
+            position_m: [start[0] + 0.5, start[1], 0.3],
+            yaw_rad: 0.0,
+            appear_step: 0,
+            velocity_mps: [0.0; 3],
+            move_steps: None,
+            appear_after: None,
+        }]);
+        scene.update(0, 0.0);
+        let mut s = HeadStream {
+            head: SensorHead::new(env.sensor_head.clone(), 3).unwrap(),
+            scene,
+            tcp,
+            rate_hz: 60.0,
+            max_frames: 0,
+            garbage_every: 2,
+        };
+        let stop = Arc::new(AtomicBool::new(false));
+        let st = Arc::clone(&stop);
+        let writer = std::thread::spawn(move || s.run(&mut master, &st));
+        let mut link = HeadLink::new(
+            &HeadLinkConfig {
+                kind: HeadLinkKind::Serial,
+                port: path,
+                baud: 0,
+                ..HeadLinkConfig::default()
+            },
+            &env.sensor_head,
+        )
+        .unwrap();
+        for _ in 0..40 {
+            std::thread::sleep(Duration::from_millis(10));
+            link.poll().unwrap();
+        }
+        stop.store(true, std::sync::atomic::Ordering::SeqCst);
+        let sent = writer.join().unwrap();
+        let stats = link.stats();
+        assert!(stats.frames >= 10, "{stats:?} of {sent} sent");
+        assert!(
+            stats.skipped_bytes > 0 || stats.rejected() > 0,
+            "garbage was seen: {stats:?}"
+        );
+        // Each garbage burst costs at most the frame it precedes.
+        assert!(stats.frames * 2 + 4 >= sent, "{stats:?} of {sent} sent");
+        let r = link.readings(&tcp);
+        assert_eq!(r.len(), 10);
+        let (d, _) = link.nearest(&tcp).expect("the wall is seen");
+        // The wall's face 0.3 m ahead of the TCP, the +x sensor 0.045 m off the axis.
+        assert!((d - 0.255).abs() < 0.03, "nearest {d} m");
+    }
+}

@@ -37,7 +37,8 @@ pub struct HeadLinkConfig {
     pub baud: u32,
     /// No new frame within this time stops the run (s). Default 0.2 (three 15 Hz frames).
     pub stale_after_s: f64,
-    /// A valid reading below this stops the run at once (m). Default 0.03.
+    /// A valid reading below this stops the run at once (m). Default 0.05 (the VL53L1X reports
+    /// nothing reliable below 0.04 m, so a smaller value would never trigger).
     pub hard_clearance_m: f64,
 }
 
@@ -48,7 +49,7 @@ impl Default for HeadLinkConfig {
             port: String::new(),
             baud: 115_200,
             stale_after_s: 0.2,
-            hard_clearance_m: 0.03,
+            hard_clearance_m: 0.05,
         }
     }
 }
@@ -199,6 +200,11 @@ impl HeadLink {
             ));
         }
         Ok(())
+    }
+
+    /// The decoder's counters (frames, rejected headers and CRCs, skipped bytes, lost frames).
+    pub fn stats(&self) -> crate::protocol::head_frame::DecodeStats {
+        self.decoder.stats()
     }
 
     /// Emergency stop: a fault when any valid reading is below `hard_clearance_m`.

@@ -416,6 +416,13 @@ impl MelfaClient {
                     {
                         break None
                     }
+                    // A signal (Ctrl-C) interrupts the wait: stop if it asked to, else wait on.
+                    Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {
+                        if INTERRUPTED.load(Ordering::SeqCst) {
+                            return Err("interrupted (Ctrl-C)".into());
+                        }
+                        continue;
+                    }
                     // ICMP "port unreachable" on loopback surfaces here: a lost reply.
                     Err(e) if e.kind() == std::io::ErrorKind::ConnectionRefused => {
                         std::thread::sleep(Duration::from_secs_f64(self.cfg.recv_timeout_s));

@@ -108,6 +108,10 @@ struct State {
     k: u64,
     active: bool,
     stopped: bool,
+    /// Missed-communication count (`TCount`): cycles without a packet from the PC (paced
+    /// mode only; wraps).
+    tcount: u16,
+    last_rx: Instant,
 }
 
 /// A running emulator (a thread); stop it with [`Emulator::stop`].
@@ -179,6 +183,8 @@ pub fn serve(sock: &UdpSocket, cfg: &EmulatorConfig, stop: &AtomicBool, log: &Mu
         k: 0,
         active: false,
         stopped: false,
+        tcount: 0,
+        last_rx: Instant::now(),
     };
     let step_lim: Vec<f64> = model
         .joints
@@ -212,6 +218,8 @@ pub fn serve(sock: &UdpSocket, cfg: &EmulatorConfig, stop: &AtomicBool, log: &Mu
             st.active = true;
             st.stopped = false;
             st.k = 0;
+            st.tcount = 0;
+            st.last_rx = Instant::now();
             lg.sessions += 1;
         }
         if !st.active {
@@ -219,6 +227,14 @@ pub fn serve(sock: &UdpSocket, cfg: &EmulatorConfig, stop: &AtomicBool, log: &Mu
         }
         st.k += 1;
         let k = st.k;
+        if cfg.realtime {
+            // A cycle that passed without a packet counts as a missed communication.
+            let gap = st.last_rx.elapsed().as_secs_f64() / cfg.period_s;
+            if gap >= 2.0 {
+                st.tcount = st.tcount.wrapping_add((gap - 1.0) as u16);
+            }
+        }
+        st.last_rx = Instant::now();
         match pkt.command {
             mxt::CMD_END => {
                 lg.ends += 1;
@@ -333,7 +349,7 @@ fn reply_for(pkt: &Packet, st: &State, model: &RobotModel) -> Packet {
         send_type: pkt.recv_type,
         recv_type: pkt.recv_type,
         dat: monitor(pkt.recv_type, st, model),
-        tcount: 0,
+        tcount: st.tcount,
         ccount: pkt.ccount,
         recv_type_n: pkt.recv_type_n,
         dat_n: pkt.recv_type_n.map(|t| monitor(t, st, model)),

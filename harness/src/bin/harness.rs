@@ -893,9 +893,7 @@ fn emulate(what: EmulateCmd) -> Result<(), Failure> {
                 },
             };
             let model = harness::env::load_robot(&env.robot).map_err(|e| cfg_err(&e))?;
-            let (home, tool) =
-                harness::env::home_and_tool(&env, &model).map_err(|e| cfg_err(&e))?;
-            let _ = home;
+            let (_, tool) = harness::env::home_and_tool(&env, &model).map_err(|e| cfg_err(&e))?;
             let p = match tcp_m.as_slice() {
                 [x, y, z] => [*x, *y, *z],
                 [] => obstacles.start_m,

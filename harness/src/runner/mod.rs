@@ -469,6 +469,7 @@ fn run_eval(job: &Job) -> Result<(), String> {
             } else {
                 // One hardware session for the whole job (a real controller's program runs
                 // once); reseeded per pass so each pass sees the noise a fresh one would.
+                let model = Arc::new(load_robot(&sc.env.robot).map_err(|e| e.to_string())?);
                 let backend = match hardware.take() {
                     Some(mut b) => {
                         b.reseed(job.seed).map_err(|e| e.to_string())?;
@@ -482,7 +483,6 @@ fn run_eval(job: &Job) -> Result<(), String> {
                             .map_err(|e| e.to_string())?
                     }
                 };
-                let model = Arc::new(load_robot(&sc.env.robot).map_err(|e| e.to_string())?);
                 let mut env = ReachAvoidEnv::with_backend(sc.env.clone(), model, backend, job.seed)
                     .map_err(|e| e.to_string())?;
                 let r = evaluate_recording(&mut env, eps, ctrl.as_mut(), rec);

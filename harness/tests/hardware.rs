@@ -63,6 +63,7 @@ fn emulator(job: &Job, faults: Faults, filter_s: f64) -> Emulator {
             safety_box: limits.safety_box,
             cycle_speed_fraction: melfa.cycle_speed_fraction,
             faults,
+            keep_moves: true,
         },
     )
     .unwrap()
@@ -642,6 +643,7 @@ mod head {
                 safety_box: limits.safety_box,
                 cycle_speed_fraction: 1.0,
                 faults: Faults::default(),
+                keep_moves: true,
             },
         )
         .unwrap()

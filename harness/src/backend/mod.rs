@@ -115,11 +115,6 @@ pub trait Backend: Send {
 
     /// Current health.
     fn health(&self) -> Health;
-
-    /// The simulator behind this backend, for analysis (`None` on hardware).
-    fn simulator(&self) -> Option<&sim::SimBackend> {
-        None
-    }
 }
 
 impl Backend for Box<dyn Backend> {
@@ -147,9 +142,6 @@ impl Backend for Box<dyn Backend> {
     }
     fn health(&self) -> Health {
         (**self).health()
-    }
-    fn simulator(&self) -> Option<&sim::SimBackend> {
-        (**self).simulator()
     }
 }
 
@@ -213,6 +205,16 @@ impl BackendConfig {
         self.melfa.validate()?;
         self.process.validate(self.kind == BackendKind::Process)?;
         self.head.validate()?;
+        if self.kind == BackendKind::Melfa
+            && self.obstacles == ObstacleSource::Real
+            && self.head.kind != head_link::HeadLinkKind::Serial
+        {
+            return Err(crate::env::config::ConfigError::new(
+                "backend.head.kind",
+                "\"serial\" when backend.obstacles = \"real\" (the head is the only obstacle sensor)",
+                "\"simulated\"",
+            ));
+        }
         Ok(())
     }
 }

@@ -153,8 +153,4 @@ impl Backend for SimBackend {
     fn health(&self) -> Health {
         Health::Ok
     }
-
-    fn simulator(&self) -> Option<&SimBackend> {
-        Some(self)
-    }
 }

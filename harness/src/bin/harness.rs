@@ -827,6 +827,7 @@ fn emulate(what: EmulateCmd) -> Result<(), Failure> {
                     delay_every,
                     delay_s: delay_ms * 1e-3,
                 },
+                keep_moves: false,
             };
             let emu = emulate::melfa::Emulator::start(&bind, cfg)
                 .map_err(|e| Failure::Run(anyhow::anyhow!("bind {bind}: {e}")))?;
@@ -835,8 +836,6 @@ fn emulate(what: EmulateCmd) -> Result<(), Failure> {
             let _ = std::io::stdout().flush();
             let write_log = |l: &emulate::melfa::EmulatorLog| -> Result<(), Failure> {
                 if let Some(p) = &log {
-                    let mut l = l.clone();
-                    l.moves.clear(); // counts and violations only; the targets stay in memory
                     let text =
                         serde_json::to_string_pretty(&l).map_err(|e| Failure::Run(e.into()))?;
                     write_atomic(p, &text).map_err(Failure::Run)?;

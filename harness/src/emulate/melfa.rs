@@ -61,6 +61,8 @@ pub struct EmulatorConfig {
     pub cycle_speed_fraction: f64,
     /// Injected faults.
     pub faults: Faults,
+    /// Keep every MOVE target in the log (tests); counts and violations are always kept.
+    pub keep_moves: bool,
 }
 
 /// One MOVE target received.
@@ -87,7 +89,7 @@ pub struct EmulatorLog {
     pub replies: u64,
     /// END packets received.
     pub ends: u64,
-    /// Every MOVE target, in order (kept up to `Self::MAX_KEPT`).
+    /// Every MOVE target, in order (with `keep_moves`, up to `Self::MAX_KEPT`).
     pub moves: Vec<Received>,
     /// MOVE packets received.
     pub move_count: u64,
@@ -266,7 +268,7 @@ pub fn serve(sock: &UdpSocket, cfg: &EmulatorConfig, stop: &AtomicBool, log: &Mu
                     lg.violations
                         .push(format!("packet {k}: TCP {p:?} m outside the safety box"));
                 }
-                if lg.moves.len() < EmulatorLog::MAX_KEPT {
+                if cfg.keep_moves && lg.moves.len() < EmulatorLog::MAX_KEPT {
                     lg.moves.push(Received {
                         ccount: pkt.ccount,
                         q: q.clone(),

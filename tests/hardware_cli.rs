@@ -32,21 +32,13 @@ fn small_testset(dir: &Path, n: usize) -> PathBuf {
     p
 }
 
-/// Starts `harness emulate melfa` on a free port; returns the process and its address.
-fn emulator(log: &Path, extra: &[&str]) -> (Child, String) {
+/// Starts `harness emulate ARGS…` and returns it with the address of its first stdout line
+/// (`listening on ADDR`).
+fn listening(args: &[&str]) -> (Child, String) {
     let mut child = harness()
         .current_dir(repo())
-        .args([
-            "emulate",
-            "melfa",
-            "--bind",
-            "127.0.0.1:0",
-            "--scenario",
-            "scenarios/paper/table2.toml",
-            "--log",
-        ])
-        .arg(log)
-        .args(extra)
+        .arg("emulate")
+        .args(args)
         .stdout(Stdio::piped())
         .stderr(Stdio::null())
         .spawn()
@@ -61,6 +53,22 @@ fn emulator(log: &Path, extra: &[&str]) -> (Child, String) {
         .unwrap()
         .to_string();
     (child, addr)
+}
+
+/// Starts `harness emulate melfa` on a free port; returns the process and its address.
+fn emulator(log: &Path, extra: &[&str]) -> (Child, String) {
+    let log = log.to_str().unwrap();
+    let mut args = vec![
+        "melfa",
+        "--bind",
+        "127.0.0.1:0",
+        "--scenario",
+        "scenarios/paper/table2.toml",
+        "--log",
+        log,
+    ];
+    args.extend_from_slice(extra);
+    listening(&args)
 }
 
 fn eval(out: &Path, name: &str, points: &Path, sets: &[String]) -> Command {
@@ -209,35 +217,19 @@ fn every_injected_controller_fault_fails_the_eval_with_exit_101_naming_it_after_
 fn a_sensor_head_that_goes_silent_fails_the_eval_as_stale() {
     let dir = tmpdir("stale");
     let points = small_testset(&dir, 2);
-    let mut head = harness()
-        .current_dir(repo())
-        .args([
-            "emulate",
-            "head",
-            "--bind",
-            "127.0.0.1:0",
-            "--scenario",
-            "scenarios/paper/table2.toml",
-            "--frames",
-            "8",
-            // Looking from far off the obstacle (at the episode start it would be 45 mm away:
-            // an emergency stop, not a stale head).
-            "--tcp-m",
-            "0.72,0.4,0.85",
-        ])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    let mut line = String::new();
-    BufReader::new(head.stdout.take().unwrap())
-        .read_line(&mut line)
-        .unwrap();
-    let port = line
-        .trim()
-        .strip_prefix("listening on ")
-        .unwrap()
-        .to_string();
+    let (mut head, port) = listening(&[
+        "head",
+        "--bind",
+        "127.0.0.1:0",
+        "--scenario",
+        "scenarios/paper/table2.toml",
+        "--frames",
+        "8",
+        // Looking from far off the obstacle (at the episode start it would be 45 mm away:
+        // an emergency stop, not a stale head).
+        "--tcp-m",
+        "0.72,0.4,0.85",
+    ]);
     let log = dir.join("emulator.json");
     let (mut emu, addr) = emulator(&log, &["--realtime"]);
     // The sensor-head cell alone, physical obstacles: the serial head is the only sensor.

@@ -552,6 +552,21 @@ mod head {
     use harness::sim::tof::SensorHead;
     use std::sync::atomic::AtomicBool;
 
+    /// A wide block (0.4 × 1.0 × 1.2 m) whose face towards the TCP is at x = `face_x` (m).
+    fn wall(face_x: f64, y: f64) -> ObstacleSpec {
+        ObstacleSpec {
+            shape: ShapeSpec::Cuboid {
+                size_m: [0.4, 1.0, 1.2],
+            },
+            position_m: [face_x + 0.2, y, 0.3],
+            yaw_rad: 0.0,
+            appear_step: 0,
+            velocity_mps: [0.0; 3],
+            move_steps: None,
+            appear_after: None,
+        }
+    }
+
     /// A head stream over TCP looking from `tcp_m` at a wall whose face is `face_m` ahead in +x
     /// (no wall when `None`); returns the address and the stop flag.
     fn stream(
@@ -564,17 +579,7 @@ mod head {
         let model = load_robot(&env.robot).unwrap();
         let (_, tool) = home_and_tool(env, &model).unwrap();
         let obstacles = face_m
-            .map(|f| ObstacleSpec {
-                shape: ShapeSpec::Cuboid {
-                    size_m: [0.4, 1.0, 1.2],
-                },
-                position_m: [tcp_m[0] + f + 0.2, tcp_m[1], 0.3],
-                yaw_rad: 0.0,
-                appear_step: 0,
-                velocity_mps: [0.0; 3],
-                move_steps: None,
-                appear_after: None,
-            })
+            .map(|f| wall(tcp_m[0] + f, tcp_m[1]))
             .into_iter()
             .collect();
         let mut scene = Scene::new(obstacles);
@@ -711,17 +716,7 @@ mod head {
             nalgebra::Translation3::new(start[0], start[1], start[2]),
             tool,
         );
-        let mut scene = Scene::new(vec![ObstacleSpec {
-            shape: ShapeSpec::Cuboid {
-                size_m: [0.4, 1.0, 1.2],
-            },
-            position_m: [start[0] + 0.5, start[1], 0.3],
-            yaw_rad: 0.0,
-            appear_step: 0,
-            velocity_mps: [0.0; 3],
-            move_steps: None,
-            appear_after: None,
-        }]);
+        let mut scene = Scene::new(vec![wall(start[0] + 0.3, start[1])]);
         scene.update(0, 0.0);
         let mut s = HeadStream {
             head: SensorHead::new(env.sensor_head.clone(), 3).unwrap(),

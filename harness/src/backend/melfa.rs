@@ -695,19 +695,13 @@ impl MelfaBackend {
         ep: &EpisodeStart,
         tool: &UnitQuaternion<f64>,
     ) -> Result<BackendState, BackendError> {
-        let [x, y, z] = ep.start_m;
-        let target = Isometry3::from_parts(Translation3::new(x, y, z), *tool);
         // The same start configuration as the simulator's (IK from home).
-        let sol = self
-            .model
-            .ik(&target, &self.home, &self.home, &self.env.robot.ik);
-        if !sol.converged {
-            return Err(BackendError::Episode(format!(
-                "start {:?} is unreachable with the fixed tool orientation (IK error {:.2} mm)",
-                ep.start_m,
-                sol.pos_err_m * 1e3
-            )));
-        }
+        let sol =
+            super::start_configuration(&self.model, ep, tool, &self.home, &self.env.robot.ik)?;
+        let target = Isometry3::from_parts(
+            Translation3::from(nalgebra::Vector3::from(ep.start_m)),
+            *tool,
+        );
         if self.client.is_none() {
             let (client, q) = MelfaClient::connect(&self.cfg, self.model.dof())?;
             self.client = Some(client);

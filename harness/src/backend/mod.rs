@@ -219,6 +219,28 @@ impl BackendConfig {
     }
 }
 
+/// The joint configuration an episode starts from, the same on every backend: IK of the start
+/// position with the tool orientation `tool`, from the home pose `home` (rad).
+pub fn start_configuration(
+    model: &crate::sim::robot::RobotModel,
+    ep: &EpisodeStart,
+    tool: &nalgebra::UnitQuaternion<f64>,
+    home: &[f64],
+    ik: &crate::sim::robot::IkOptions,
+) -> Result<crate::sim::robot::IkSolution, BackendError> {
+    let [x, y, z] = ep.start_m;
+    let target = Isometry3::from_parts(nalgebra::Translation3::new(x, y, z), *tool);
+    let sol = model.ik(&target, home, home, ik);
+    if !sol.converged {
+        return Err(BackendError::Episode(format!(
+            "start {:?} is unreachable with the fixed tool orientation (IK error {:.2} mm)",
+            ep.start_m,
+            sol.pos_err_m * 1e3
+        )));
+    }
+    Ok(sol)
+}
+
 /// The backend of `cfg` for an environment `env` on `model` at rest at `home` (rad).
 pub fn build(
     cfg: &BackendConfig,

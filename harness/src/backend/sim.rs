@@ -1,7 +1,7 @@
 //! The simulator as a backend: the arm (kinematic or physics mode), the episode's obstacles and
 //! the simulated sensor head.
 
-use nalgebra::{Isometry3, Translation3, UnitQuaternion};
+use nalgebra::{Isometry3, UnitQuaternion};
 use std::sync::Arc;
 
 use super::{Backend, BackendError, BackendState, EpisodeStart, Health};
@@ -108,19 +108,8 @@ impl Backend for SimBackend {
         ep: &EpisodeStart,
         tool: &UnitQuaternion<f64>,
     ) -> Result<BackendState, BackendError> {
-        let [x, y, z] = ep.start_m;
-        let target = Isometry3::from_parts(Translation3::new(x, y, z), *tool);
-        let sol = self
-            .arm
-            .model()
-            .ik(&target, &self.home, &self.home, &self.cfg.robot.ik);
-        if !sol.converged {
-            return Err(BackendError::Episode(format!(
-                "start {:?} is unreachable with the fixed tool orientation (IK error {:.2} mm)",
-                ep.start_m,
-                sol.pos_err_m * 1e3
-            )));
-        }
+        let sol =
+            super::start_configuration(self.arm.model(), ep, tool, &self.home, &self.cfg.robot.ik)?;
         self.arm.reset(&sol.q);
         self.world.reset(ep, self.arm.tcp());
         Ok(self.state(None, sol.pos_err_m, false))

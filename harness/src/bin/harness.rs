@@ -761,13 +761,19 @@ fn main() -> ExitCode {
     }
 }
 
-fn scenario_or_default(
+/// The emulators' setting: the scenario (when given) and its `env`, else the paper defaults.
+fn emulation_setting(
     file: Option<&Path>,
     set: &[String],
-) -> Result<Option<scenario::Scenario>, Failure> {
+) -> Result<(Option<scenario::Scenario>, EnvConfig), Failure> {
     let overrides = parse_sets(set)?;
-    file.map(|f| scenario::load(f, &overrides).map_err(|e| Failure::Config(e.into())))
-        .transpose()
+    let sc = file
+        .map(|f| scenario::load(f, &overrides).map_err(|e| Failure::Config(e.into())))
+        .transpose()?;
+    let env = sc
+        .as_ref()
+        .map_or_else(EnvConfig::default, |s| s.env.clone());
+    Ok((sc, env))
 }
 
 fn emulate(what: EmulateCmd) -> Result<(), Failure> {
@@ -798,10 +804,7 @@ fn emulate(what: EmulateCmd) -> Result<(), Failure> {
             log,
             sessions,
         } => {
-            let sc = scenario_or_default(scenario.as_deref(), &set)?;
-            let env = sc
-                .as_ref()
-                .map_or_else(EnvConfig::default, |s| s.env.clone());
+            let (sc, env) = emulation_setting(scenario.as_deref(), &set)?;
             let melfa = sc
                 .as_ref()
                 .map(|s| s.backend.melfa.clone())
@@ -874,10 +877,7 @@ fn emulate(what: EmulateCmd) -> Result<(), Failure> {
             garbage_every,
             rate_hz,
         } => {
-            let sc = scenario_or_default(scenario.as_deref(), &set)?;
-            let env = sc
-                .as_ref()
-                .map_or_else(EnvConfig::default, |s| s.env.clone());
+            let (sc, env) = emulation_setting(scenario.as_deref(), &set)?;
             let obstacles = match (&sc, &scenario) {
                 (Some(s), Some(f)) => s
                     .episodes(f)

@@ -71,6 +71,21 @@ fn emulator(log: &Path, extra: &[&str]) -> (Child, String) {
     listening(&args)
 }
 
+/// The `-s` overrides that send a run to the MELFA emulator at `addr`.
+fn melfa_at(addr: &str) -> Vec<String> {
+    vec![
+        "backend.kind=\"melfa\"".into(),
+        format!("backend.melfa.address=\"{addr}\""),
+    ]
+}
+
+/// Lets a just-sent END arrive, then stops an emulator process.
+fn finish(mut child: Child) {
+    std::thread::sleep(Duration::from_millis(300));
+    let _ = child.kill();
+    let _ = child.wait();
+}
+
 fn eval(out: &Path, name: &str, points: &Path, sets: &[String]) -> Command {
     let mut c = harness();
     c.current_dir(repo())
@@ -117,22 +132,12 @@ fn table2_runs_through_the_melfa_client_and_emulator_and_matches_the_simulator()
     let dir = tmpdir("melfa");
     let points = small_testset(&dir, 4);
     let log = dir.join("emulator.json");
-    let (mut emu, addr) = emulator(&log, &[]);
-    let hw = eval(
-        &dir,
-        "hw",
-        &points,
-        &[
-            "backend.kind=\"melfa\"".into(),
-            format!("backend.melfa.address=\"{addr}\""),
-        ],
-    )
-    .output()
-    .unwrap();
+    let (emu, addr) = emulator(&log, &[]);
+    let hw = eval(&dir, "hw", &points, &melfa_at(&addr))
+        .output()
+        .unwrap();
     let sim = eval(&dir, "sim", &points, &[]).output().unwrap();
-    std::thread::sleep(Duration::from_millis(300));
-    let _ = emu.kill();
-    let _ = emu.wait();
+    finish(emu);
     assert!(
         hw.status.success(),
         "{}",
@@ -180,23 +185,13 @@ fn every_injected_controller_fault_fails_the_eval_with_exit_101_naming_it_after_
         let dir = tmpdir(&format!("fault{k}"));
         let points = small_testset(&dir, 2);
         let log = dir.join("emulator.json");
-        let (mut emu, addr) = emulator(&log, flags);
+        let (emu, addr) = emulator(&log, flags);
         let t0 = Instant::now();
-        let out = eval(
-            &dir,
-            "hw",
-            &points,
-            &[
-                "backend.kind=\"melfa\"".into(),
-                format!("backend.melfa.address=\"{addr}\""),
-            ],
-        )
-        .output()
-        .unwrap();
+        let out = eval(&dir, "hw", &points, &melfa_at(&addr))
+            .output()
+            .unwrap();
         let took = t0.elapsed();
-        std::thread::sleep(Duration::from_millis(300));
-        let _ = emu.kill();
-        let _ = emu.wait();
+        finish(emu);
         let err = String::from_utf8_lossy(&out.stderr);
         assert_eq!(out.status.code(), Some(101), "{flags:?}: {err}");
         assert!(err.contains(names), "{flags:?}: {err}");
@@ -231,28 +226,19 @@ fn a_sensor_head_that_goes_silent_fails_the_eval_as_stale() {
         "0.72,0.4,0.85",
     ]);
     let log = dir.join("emulator.json");
-    let (mut emu, addr) = emulator(&log, &["--realtime"]);
+    let (emu, addr) = emulator(&log, &["--realtime"]);
     // The sensor-head cell alone, physical obstacles: the serial head is the only sensor.
-    let out = eval(
-        &dir,
-        "hw",
-        &points,
-        &[
-            "backend.kind=\"melfa\"".into(),
-            format!("backend.melfa.address=\"{addr}\""),
-            "backend.obstacles=\"real\"".into(),
-            "backend.head.kind=\"serial\"".into(),
-            format!("backend.head.port=\"{port}\""),
-            "sweep.zip={}".into(),
-            "env.observation.d_obs_source=\"sensor_head\"".into(),
-            "agents.avoid.checkpoint=\"../../agents/pretrained/avoid-head.safetensors\"".into(),
-        ],
-    )
-    .output()
-    .unwrap();
-    std::thread::sleep(Duration::from_millis(300));
-    let _ = emu.kill();
-    let _ = emu.wait();
+    let mut sets = melfa_at(&addr);
+    sets.extend([
+        "backend.obstacles=\"real\"".into(),
+        "backend.head.kind=\"serial\"".into(),
+        format!("backend.head.port=\"{port}\""),
+        "sweep.zip={}".into(),
+        "env.observation.d_obs_source=\"sensor_head\"".into(),
+        "agents.avoid.checkpoint=\"../../agents/pretrained/avoid-head.safetensors\"".into(),
+    ]);
+    let out = eval(&dir, "hw", &points, &sets).output().unwrap();
+    finish(emu);
     let _ = head.kill();
     let _ = head.wait();
     let err = String::from_utf8_lossy(&out.stderr);
@@ -268,20 +254,12 @@ fn ctrl_c_ends_the_melfa_session_with_end_and_a_non_zero_exit() {
     let dir = tmpdir("sigint");
     let points = small_testset(&dir, 10);
     let log = dir.join("emulator.json");
-    let (mut emu, addr) = emulator(&log, &["--realtime"]);
-    let run = eval(
-        &dir,
-        "hw",
-        &points,
-        &[
-            "backend.kind=\"melfa\"".into(),
-            format!("backend.melfa.address=\"{addr}\""),
-        ],
-    )
-    .stdout(Stdio::null())
-    .stderr(Stdio::piped())
-    .spawn()
-    .unwrap();
+    let (emu, addr) = emulator(&log, &["--realtime"]);
+    let run = eval(&dir, "hw", &points, &melfa_at(&addr))
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
     std::thread::sleep(Duration::from_millis(1500));
     let st = Command::new("kill")
         .args(["-INT", &run.id().to_string()])
@@ -291,9 +269,7 @@ fn ctrl_c_ends_the_melfa_session_with_end_and_a_non_zero_exit() {
     let t0 = Instant::now();
     let out = run.wait_with_output().unwrap();
     let took = t0.elapsed();
-    std::thread::sleep(Duration::from_millis(300));
-    let _ = emu.kill();
-    let _ = emu.wait();
+    finish(emu);
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(101), "{err}");
     assert!(err.contains("interrupted (Ctrl-C)"), "{err}");

@@ -334,7 +334,7 @@ impl<B: Backend> ReachAvoidEnv<B> {
             done: false,
         });
         let tcp_m: [f64; 3] = st.tcp.translation.vector.into();
-        self.record = self.record_of(0, &st, tcp_m)?;
+        self.record = self.record_of(0, st, tcp_m)?;
         Ok(self.observe())
     }
 
@@ -343,7 +343,7 @@ impl<B: Backend> ReachAvoidEnv<B> {
     fn record_of(
         &self,
         t: u32,
-        st: &BackendState,
+        st: BackendState,
         target_m: [f64; 3],
     ) -> Result<StepRecord, EnvError> {
         let absent = self.cfg.absent_distance_m;
@@ -392,10 +392,10 @@ impl<B: Backend> ReachAvoidEnv<B> {
             target_m,
             meas: m,
             d_obs_truth_m: truth,
-            head: st.head.clone().unwrap_or_default(),
+            head: st.head.unwrap_or_default(),
             ik_err_m: st.ik_err_m,
             speed_limited: st.speed_limited,
-            q: st.q.clone(),
+            q: st.q,
         })
     }
 
@@ -544,7 +544,7 @@ impl<B: Backend> GoalEnv for ReachAvoidEnv<B> {
                 "simulation diverged (non-finite TCP)".into(),
             ));
         }
-        self.record = match self.record_of(t, &st, target) {
+        self.record = match self.record_of(t, st, target) {
             Ok(r) => r,
             Err(e) => {
                 self.ep.as_mut().expect("running").done = true;

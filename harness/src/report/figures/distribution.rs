@@ -68,9 +68,26 @@ fn log_label(v: &f64) -> String {
     }
 }
 
+impl ErrorBoxFigure {
+    /// Width of the row-label column (px): the longest label at ~0.55 em per character, so
+    /// long cell labels are not cut at the left edge.
+    fn label_area_px(&self) -> u32 {
+        let chars = self
+            .groups
+            .iter()
+            .map(|g| g.label.chars().count())
+            .max()
+            .unwrap_or(0) as u32;
+        (chars * LABEL_PX * 11 / 20 + 24).max(200)
+    }
+}
+
 impl Plot for ErrorBoxFigure {
     fn size(&self) -> (u32, u32) {
-        (1400, 150 + 44 * self.groups.len().max(1) as u32)
+        (
+            self.label_area_px() + 780,
+            150 + 44 * self.groups.len().max(1) as u32,
+        )
     }
 
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
@@ -90,7 +107,7 @@ impl Plot for ErrorBoxFigure {
             )
             .margin(14)
             .x_label_area_size(45)
-            .y_label_area_size(620)
+            .y_label_area_size(self.label_area_px())
             .build_cartesian_2d(xr, -0.5..(n as f64 - 0.5))
             .map_err(err)?;
         let row_label = |v: &f64| {
@@ -275,5 +292,38 @@ impl Plot for SweepFigure {
                 .map_err(err)?;
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn fig(label_chars: usize) -> ErrorBoxFigure {
+        ErrorBoxFigure {
+            title: "t".into(),
+            groups: vec![BoxGroup {
+                label: "x".repeat(label_chars),
+                color: 0,
+                e_mm: vec![1.0, 2.0],
+            }],
+        }
+    }
+
+    #[test]
+    fn the_label_column_grows_with_the_longest_label_and_the_plot_keeps_its_width() {
+        // Regression: a fixed 620 px column cut the zoo's cell labels (~130 characters) at the
+        // left edge.
+        let (short, long) = (fig(20), fig(130));
+        assert!(
+            long.label_area_px() >= 130 * LABEL_PX / 2,
+            "{}",
+            long.label_area_px()
+        );
+        assert_eq!(
+            long.size().0 - long.label_area_px(),
+            short.size().0 - short.label_area_px(),
+            "the plotting area keeps its width"
+        );
     }
 }

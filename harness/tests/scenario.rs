@@ -130,3 +130,33 @@ fn errors_name_file_line_and_field() {
     let e = scenario::load(&d.join("y.toml"), &[]).unwrap_err();
     assert!(e.to_string().contains("y.toml:"), "{e}");
 }
+
+#[test]
+fn shield_settings_and_shielded_controllers_are_validated_naming_the_field() {
+    let d = files("shield");
+    let load = |over: &[(&str, &str)]| {
+        let o: Vec<_> = over
+            .iter()
+            .map(|(k, v)| (k.to_string(), parse_value(v)))
+            .collect();
+        scenario::load(&d, &o)
+    };
+    let shielded = r#"["shielded:agent:a"]"#;
+    let e = load(&[("eval.controllers", shielded)]).unwrap_err();
+    assert_eq!(e.field, "eval.controllers[0]", "{e}");
+    assert!(e.to_string().contains("obstacle_vector"), "{e}");
+    let vec_on = ("env.observation.obstacle_vector", "true");
+    let ok = load(&[("eval.controllers", shielded), vec_on]).unwrap();
+    assert_eq!(ok.shield, harness::eval::ShieldConfig::default());
+    for (field, bad) in [
+        ("shield.gain", "0.0"),
+        ("shield.gain", "1.5"),
+        ("shield.margin_m", "-0.01"),
+        ("shield.lag_steps", "-1.0"),
+    ] {
+        let e = load(&[("eval.controllers", shielded), vec_on, (field, bad)]).unwrap_err();
+        assert_eq!(e.field, field, "{e}");
+    }
+    let e = load(&[("shield.margins_m", "0.1")]).unwrap_err();
+    assert!(e.field.contains("margins_m"), "{e}");
+}

@@ -1,11 +1,13 @@
 //! The obstacle zoo's generator features: obstacles that walk in and stop, a second obstacle
 //! that appears once the first is passed, random shapes, and the generated episodes obeying
-//! their rules.
+//! their rules; and the shield round the two-agent system on the episode it guards.
+
+use std::path::PathBuf;
 
 use agents::GoalEnv;
-use harness::env::config::{Aabb, EnvConfig, ExtraObstacle, RandomShape};
+use harness::env::config::{Aabb, DObsSource, EnvConfig, ExtraObstacle, RandomShape};
 use harness::env::{EpisodeSpec, ReachAvoidEnv};
-use harness::eval::generate_testset;
+use harness::eval::{evaluate, generate_testset};
 use harness::sim::obstacle::{ObstacleSpec, Scene, ShapeSpec};
 use nalgebra::Vector3;
 
@@ -300,4 +302,56 @@ fn appear_step_max_draws_every_appearance_step_in_its_range_deterministically() 
     cfg.episode.appear_step_max = Some(cfg.episode.max_steps);
     let err = cfg.validate().unwrap_err().to_string();
     assert!(err.contains("episode.appear_step_max"), "{err}");
+}
+
+/// Regression: on the zoo's test episode 20 of the cylinder at y ≈ 0, the sensor-head two-agent
+/// system touched the pillar (the head's first frame came one period late and overestimated the
+/// clearance; Agent#1 kept closing at full speed). The shield (`shielded:`) removes only the
+/// approach towards the obstacle and keeps all 50 episodes clear with the same final accuracy.
+#[test]
+fn the_shield_keeps_the_sensor_head_system_off_the_pillar_it_touched_unshielded() {
+    let file =
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../scenarios/zoo/cylinder-center.toml");
+    let jobs =
+        harness::runner::plan(&[file], &[], &std::env::temp_dir(), "zoo-shield-test").unwrap();
+    let job = jobs
+        .iter()
+        .find(|j| {
+            matches!(j.kind, harness::runner::JobKind::Eval)
+                && j.scenario.env.observation.d_obs_source == DObsSource::SensorHead
+        })
+        .expect("the zoo's sensor-head cell");
+    let sc = &job.scenario;
+    let episodes = sc.episodes(&job.file).unwrap();
+    let run = |spec: &str| {
+        let mut env = ReachAvoidEnv::new(sc.env.clone(), job.seed).unwrap();
+        let mut ctrl =
+            harness::runner::build_controller(sc, &job.file, &job.dir, spec, env.obs_dim())
+                .unwrap();
+        evaluate(&mut env, &episodes, ctrl.as_mut()).unwrap()
+    };
+    let plain = run("two_agent:avoid,reach");
+    let shielded = run("shielded:two_agent:avoid,reach");
+    assert!(
+        plain[20].contact,
+        "the unshielded system no longer touches in episode 20"
+    );
+    let touched: Vec<usize> = shielded
+        .iter()
+        .filter(|r| r.contact)
+        .map(|r| r.id)
+        .collect();
+    assert!(
+        touched.is_empty(),
+        "shielded contacts in episodes {touched:?}"
+    );
+    let mean = |r: &[harness::eval::EpisodeResult]| {
+        r.iter().map(|e| e.final_error_m).sum::<f64>() / r.len() as f64
+    };
+    assert!(
+        (mean(&shielded) - mean(&plain)).abs() < 0.5e-3,
+        "mean e {} vs {} m",
+        mean(&shielded),
+        mean(&plain)
+    );
 }

@@ -491,6 +491,14 @@ pub struct ObservationConfig {
     pub obstacle_vector: bool,
 }
 
+impl ObservationConfig {
+    /// Where the obstacle vector starts in the observation, when it is part of it.
+    pub fn obstacle_vector_index(&self) -> Option<usize> {
+        self.obstacle_vector
+            .then_some(super::OBS_DIM + 3 * usize::from(self.goal_delta))
+    }
+}
+
 /// When an episode terminates before the time limit (paper: never).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]

@@ -15,7 +15,9 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 
 use crate::backend::{self, Backend, BackendKind};
 use crate::env::{home_and_tool, load_robot, ReachAvoidEnv};
-use crate::eval::{evaluate_recording, Controller, LearnedPolicy, StraightLine, TwoAgent};
+use crate::eval::{
+    evaluate_recording, Controller, LearnedPolicy, Shielded, StraightLine, TwoAgent,
+};
 use crate::scenario::{self, Scenario, ScenarioError};
 use agents::seed::derive_seed;
 use results::{write_atomic, EpisodeRow};
@@ -399,6 +401,67 @@ fn run_train(job: &Job, agent: &str) -> Result<(), String> {
     )
 }
 
+/// The controller named `spec` (an entry of `eval.controllers`) for scenario `sc` loaded from
+/// `file`; agents without a `checkpoint` are read from the train job directory `dir`. The
+/// actors must take `obs_dim` inputs.
+pub fn build_controller(
+    sc: &scenario::Scenario,
+    file: &Path,
+    dir: &Path,
+    spec: &str,
+    obs_dim: usize,
+) -> Result<Box<dyn Controller>, String> {
+    let actor = |name: &str| -> Result<agents::nn::Mlp, String> {
+        let path = sc
+            .agents
+            .iter()
+            .find(|a| a.name == name)
+            .and_then(|a| a.checkpoint_file(file))
+            .unwrap_or_else(|| checkpoint_path(dir, name));
+        let (_, nets) = agents::checkpoint::load(&path).map_err(|e| e.to_string())?;
+        let actor = nets
+            .into_iter()
+            .find(|(n, _)| n == "actor")
+            .ok_or_else(|| format!("{}: checkpoint has no actor", path.display()))?
+            .1;
+        if actor.input_dim() != obs_dim {
+            return Err(format!(
+                "{}: the actor takes {} inputs but env.observation gives {obs_dim}; \
+                 evaluate it with the env.observation it was trained with",
+                path.display(),
+                actor.input_dim()
+            ));
+        }
+        Ok(actor)
+    };
+    let inner = spec.strip_prefix("shielded:").unwrap_or(spec);
+    let mut ctrl: Box<dyn Controller> = if let Some(name) = inner.strip_prefix("agent:") {
+        Box::new(LearnedPolicy::new(actor(name)?))
+    } else if let Some((a, b)) = inner
+        .strip_prefix("two_agent:")
+        .and_then(|p| p.split_once(','))
+    {
+        Box::new(TwoAgent::new(sc.decision, actor(a)?, actor(b)?))
+    } else {
+        Box::new(StraightLine {
+            max_step_m: sc.env.control.max_step_m as f32,
+        })
+    };
+    if inner != spec {
+        let vec_index = sc.env.observation.obstacle_vector_index().ok_or_else(|| {
+            format!("{spec}: shielded controllers need env.observation.obstacle_vector = true")
+        })?;
+        ctrl = Box::new(Shielded::new(
+            ctrl,
+            sc.shield,
+            vec_index,
+            sc.env.control.max_step_m,
+            sc.env.control.control_dt_s,
+        ));
+    }
+    Ok(ctrl)
+}
+
 fn run_eval(job: &Job) -> Result<(), String> {
     let sc = &job.scenario;
     let episodes = sc.episodes(&job.file).map_err(|e| e.to_string())?;
@@ -424,41 +487,7 @@ fn run_eval(job: &Job) -> Result<(), String> {
         .obs_dim();
     let mut hardware: Option<Box<dyn Backend>> = None;
     for controller in &sc.eval.controllers {
-        let actor = |name: &str| -> Result<agents::nn::Mlp, String> {
-            let path = sc
-                .agents
-                .iter()
-                .find(|a| a.name == name)
-                .and_then(|a| a.checkpoint_file(&job.file))
-                .unwrap_or_else(|| checkpoint_path(&job.dir, name));
-            let (_, nets) = agents::checkpoint::load(&path).map_err(|e| e.to_string())?;
-            let actor = nets
-                .into_iter()
-                .find(|(n, _)| n == "actor")
-                .ok_or_else(|| format!("{}: checkpoint has no actor", path.display()))?
-                .1;
-            if actor.input_dim() != obs_dim {
-                return Err(format!(
-                    "{}: the actor takes {} inputs but env.observation gives {obs_dim}; \
-                     evaluate it with the env.observation it was trained with",
-                    path.display(),
-                    actor.input_dim()
-                ));
-            }
-            Ok(actor)
-        };
-        let mut ctrl: Box<dyn Controller> = if let Some(name) = controller.strip_prefix("agent:") {
-            Box::new(LearnedPolicy::new(actor(name)?))
-        } else if let Some((a, b)) = controller
-            .strip_prefix("two_agent:")
-            .and_then(|p| p.split_once(','))
-        {
-            Box::new(TwoAgent::new(sc.decision, actor(a)?, actor(b)?))
-        } else {
-            Box::new(StraightLine {
-                max_step_m: sc.env.control.max_step_m as f32,
-            })
-        };
+        let mut ctrl = build_controller(sc, &job.file, &job.dir, controller, obs_dim)?;
         for (variant, eps) in &variants {
             let mut st = Vec::new();
             let rec = sc.eval.record_steps.then_some(&mut st);

@@ -230,6 +230,10 @@ pub struct Scenario {
     /// hysteresis in m, default 0).
     #[serde(default)]
     pub decision: agents::decision::DecisionConfig,
+    /// The approach limit of `shielded:<controller>` controllers (see
+    /// [`crate::eval::ShieldConfig`]); not written into frozen configurations while default.
+    #[serde(default, skip_serializing_if = "crate::eval::ShieldConfig::is_default")]
+    pub shield: crate::eval::ShieldConfig,
     /// Regression rules.
     #[serde(default)]
     pub regress: Vec<RegressRule>,
@@ -617,7 +621,16 @@ impl Scenario {
                 &"an empty list",
             );
         }
-        for (i, c) in self.eval.controllers.iter().enumerate() {
+        for (i, full) in self.eval.controllers.iter().enumerate() {
+            let c = full.strip_prefix("shielded:").unwrap_or(full);
+            if c != full && !self.env.observation.obstacle_vector {
+                return err(
+                    &format!("eval.controllers[{i}]"),
+                    "shielded: controllers only with env.observation.obstacle_vector = true \
+                     (the shield needs the obstacle's direction)",
+                    &format!("{full:?}"),
+                );
+            }
             let two = c
                 .strip_prefix("two_agent:")
                 .and_then(|p| p.split_once(','))
@@ -628,8 +641,9 @@ impl Scenario {
             if !ok {
                 return err(
                     &format!("eval.controllers[{i}]"),
-                    "straight_line, agent:<name> or two_agent:<avoider>,<reacher> naming [[agents]] entries",
-                    &format!("{c:?}"),
+                    "straight_line, agent:<name> or two_agent:<avoider>,<reacher> naming [[agents]] \
+                     entries, optionally prefixed by shielded:",
+                    &format!("{full:?}"),
                 );
             }
         }
@@ -653,6 +667,24 @@ impl Scenario {
                 "decision.hysteresis",
                 "a non-negative distance (m)",
                 &d.hysteresis,
+            );
+        }
+        let sh = &self.shield;
+        if !(sh.margin_m >= 0.0 && sh.margin_m.is_finite()) {
+            return err(
+                "shield.margin_m",
+                "a non-negative distance (m)",
+                &sh.margin_m,
+            );
+        }
+        if !(sh.gain > 0.0 && sh.gain <= 1.0) {
+            return err("shield.gain", "a share in (0, 1]", &sh.gain);
+        }
+        if !(sh.lag_steps >= 0.0 && sh.lag_steps.is_finite()) {
+            return err(
+                "shield.lag_steps",
+                "a non-negative number of control periods",
+                &sh.lag_steps,
             );
         }
         if self.sweep.seeds.is_empty() {

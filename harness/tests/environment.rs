@@ -661,6 +661,8 @@ fn observation_extras_follow_the_papers_eleven_values_and_point_at_goal_and_obst
         );
     }
     // Start (0.85, -0.2, 0.75); the box spans x 0.865–0.935, y ±0.05: nearest point (0.865, −0.05).
+    // The index the shield reads it from is where the observation puts it.
+    assert_eq!(e.config().observation.obstacle_vector_index(), Some(14));
     let v = &ob[14..17];
     assert!(
         (v[0] - 0.015).abs() < 1e-4 && (v[1] - 0.15).abs() < 1e-4 && v[2].abs() < 1e-4,

@@ -75,6 +75,9 @@ impl Controller for TwoAgent {
     }
 }
 
+/// Prefix of `eval.controllers` entries that run inside the shield ([`Shielded`]).
+pub const SHIELDED_PREFIX: &str = "shielded:";
+
 /// Settings of the approach limit wrapped round a controller by `shielded:<controller>` (the
 /// `[shield]` table of a scenario). It is a safety filter, not part of the paper: each step, the
 /// part of the action that moves the TCP towards the nearest obstacle (direction n, from the

@@ -492,6 +492,12 @@ pub struct ObservationConfig {
 }
 
 impl ObservationConfig {
+    /// Length of the observation: the paper's 11 values, then the goal delta and the obstacle
+    /// vector when enabled (in that order, as `ReachAvoidEnv` writes them).
+    pub fn obs_dim(&self) -> usize {
+        super::OBS_DIM + 3 * usize::from(self.goal_delta) + 3 * usize::from(self.obstacle_vector)
+    }
+
     /// Where the obstacle vector starts in the observation, when it is part of it.
     pub fn obstacle_vector_index(&self) -> Option<usize> {
         self.obstacle_vector

@@ -253,8 +253,7 @@ impl<B: Backend> ReachAvoidEnv<B> {
 
     /// Length of the observation: the paper's 11 values plus the configured extras.
     pub fn obs_dim(&self) -> usize {
-        let o = &self.cfg.observation;
-        OBS_DIM + 3 * usize::from(o.goal_delta) + 3 * usize::from(o.obstacle_vector)
+        self.cfg.observation.obs_dim()
     }
 
     /// The configuration.

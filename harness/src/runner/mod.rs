@@ -17,6 +17,7 @@ use crate::backend::{self, Backend, BackendKind};
 use crate::env::{home_and_tool, load_robot, ReachAvoidEnv};
 use crate::eval::{
     evaluate_recording, Controller, LearnedPolicy, Shielded, StraightLine, TwoAgent,
+    SHIELDED_PREFIX,
 };
 use crate::scenario::{self, Scenario, ScenarioError};
 use agents::seed::derive_seed;
@@ -434,7 +435,7 @@ pub fn build_controller(
         }
         Ok(actor)
     };
-    let inner = spec.strip_prefix("shielded:").unwrap_or(spec);
+    let inner = spec.strip_prefix(SHIELDED_PREFIX).unwrap_or(spec);
     let mut ctrl: Box<dyn Controller> = if let Some(name) = inner.strip_prefix("agent:") {
         Box::new(LearnedPolicy::new(actor(name)?))
     } else if let Some((a, b)) = inner

@@ -622,7 +622,9 @@ impl Scenario {
             );
         }
         for (i, full) in self.eval.controllers.iter().enumerate() {
-            let c = full.strip_prefix("shielded:").unwrap_or(full);
+            let c = full
+                .strip_prefix(crate::eval::SHIELDED_PREFIX)
+                .unwrap_or(full);
             if c != full && !self.env.observation.obstacle_vector {
                 return err(
                     &format!("eval.controllers[{i}]"),

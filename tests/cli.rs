@@ -253,6 +253,8 @@ fn every_class_of_bad_input_is_rejected_naming_the_field_without_a_panic() {
         ("csv goal outside workspace", file_ts("outside.csv"), "goal_x/y/z"),
         ("csv unreadable", file_ts("missing.csv"), "testset.file"),
         ("toml syntax", base.replace("[eval]", "[eval"), "smoke.toml:"),
+        // Regression: validate said ok for a sweep axis naming an unknown field.
+        ("unknown field in a sweep axis", base.replace("\"env.control.max_step_m\"", "\"env.control.max_step_mm\""), "max_step_mm"),
     ];
     for (what, text, field) in cases {
         let p = d.join("smoke.toml");
@@ -279,6 +281,37 @@ fn every_class_of_bad_input_is_rejected_naming_the_field_without_a_panic() {
         }
     }
     assert!(!d.join("runs").exists(), "a rejected sweep started work");
+}
+
+/// Regressions: a bad `env` field given on the command line was named after the first agent's
+/// copy (`agents.env.…`), and wrapped errors printed their message twice (`X: X`).
+#[test]
+fn a_bad_env_override_is_named_once_and_after_the_scenarios_env() {
+    let d = tmpdir("envfield");
+    let sc = write_smoke(&d);
+    let out = harness()
+        .arg("validate")
+        .arg(&sc)
+        .args(["-s", "env.bogus=1"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(96), "{err}");
+    assert!(
+        err.contains(": env.bogus:") && !err.contains("agents"),
+        "{err}"
+    );
+    assert_eq!(err.matches("unknown field `bogus`").count(), 1, "{err}");
+    let sweep = harness()
+        .arg("sweep")
+        .arg(&sc)
+        .args(["-s", "env.bogus=1", "--out"])
+        .arg(d.join("runs"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&sweep.stderr);
+    assert_eq!(sweep.status.code(), Some(96), "{err}");
+    assert_eq!(err.matches("unknown field `bogus`").count(), 1, "{err}");
 }
 
 #[test]
@@ -343,9 +376,9 @@ fn a_smoke_sweep_with_two_seeds_and_a_two_value_grid_writes_every_job_and_a_repo
     );
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(run.join("summary.json")).unwrap()).unwrap();
-    let a = &summary[0]["across_seeds"];
-    assert_eq!(a["seeds"].as_u64(), Some(2), "{a}");
-    assert!(a["e_mean_mm"][1].as_f64().unwrap() >= 0.0);
+    let g = &summary[0];
+    assert_eq!(g["seeds"].as_u64(), Some(2), "{g}");
+    assert!(g["seeds_e_mean_hw_mm"].as_f64().unwrap() >= 0.0, "{g}");
     // The report is byte-stable for the same data.
     let again = harness().arg("report").arg(&run).output().unwrap();
     assert!(again.status.success());
@@ -489,7 +522,7 @@ fn check_passes_against_its_own_baseline_and_exits_100_against_a_doctored_one() 
     let text = std::fs::read_to_string(base.join("summary.json")).unwrap();
     let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
     for g in v.as_array_mut().unwrap() {
-        if g["key"]["controller"] == "agent:reach" {
+        if g["controller"] == "agent:reach" {
             let m = g["e_mean_mm"].as_f64().unwrap();
             g["e_mean_mm"] = serde_json::json!(m / 10.0);
         }
@@ -581,6 +614,14 @@ controllers = ["two_agent:avoid,reach"]
         .output()
         .unwrap();
     assert_success(&out);
+    // The new summary.csv reads back with the comma inside the controller name quoted.
+    let summary = harness::results::io::read_frame(&d.join("runs/two/summary.csv")).unwrap();
+    let ctrl = summary.column("controller").unwrap().str().unwrap().clone();
+    assert!(ctrl.into_iter().all(|c| c == Some("two_agent:avoid,reach")));
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("runs/two/summary.json")).unwrap())
+            .unwrap();
+    assert_eq!(summary.width(), json[0].as_object().unwrap().len());
     let dir = d.join("runs/two/two/cell-0/seed-0");
     let steps = std::fs::read_to_string(dir.join("steps.csv")).unwrap();
     let mut lines = steps.lines();
@@ -615,7 +656,9 @@ fn eval_json_prints_the_summary_and_test_set_replaces_the_episodes() {
     let d = tmpdir("evaljson");
     let sc = write_smoke(&d);
     let base = ["-s", "sweep.seeds=[0]", "-s", "sweep.grid={}"];
+    // Run from a folder outside the repository: the provenance comes from the build.
     let out = harness()
+        .current_dir(&d)
         .arg("sweep")
         .arg(&sc)
         .args(base)
@@ -624,6 +667,32 @@ fn eval_json_prints_the_summary_and_test_set_replaces_the_episodes() {
         .output()
         .unwrap();
     assert_success(&out);
+    let record: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(d.join("runs/smoke/smoke/cell-0/seed-0/job-eval.json")).unwrap(),
+    )
+    .unwrap();
+    let head = Command::new("git")
+        .arg("-C")
+        .arg(repo())
+        .args(["rev-parse", "HEAD"])
+        .output();
+    match head {
+        Ok(h) if h.status.success() => {
+            assert_eq!(record["git_source"], "build", "{record}");
+            assert_eq!(
+                record["git_commit"].as_str().unwrap(),
+                String::from_utf8_lossy(&h.stdout).trim(),
+                "{record}"
+            );
+        }
+        _ => eprintln!("skipped the provenance check: no git repository around the sources"),
+    }
+    assert_eq!(record["status"], "done");
+    assert_eq!(
+        record["regress"].as_array().map(Vec::len),
+        Some(2),
+        "{record}"
+    );
     let ev = harness()
         .arg("eval")
         .arg(&sc)
@@ -636,15 +705,26 @@ fn eval_json_prints_the_summary_and_test_set_replaces_the_episodes() {
     let v: serde_json::Value = serde_json::from_slice(&ev.stdout).expect("JSON on stdout");
     let g = &v.as_array().unwrap()[0];
     for k in [
-        "avg_e_mm",
-        "std_e_mm",
-        "max_e_mm",
-        "collision_episodes",
+        "e_mean_mm",
+        "e_std_mm",
+        "e_max_mm",
+        "collisions",
+        "success_rate",
         "episodes",
     ] {
         assert!(!g[k].is_null(), "{k} missing in {g}");
     }
     assert_eq!(g["episodes"].as_u64(), Some(6));
+    // One set of names: --json prints exactly the records of summary.json, and summary.csv
+    // has the same columns in the same order.
+    let run = d.join("runs").join("smoke");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(v, summary);
+    let csv = std::fs::read_to_string(run.join("summary.csv")).unwrap();
+    let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+    let keys: Vec<&str> = g.as_object().unwrap().keys().map(|k| k.as_str()).collect();
+    assert_eq!(header, keys);
     // A fresh test set from another seed, evaluated under another name.
     let csv = d.join("fresh.csv");
     assert!(harness()

@@ -113,7 +113,7 @@ fn log_of(path: &Path) -> serde_json::Value {
 /// Mean final error of the two-agent system per cell, from `--json` output.
 fn two_agent_means(stdout: &[u8]) -> Vec<(String, String, f64)> {
     let v: serde_json::Value = serde_json::from_slice(stdout).expect("JSON on stdout");
-    let groups = v["groups"].as_array().or(v.as_array()).unwrap().clone();
+    let groups = v.as_array().unwrap().clone();
     groups
         .iter()
         .filter(|g| g["controller"] == "two_agent:avoid,reach")
@@ -121,7 +121,7 @@ fn two_agent_means(stdout: &[u8]) -> Vec<(String, String, f64)> {
             (
                 g["cell"].as_str().unwrap().to_string(),
                 g["variant"].as_str().unwrap().to_string(),
-                g["avg_e_mm"].as_f64().unwrap(),
+                g["e_mean_mm"].as_f64().unwrap(),
             )
         })
         .collect()
@@ -348,7 +348,7 @@ fn the_python_point_mass_driver_runs_and_a_missing_sensor_head_is_a_named_fault(
         .collect();
     assert!(!line.is_empty());
     for g in line {
-        assert!(g["max_e_mm"].as_f64().unwrap() < 1e-3, "{g}");
+        assert!(g["e_max_mm"].as_f64().unwrap() < 1e-3, "{g}");
     }
     // Table 2's sensor-head cell needs a head the point mass does not have.
     let bad = eval(&dir, "py2", &points, &driver).output().unwrap();

@@ -5,37 +5,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::nn::{Mlp, Tape};
-
-/// Anything that maps an observation to an action.
-pub trait Policy {
-    /// Writes the action for `obs` into `out`.
-    fn act(&mut self, obs: &[f32], out: &mut [f32]);
-}
-
-/// A deterministic actor network μ(s) as a policy.
-#[derive(Debug, Clone)]
-pub struct ActorPolicy {
-    actor: Mlp,
-    tape: Tape,
-}
-
-impl ActorPolicy {
-    /// Wraps an actor network.
-    pub fn new(actor: Mlp) -> Self {
-        Self {
-            actor,
-            tape: Tape::default(),
-        }
-    }
-}
-
-impl Policy for ActorPolicy {
-    fn act(&mut self, obs: &[f32], out: &mut [f32]) {
-        self.actor.forward(obs, 1, &mut self.tape);
-        out.copy_from_slice(self.tape.output());
-    }
-}
+pub use crate::policy::{ActorPolicy, Policy};
 
 /// Decision-block settings.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -123,11 +93,6 @@ impl<A: Policy, B: Policy> DecisionBlock<A, B> {
         self
     }
 
-    /// Forgets the previous choice (episode start).
-    pub fn reset(&mut self) {
-        self.last = None;
-    }
-
     /// The policy that acted at the last `act`.
     pub fn last_choice(&self) -> Option<Choice> {
         self.last
@@ -165,6 +130,19 @@ impl<A: Policy, B: Policy> Policy for DecisionBlock<A, B> {
             Choice::First => self.first.act(obs, out),
             Choice::Second => self.second.act(obs, out),
         }
+    }
+
+    fn reset(&mut self) {
+        self.last = None;
+        self.first.reset();
+        self.second.reset();
+    }
+
+    fn acting(&self) -> Option<u8> {
+        self.last.map(|c| match c {
+            Choice::First => 1,
+            Choice::Second => 2,
+        })
     }
 }
 

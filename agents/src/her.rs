@@ -116,7 +116,7 @@ pub enum BufferError {
     #[error("transition shape: {0}")]
     Shape(String),
     /// The environment rejected the relabelled batch.
-    #[error("{0}")]
+    #[error(transparent)]
     Env(#[from] EnvError),
 }
 

@@ -1,5 +1,5 @@
-//! Learning only: the goal-conditioned environment interface, seeding, and (in later issues)
-//! networks, DDPG, HER replay, noise, the decision block and checkpoints.
+//! Learning only: the goal-conditioned environment interface, seeding, networks, DDPG, HER
+//! replay, exploration noise, the policy interface with the decision block, and checkpoints.
 //!
 //! This crate knows nothing of robots: an environment is anything that implements [`GoalEnv`].
 #![warn(missing_docs)]
@@ -11,6 +11,7 @@ pub mod env;
 pub mod her;
 pub mod nn;
 pub mod noise;
+pub mod policy;
 pub mod seed;
 pub mod train;
 

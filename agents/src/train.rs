@@ -110,10 +110,10 @@ pub struct TrainResult {
 #[derive(Debug, thiserror::Error)]
 pub enum TrainError {
     /// The environment failed.
-    #[error("{0}")]
+    #[error(transparent)]
     Env(#[from] EnvError),
     /// The buffer failed.
-    #[error("{0}")]
+    #[error(transparent)]
     Buffer(#[from] BufferError),
     /// A setting is unusable.
     #[error("train.{field}: {what}")]

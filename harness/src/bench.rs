@@ -7,18 +7,145 @@ use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 use std::time::Instant;
 
-use crate::env::config::{DObsSource, EnvConfig, SimMode};
-use crate::env::{BuildError, ReachAvoidEnv};
+use crate::config::{BuildError, DObsSource, EnvConfig, SimMode};
+use crate::env::ReachAvoidEnv;
+use crate::scenario::ScenarioError;
 
 /// Why a benchmark could not run.
 #[derive(Debug, thiserror::Error)]
 pub enum BenchError {
     /// The environment could not be built.
-    #[error("{0}")]
+    #[error(transparent)]
     Build(#[from] BuildError),
     /// The environment failed while running.
-    #[error("{0}")]
+    #[error(transparent)]
     Env(#[from] agents::EnvError),
+    /// The scenario named by `--scenario` is invalid.
+    #[error(transparent)]
+    Scenario(#[from] ScenarioError),
+}
+
+/// Simulation modes a benchmark covers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ModeArg {
+    /// Kinematic mode only.
+    Kinematic,
+    /// Physics mode only.
+    Physics,
+    /// Both, kinematic first.
+    All,
+}
+
+/// `harness bench …`: what to measure.
+#[derive(Debug, Clone, clap::Subcommand)]
+pub enum BenchCmd {
+    /// Environment steps per second, single thread, paper scenario, obstacle present, random
+    /// actions; both `d_obs` sources, interleaved, with their step-time ratio.
+    Env {
+        /// Print JSON (the only format; accepted for symmetry with other tools).
+        #[arg(long)]
+        json: bool,
+        /// Steps per repeat.
+        #[arg(long, default_value_t = 20_000)]
+        steps: u64,
+        /// Repeats (the median is reported).
+        #[arg(long, default_value_t = 5)]
+        repeats: usize,
+        /// Simulation mode(s).
+        #[arg(long, value_enum, default_value_t = ModeArg::All)]
+        mode: ModeArg,
+        /// Scenario whose `env` is benchmarked; defaults to the paper environment.
+        #[arg(long)]
+        scenario: Option<std::path::PathBuf>,
+    },
+    /// The Table A1 DDPG update (batch 256, one thread) against the PyTorch reference, plus the
+    /// machine's single-core sgemm peak.
+    Learner {
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+        /// Timed rounds (the median is reported).
+        #[arg(long, default_value_t = 7)]
+        rounds: usize,
+        /// Updates per round.
+        #[arg(long, default_value_t = 30)]
+        iters: usize,
+        /// The PyTorch reference script (`bench/ddpg_update_torch.py` of the reference
+        /// material); without it, or without PyTorch, the comparison is skipped with a message.
+        #[arg(long)]
+        torch_script: Option<std::path::PathBuf>,
+    },
+    /// Real training throughput: Agent#1 on the paper scenario, Table A1, one update per step.
+    Train {
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+        /// Environment steps.
+        #[arg(long, default_value_t = 5_000)]
+        steps: u64,
+    },
+    /// Our damped-least-squares IK against rapier's multibody IK on random workspace targets.
+    Ik {
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+        /// Number of targets.
+        #[arg(long, default_value_t = 1000)]
+        targets: usize,
+    },
+}
+
+/// Runs one benchmark and returns the JSON `harness bench` prints.
+pub fn run(cmd: &BenchCmd) -> Result<serde_json::Value, BenchError> {
+    Ok(match cmd {
+        BenchCmd::Env {
+            steps,
+            repeats,
+            mode,
+            scenario,
+            ..
+        } => {
+            let base = match scenario {
+                Some(p) => crate::scenario::load(p, &[])?.env,
+                None => EnvConfig::paper(),
+            };
+            let modes = match mode {
+                ModeArg::Kinematic => vec![SimMode::Kinematic],
+                ModeArg::Physics => vec![SimMode::Physics],
+                ModeArg::All => vec![SimMode::Kinematic, SimMode::Physics],
+            };
+            let (mut results, mut ratios) = (Vec::new(), Vec::new());
+            for m in modes {
+                let (gt, sh, cmp) = bench_env_sources(&base, m, *steps, (*repeats).max(1), 7)?;
+                results.push(gt);
+                results.push(sh);
+                ratios.push(cmp);
+            }
+            serde_json::json!({
+                "bench": "env",
+                "threads": 1,
+                "results": results,
+                "sensor_head_vs_ground_truth": ratios,
+            })
+        }
+        BenchCmd::Learner {
+            rounds,
+            iters,
+            torch_script,
+            ..
+        } => {
+            let b = bench_learner(*rounds, *iters, torch_script.as_deref());
+            serde_json::json!({ "bench": "learner", "threads": 1, "result": b })
+        }
+        BenchCmd::Train { steps, .. } => {
+            let b = bench_train(*steps, 3)?;
+            serde_json::json!({ "bench": "train", "threads": 1, "result": b })
+        }
+        BenchCmd::Ik { targets, .. } => {
+            let b = bench_ik(*targets, 11)?;
+            serde_json::json!({ "bench": "ik", "result": b })
+        }
+    })
 }
 
 /// Result of `harness bench env` for one simulation mode and `d_obs` source.
@@ -348,7 +475,11 @@ fn cached_batches(seed: u64) -> Vec<agents::ddpg::Batch> {
 }
 
 /// Measures the Table A1 DDPG update and, when PyTorch is importable, the reference script.
-pub fn bench_learner(rounds: usize, iters: usize, torch_script: &std::path::Path) -> LearnerBench {
+pub fn bench_learner(
+    rounds: usize,
+    iters: usize,
+    torch_script: Option<&std::path::Path>,
+) -> LearnerBench {
     let mut rng = ChaCha8Rng::seed_from_u64(1);
     let mut ddpg = agents::ddpg::Ddpg::new(agents::ddpg::DdpgConfig::default(), 11, 3, &mut rng);
     let batches = cached_batches(5);
@@ -393,7 +524,13 @@ pub fn bench_learner(rounds: usize, iters: usize, torch_script: &std::path::Path
     }
 }
 
-fn run_torch(script: &std::path::Path) -> (Option<serde_json::Value>, Option<String>) {
+fn run_torch(script: Option<&std::path::Path>) -> (Option<serde_json::Value>, Option<String>) {
+    let Some(script) = script else {
+        return (
+            None,
+            Some("no --torch-script given (the PyTorch reference ddpg_update_torch.py)".into()),
+        );
+    };
     if !script.exists() {
         return (None, Some(format!("{} not found", script.display())));
     }
@@ -437,7 +574,7 @@ pub struct TrainBench {
     pub env_steps_per_s: f64,
     /// Seconds of the run.
     pub seconds: f64,
-    /// Stable-Baselines3's figure on this machine kind (`../shared/notes/peer-baseline.md`):
+    /// Stable-Baselines3's figure on this machine kind (the reference notes, `peer-baseline.md`):
     /// about 50 steps/s; quoted, not measured here.
     pub sb3_reference_steps_per_s: f64,
 }

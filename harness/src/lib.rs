@@ -7,11 +7,14 @@
 
 pub mod backend;
 pub mod bench;
+pub mod config;
+pub mod control;
 pub mod emulate;
 pub mod env;
 pub mod eval;
 pub mod protocol;
 pub mod report;
+pub mod results;
 pub mod runner;
 pub mod scenario;
 pub mod sim;

@@ -2,7 +2,7 @@
 //! determinism and input validation.
 
 use agents::{EnvError, GoalEnv};
-use harness::env::config::{EnvConfig, GptpReading, RewardConfig, RewardKind, SimMode};
+use harness::config::{EnvConfig, GptpReading, RewardConfig, RewardKind, SimMode};
 use harness::env::reward::{self, INFO_DIM};
 use harness::env::{EpisodeSpec, ReachAvoidEnv};
 use harness::sim::obstacle::{ObstacleSpec, Scene, ShapeSpec};
@@ -166,7 +166,7 @@ fn physics_arm_still_follows_commands_after_resting_for_seconds() {
 fn physics_mode_holding_a_target_settles_below_0_1_mm() {
     let mut cfg = EnvConfig::paper();
     cfg.control.mode = SimMode::Physics;
-    let model = std::sync::Arc::new(harness::env::load_robot(&cfg.robot).unwrap());
+    let model = std::sync::Arc::new(harness::config::load_robot(&cfg.robot).unwrap());
     let mut arm = harness::sim::Arm::new(
         model.clone(),
         SimMode::Physics,
@@ -629,7 +629,7 @@ fn the_documented_paper_environment_file_equals_the_built_in_defaults() {
     assert_eq!(c, d);
 }
 
-fn extended_env(distance: harness::env::config::ObstacleDistance) -> ReachAvoidEnv {
+fn extended_env(distance: harness::config::ObstacleDistance) -> ReachAvoidEnv {
     let mut cfg = EnvConfig::paper();
     cfg.observation.obstacle_distance = distance;
     cfg.observation.goal_delta = true;
@@ -639,7 +639,7 @@ fn extended_env(distance: harness::env::config::ObstacleDistance) -> ReachAvoidE
 
 #[test]
 fn observation_extras_follow_the_papers_eleven_values_and_point_at_goal_and_obstacle() {
-    use harness::env::config::ObstacleDistance;
+    use harness::config::ObstacleDistance;
     let mut e = extended_env(ObstacleDistance::Tcp);
     assert_eq!(e.obs_dim(), 17);
     assert_eq!(e.spec().obs_dim, 17);
@@ -662,7 +662,11 @@ fn observation_extras_follow_the_papers_eleven_values_and_point_at_goal_and_obst
     }
     // Start (0.85, -0.2, 0.75); the box spans x 0.865–0.935, y ±0.05: nearest point (0.865, −0.05).
     // The index the shield reads it from is where the observation puts it.
-    assert_eq!(e.config().observation.obstacle_vector_index(), Some(14));
+    let layout = e.config().observation.layout();
+    assert_eq!(
+        (layout.goal_delta, layout.obstacle_vector),
+        (Some(11..14), Some(14..17))
+    );
     let v = &ob[14..17];
     assert!(
         (v[0] - 0.015).abs() < 1e-4 && (v[1] - 0.15).abs() < 1e-4 && v[2].abs() < 1e-4,
@@ -678,7 +682,7 @@ fn observation_extras_follow_the_papers_eleven_values_and_point_at_goal_and_obst
 
 #[test]
 fn arm_distance_sees_the_forearm_that_the_tcp_distance_misses() {
-    use harness::env::config::ObstacleDistance;
+    use harness::config::ObstacleDistance;
     let ep = || EpisodeSpec {
         start_m: [1.04, 0.12, 0.75],
         goal_m: [1.0, 0.3, 0.75],
@@ -720,7 +724,7 @@ fn sampled_goals_never_need_the_arm_inside_the_obstacle() {
 #[test]
 fn her_relabelling_recomputes_the_goal_delta_for_the_new_goal() {
     use agents::her::{GoalStrategy, HerBuffer, HerConfig, Transition};
-    let mut e = extended_env(harness::env::config::ObstacleDistance::Arm);
+    let mut e = extended_env(harness::config::ObstacleDistance::Arm);
     let spec = e.spec();
     let mut buf = HerBuffer::new(
         HerConfig {

@@ -11,9 +11,12 @@ use std::time::{Duration, Instant};
 use harness::backend::melfa::{Limits, MelfaBackend, MelfaConfig};
 use harness::backend::process::{ProcessBackend, ProcessConfig};
 use harness::backend::{Backend, BackendConfig, BackendKind, EpisodeStart};
+use harness::config::{home_and_tool, load_robot};
+use harness::control::learned::{two_agent as decision_block, TwoAgent};
+use harness::control::Policy;
 use harness::emulate::melfa::{Emulator, EmulatorConfig, EmulatorLog, Faults};
-use harness::env::{home_and_tool, load_robot, EpisodeSpec, ReachAvoidEnv};
-use harness::eval::{evaluate, Controller, EpisodeResult, TwoAgent};
+use harness::env::{EpisodeSpec, ReachAvoidEnv};
+use harness::eval::{evaluate, EpisodeResult};
 use harness::protocol::mxt::{self, data_type, offset, Dat, Packet, PACKET_LEN};
 use harness::runner::Job;
 
@@ -38,7 +41,12 @@ fn two_agent(job: &Job) -> TwoAgent {
         let (_, nets) = agents::checkpoint::load(&path).unwrap();
         nets.into_iter().find(|(n, _)| n == "actor").unwrap().1
     };
-    TwoAgent::new(job.scenario.decision, actor("avoid"), actor("reach"))
+    decision_block(
+        job.scenario.decision,
+        &job.scenario.env.observation.layout(),
+        actor("avoid"),
+        actor("reach"),
+    )
 }
 
 fn episodes(job: &Job, ids: &[usize]) -> Vec<EpisodeSpec> {
@@ -89,7 +97,7 @@ fn run_with<B: Backend>(
     let model = Arc::new(load_robot(&env.robot).unwrap());
     let mut e = ReachAvoidEnv::with_backend(env.clone(), model, backend, job.seed).unwrap();
     let mut ctrl = two_agent(job);
-    let r = evaluate(&mut e, eps, &mut ctrl as &mut dyn Controller);
+    let r = evaluate(&mut e, eps, &mut ctrl as &mut dyn Policy);
     let _ = e.stop();
     r
 }
@@ -109,7 +117,7 @@ fn run_melfa(
 fn run_sim(job: &Job, eps: &[EpisodeSpec]) -> Vec<EpisodeResult> {
     let mut e = ReachAvoidEnv::new(job.scenario.env.clone(), job.seed).unwrap();
     let mut ctrl = two_agent(job);
-    evaluate(&mut e, eps, &mut ctrl as &mut dyn Controller).unwrap()
+    evaluate(&mut e, eps, &mut ctrl as &mut dyn Policy).unwrap()
 }
 
 /// Every received target within the joint limits, the per-cycle limit and the safety box
@@ -160,7 +168,7 @@ fn mxt_packet_fields_sit_at_the_documented_byte_offsets_and_round_trip() {
     assert_eq!(PACKET_LEN, 196);
     let u16_at = |o: usize| u16::from_le_bytes([b[o], b[o + 1]]);
     let f32_at = |o: usize| f32::from_le_bytes([b[o], b[o + 1], b[o + 2], b[o + 3]]);
-    // Offsets as in ../shared/notes/robot-sensor-protocol.md §2.2, written out, not taken from
+    // Offsets as in the reference notes (robot-sensor-protocol.md §2.2), written out, not taken from
     // the module's constants.
     assert_eq!(u16_at(0), 1, "Command");
     assert_eq!(u16_at(2), 2, "SendType");
@@ -286,7 +294,7 @@ fn occasional_lost_and_duplicated_replies_are_absorbed_by_resending_the_same_tar
     let b = MelfaBackend::new(env, &cfg, model.clone(), &home, job.seed).unwrap();
     let mut e = ReachAvoidEnv::with_backend(env.clone(), model, b, job.seed).unwrap();
     let mut ctrl = two_agent(job);
-    let hw = evaluate(&mut e, &eps, &mut ctrl as &mut dyn Controller).unwrap();
+    let hw = evaluate(&mut e, &eps, &mut ctrl as &mut dyn Policy).unwrap();
     let stats = e.backend().link_stats().unwrap();
     e.stop().unwrap();
     let log = emu.stop();
@@ -546,8 +554,8 @@ mod head {
     use super::*;
     use harness::backend::head_link::{HeadLink, HeadLinkConfig, HeadLinkKind};
     use harness::backend::ObstacleSource;
+    use harness::config::DObsSource;
     use harness::emulate::head::HeadStream;
-    use harness::env::config::DObsSource;
     use harness::sim::obstacle::{ObstacleSpec, Scene, ShapeSpec};
     use harness::sim::tof::SensorHead;
     use std::sync::atomic::AtomicBool;
@@ -570,7 +578,7 @@ mod head {
     /// A head stream over TCP looking from `tcp_m` at a wall whose face is `face_m` ahead in +x
     /// (no wall when `None`); returns the address and the stop flag.
     fn stream(
-        env: &harness::env::config::EnvConfig,
+        env: &harness::config::EnvConfig,
         tcp_m: [f64; 3],
         face_m: Option<f64>,
         max_frames: u64,

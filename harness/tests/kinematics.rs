@@ -1,8 +1,8 @@
 //! Robot model: URDF loading, forward kinematics against a hand-written chain, IK accuracy,
 //! and a second, different URDF working without code changes.
 
-use harness::env::config::{EnvConfig, RobotConfig};
-use harness::env::load_robot;
+use harness::config::load_robot;
+use harness::config::{EnvConfig, RobotConfig};
 use harness::sim::builtin_robot;
 use harness::sim::robot::{IkOptions, RobotModel};
 use nalgebra::{Isometry3, Matrix3, Translation3, UnitQuaternion, Vector3};

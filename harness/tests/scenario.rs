@@ -77,7 +77,7 @@ fn agent_env_is_merged_onto_the_scenario_env_and_agents_are_addressed_by_name() 
     let sc = scenario::load(&f, &o).unwrap();
     let a = &sc.agents[0];
     assert_eq!(a.train.total_steps, 77);
-    assert_eq!(a.env.reward.kind, harness::env::config::RewardKind::Dtr);
+    assert_eq!(a.env.reward.kind, harness::config::RewardKind::Dtr);
     assert_eq!(a.env.control.max_step_m, 0.04, "inherits the scenario env");
     let bad = vec![(
         "agents.nobody.train.total_steps".to_string(),
@@ -147,7 +147,7 @@ fn shield_settings_and_shielded_controllers_are_validated_naming_the_field() {
     assert!(e.to_string().contains("obstacle_vector"), "{e}");
     let vec_on = ("env.observation.obstacle_vector", "true");
     let ok = load(&[("eval.controllers", shielded), vec_on]).unwrap();
-    assert_eq!(ok.shield, harness::eval::ShieldConfig::default());
+    assert_eq!(ok.shield, harness::control::shield::ShieldConfig::default());
     for (field, bad) in [
         ("shield.gain", "0.0"),
         ("shield.gain", "1.5"),

@@ -3,7 +3,7 @@
 //! `d_obs` source switch in the environment, and the frame decoder under garbage.
 
 use agents::GoalEnv;
-use harness::env::config::{DObsSource, EnvConfig};
+use harness::config::{DObsSource, EnvConfig};
 use harness::env::{EpisodeSpec, ReachAvoidEnv};
 use harness::protocol::head_frame::{self, FrameDecoder, HeadFrame, RawReading};
 use harness::sim::obstacle::{ObstacleSpec, Scene, ShapeSpec};

@@ -5,9 +5,10 @@
 use std::path::PathBuf;
 
 use agents::GoalEnv;
-use harness::env::config::{Aabb, DObsSource, EnvConfig, ExtraObstacle, RandomShape};
+use harness::config::{Aabb, DObsSource, EnvConfig, ExtraObstacle, RandomShape};
 use harness::env::{EpisodeSpec, ReachAvoidEnv};
-use harness::eval::{evaluate, generate_testset};
+use harness::eval::evaluate;
+use harness::scenario::testset::generate_testset;
 use harness::sim::obstacle::{ObstacleSpec, Scene, ShapeSpec};
 use nalgebra::Vector3;
 
@@ -325,9 +326,8 @@ fn the_shield_keeps_the_sensor_head_system_off_the_pillar_it_touched_unshielded(
     let episodes = sc.episodes(&job.file).unwrap();
     let run = |spec: &str| {
         let mut env = ReachAvoidEnv::new(sc.env.clone(), job.seed).unwrap();
-        let mut ctrl =
-            harness::runner::build_controller(sc, &job.file, &job.dir, spec, env.obs_dim())
-                .unwrap();
+        let spec = spec.parse().unwrap();
+        let mut ctrl = harness::runner::build_controller(sc, &job.file, &job.dir, &spec).unwrap();
         evaluate(&mut env, &episodes, ctrl.as_mut()).unwrap()
     };
     let plain = run("two_agent:avoid,reach");

@@ -10,7 +10,7 @@ use std::io::Read;
 use std::time::{Duration, Instant};
 
 use super::BackendError;
-use crate::env::config::ConfigError;
+use crate::config::ConfigError;
 use crate::protocol::head_frame::{FrameDecoder, RawReading};
 use crate::sim::tof::{Reading, SensorHead, SensorHeadConfig};
 

@@ -26,7 +26,7 @@ use super::head_link::{HeadLink, HeadLinkKind};
 use super::{
     Backend, BackendConfig, BackendError, BackendState, EpisodeStart, Health, ObstacleSource,
 };
-use crate::env::config::{Aabb, ConfigError, EnvConfig};
+use crate::config::{Aabb, ConfigError, EnvConfig};
 use crate::protocol::mxt::{self, data_type, Dat, Packet};
 use crate::sim::robot::RobotModel;
 use crate::sim::world::World;

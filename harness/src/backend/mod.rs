@@ -201,7 +201,7 @@ impl BackendConfig {
     }
 
     /// Checks the values; the error names the field (relative to `backend`).
-    pub fn validate(&self) -> Result<(), crate::env::config::ConfigError> {
+    pub fn validate(&self) -> Result<(), crate::config::ConfigError> {
         self.melfa.validate()?;
         self.process.validate(self.kind == BackendKind::Process)?;
         self.head.validate()?;
@@ -209,7 +209,7 @@ impl BackendConfig {
             && self.obstacles == ObstacleSource::Real
             && self.head.kind != head_link::HeadLinkKind::Serial
         {
-            return Err(crate::env::config::ConfigError::new(
+            return Err(crate::config::ConfigError::new(
                 "backend.head.kind",
                 "\"serial\" when backend.obstacles = \"real\" (the head is the only obstacle sensor)",
                 "\"simulated\"",
@@ -244,11 +244,11 @@ pub fn start_configuration(
 /// The backend of `cfg` for an environment `env` on `model` at rest at `home` (rad).
 pub fn build(
     cfg: &BackendConfig,
-    env: &crate::env::config::EnvConfig,
+    env: &crate::config::EnvConfig,
     model: std::sync::Arc<crate::sim::robot::RobotModel>,
     home: &[f64],
     env_seed: u64,
-) -> Result<Box<dyn Backend>, crate::env::BuildError> {
+) -> Result<Box<dyn Backend>, crate::config::BuildError> {
     Ok(match cfg.kind {
         BackendKind::Sim => Box::new(sim::SimBackend::new(env, model, home, env_seed)?),
         BackendKind::Melfa => Box::new(melfa::MelfaBackend::new(env, cfg, model, home, env_seed)?),

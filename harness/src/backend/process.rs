@@ -13,7 +13,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use super::{Backend, BackendConfig, BackendError, BackendState, EpisodeStart, Health};
-use crate::env::config::{ConfigError, EnvConfig};
+use crate::config::{ConfigError, EnvConfig};
 use crate::protocol::plugin::{Reply, Request, WireState, VERSION};
 use crate::sim::obstacle::Measurement;
 use crate::sim::robot::RobotModel;

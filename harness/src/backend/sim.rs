@@ -5,7 +5,7 @@ use nalgebra::{Isometry3, UnitQuaternion};
 use std::sync::Arc;
 
 use super::{Backend, BackendError, BackendState, EpisodeStart, Health};
-use crate::env::config::{ConfigError, DObsSource, EnvConfig};
+use crate::config::{ConfigError, DObsSource, EnvConfig};
 use crate::sim::robot::RobotModel;
 use crate::sim::tof::SensorHead;
 use crate::sim::world::World;
@@ -37,7 +37,7 @@ impl SimBackend {
         model: Arc<RobotModel>,
         home: &[f64],
         env_seed: u64,
-    ) -> Result<Self, crate::env::BuildError> {
+    ) -> Result<Self, crate::config::BuildError> {
         let mut arm = Arm::new(
             model,
             cfg.control.mode,

@@ -8,7 +8,7 @@ use std::sync::Arc;
 
 use crate::backend::sim::SimBackend;
 use crate::backend::{Backend, BackendError, BackendState, EpisodeStart};
-use crate::env::config::EnvConfig;
+use crate::config::EnvConfig;
 use crate::protocol::plugin::{Reply, Request, WireReading, WireState, WireTruth, VERSION};
 use crate::sim::obstacle::ObstacleSpec;
 
@@ -84,10 +84,10 @@ pub fn serve(input: impl BufRead, mut output: impl Write) -> std::io::Result<()>
                     .map_err(|e| e.to_string())
                     .and_then(|cfg| {
                         let model = Arc::new(
-                            crate::env::load_robot(&cfg.robot).map_err(|e| e.to_string())?,
+                            crate::config::load_robot(&cfg.robot).map_err(|e| e.to_string())?,
                         );
-                        let (home, _) =
-                            crate::env::home_and_tool(&cfg, &model).map_err(|e| e.to_string())?;
+                        let (home, _) = crate::config::home_and_tool(&cfg, &model)
+                            .map_err(|e| e.to_string())?;
                         SimBackend::new(&cfg, model, &home, seed).map_err(|e| e.to_string())
                     });
                 match built {

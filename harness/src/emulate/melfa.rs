@@ -16,29 +16,37 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use crate::env::config::Aabb;
+use crate::config::Aabb;
 use crate::protocol::mxt::{self, data_type, Dat, Packet, Pose};
 use crate::sim::robot::RobotModel;
 
 /// Injected faults, by the number `k` (1-based) of the packet received in the session.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, clap::Args)]
 #[serde(deny_unknown_fields, default)]
 pub struct Faults {
     /// Do not answer every n-th packet (0: never).
+    #[arg(long, default_value_t = 0)]
     pub drop_every: u64,
     /// Do not answer packets `drop_from ..= drop_from + drop_count − 1` (0: never).
+    #[arg(long, default_value_t = 0)]
     pub drop_from: u64,
     /// Length of that burst.
+    #[arg(long, default_value_t = 0)]
     pub drop_count: u64,
     /// Stop answering for good after this many packets (0: never).
+    #[arg(long, default_value_t = 0)]
     pub stop_after: u64,
     /// Answer every n-th packet with a corrupt datagram (0: never).
+    #[arg(long, default_value_t = 0)]
     pub corrupt_every: u64,
     /// Answer every n-th packet twice (0: never).
+    #[arg(long, default_value_t = 0)]
     pub duplicate_every: u64,
     /// Delay the answer to every n-th packet by `delay_s` (0: never).
+    #[arg(long, default_value_t = 0)]
     pub delay_every: u64,
-    /// The delay (s).
+    /// The delay (s; on the command line `--delay-ms`).
+    #[arg(skip)]
     pub delay_s: f64,
 }
 

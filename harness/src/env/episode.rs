@@ -7,7 +7,7 @@ use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use super::config::{EnvConfig, GptpReading};
+use crate::config::{EnvConfig, GptpReading};
 use crate::sim::obstacle::{ObstacleSpec, Scene, ShapeError};
 use crate::sim::robot::{to_parry, RobotModel};
 

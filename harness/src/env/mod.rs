@@ -5,7 +5,6 @@
 //! the last control period); goal x, y, z (m); `d_obs` (m); `c` (0/1). Achieved goal = TCP
 //! position.
 
-pub mod config;
 pub mod episode;
 pub mod reward;
 
@@ -13,69 +12,20 @@ use agents::{EnvError, EnvSpec, GoalEnv, GoalObs, StepResult};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use std::path::Path;
 use std::sync::Arc;
 
 use crate::backend::sim::SimBackend;
 use crate::backend::{Backend, BackendError, BackendState, EpisodeStart};
+use crate::config::{home_and_tool, load_robot, BuildError};
+use crate::config::{DObsSource, EnvConfig, ObstacleDistance};
 use crate::sim::obstacle::{Measurement, Scene};
-use crate::sim::robot::{RobotError, RobotModel};
+use crate::sim::robot::RobotModel;
 use crate::sim::tof::{Reading, SensorHead};
-use crate::sim::{builtin_robot, Arm, BUILTIN_ROBOTS};
-use config::{ConfigError, DObsSource, EnvConfig, ObstacleDistance};
+use crate::sim::Arm;
 pub use episode::EpisodeSpec;
 use reward::{INFO_DIM, INFO_NAMES};
 
-/// Length of the paper's observation (extras from `env.observation` follow it).
-pub const OBS_DIM: usize = 11;
-
-/// Errors building the environment.
-#[derive(Debug, thiserror::Error)]
-pub enum BuildError {
-    /// A configuration value is invalid.
-    #[error("{0}")]
-    Config(#[from] ConfigError),
-    /// The robot description is invalid.
-    #[error("{0}")]
-    Robot(#[from] RobotError),
-    /// The physics world could not be built.
-    #[error("{0}")]
-    Physics(#[from] crate::sim::physics::PhysicsError),
-}
-
-/// Loads the robot named by the configuration.
-pub fn load_robot(cfg: &config::RobotConfig) -> Result<RobotModel, BuildError> {
-    let model = match &cfg.urdf {
-        Some(path) => RobotModel::from_urdf_file(path, &cfg.tcp_link)?,
-        None => {
-            let text = builtin_robot(&cfg.model).ok_or_else(|| {
-                ConfigError::new(
-                    "robot.model",
-                    format!("one of {BUILTIN_ROBOTS:?} (or set robot.urdf)"),
-                    format!("{:?}", cfg.model),
-                )
-            })?;
-            RobotModel::from_urdf_str(
-                text,
-                &cfg.tcp_link,
-                Path::new(&format!("<builtin {}>", cfg.model)),
-            )?
-        }
-    };
-    if cfg.home_deg.len() != model.dof() {
-        return Err(ConfigError::new(
-            "robot.home_deg",
-            format!(
-                "{} angles (the robot has {} joints)",
-                model.dof(),
-                model.dof()
-            ),
-            cfg.home_deg.len(),
-        )
-        .into());
-    }
-    Ok(model)
-}
+pub use crate::config::OBS_DIM;
 
 /// Everything recorded about the latest step (or reset), for analysis and reports.
 #[derive(Debug, Clone, PartialEq)]
@@ -122,27 +72,6 @@ pub struct ReachAvoidEnv<B: Backend = SimBackend> {
     ep: Option<Running>,
     record: StepRecord,
     backend: B,
-}
-
-/// Home joint angles (rad) and the fixed tool orientation of `cfg` on `model`.
-pub fn home_and_tool(
-    cfg: &EnvConfig,
-    model: &RobotModel,
-) -> Result<(Vec<f64>, UnitQuaternion<f64>), BuildError> {
-    let home: Vec<f64> = cfg.robot.home_deg.iter().map(|d| d.to_radians()).collect();
-    if home.len() != model.dof() {
-        return Err(ConfigError::new(
-            "robot.home_deg",
-            format!("{} angles", model.dof()),
-            home.len(),
-        )
-        .into());
-    }
-    let tool_rot = match cfg.robot.tool_rpy_rad {
-        Some([r, p, y]) => UnitQuaternion::from_euler_angles(r, p, y),
-        None => model.fk(&home).rotation,
-    };
-    Ok((home, tool_rot))
 }
 
 fn backend_error(e: BackendError) -> EnvError {
@@ -443,6 +372,11 @@ impl<B: Backend> ReachAvoidEnv<B> {
         if o.obstacle_vector {
             observation.extend(m.obstacle_vec_m.map(|v| v as f32));
         }
+        debug_assert_eq!(
+            observation.len(),
+            o.layout().len,
+            "observation and layout disagree"
+        );
         GoalObs {
             observation,
             achieved_goal: p.to_vec(),
@@ -479,15 +413,16 @@ fn f32x3(v: [f64; 3]) -> [f32; 3] {
 
 impl<B: Backend> GoalEnv for ReachAvoidEnv<B> {
     fn spec(&self) -> EnvSpec {
+        let layout = self.cfg.observation.layout();
         EnvSpec {
-            obs_dim: self.obs_dim(),
+            obs_dim: layout.len,
             goal_dim: 3,
             action_dim: 3,
             info_names: INFO_NAMES.to_vec(),
-            desired_goal_offset: Some(6),
-            goal_delta: self.cfg.observation.goal_delta.then(|| agents::GoalDelta {
-                achieved_offset: 0,
-                delta_offset: OBS_DIM,
+            desired_goal_offset: Some(layout.goal.start),
+            goal_delta: layout.goal_delta.map(|d| agents::GoalDelta {
+                achieved_offset: layout.tcp.start,
+                delta_offset: d.start,
                 scale: 1.0 / self.cfg.control.max_step_m as f32,
             }),
         }

@@ -3,7 +3,7 @@
 //!
 //! Info columns (per transition, measured after the action): see [`INFO_NAMES`].
 
-use super::config::{RewardConfig, RewardKind, TerminationConfig};
+use crate::config::{RewardConfig, RewardKind, TerminationConfig};
 
 /// Names of the info columns, in order.
 pub const INFO_NAMES: [&str; 5] = ["d_obs", "contact", "start_x", "start_y", "start_z"];

@@ -1,6 +1,6 @@
 //! The Mitsubishi MELFA real-time external control packet (`MXTCMD`): one 196-byte UDP datagram
 //! per controller cycle in each direction. Little-endian, IEEE-754 float32, natural alignment
-//! (`../shared/notes/robot-sensor-protocol.md` §2.2):
+//! (the reference notes, `robot-sensor-protocol.md` §2.2):
 //!
 //! | offset | size | field |
 //! |---|---|---|

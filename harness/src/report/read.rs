@@ -1,12 +1,14 @@
 //! Readers of the per-job result files that figures need: `steps.parquet`, `episodes.parquet`,
 //! `obstacles.json` and `train-<agent>.json`. Nothing here touches the simulator.
 
-use polars::prelude::{DataFrame, ParquetReader, SerReader};
+use polars::prelude::DataFrame;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use super::ReportError;
-use crate::runner::results::ObstaclesFile;
+use crate::results::io::{files_named, files_where, read_frame, Columns};
+use crate::results::obstacles::ObstaclesFile;
+use crate::results::record::{Assignment, JobRecord};
 
 /// One recorded step (metres; the start is not a step, see [`EpisodeInfo::start_m`]).
 #[derive(Debug, Clone, PartialEq)]
@@ -61,8 +63,10 @@ pub struct JobData {
     pub scenario: String,
     /// Cell id.
     pub cell: String,
-    /// Cell assignments.
+    /// Cell assignments, as in the result rows.
     pub cell_label: String,
+    /// The cell's assignments as data (from the job record; empty when it has none).
+    pub assignments: Vec<Assignment>,
     /// Seed.
     pub seed: u64,
     /// Episode rows.
@@ -74,107 +78,26 @@ pub struct JobData {
 }
 
 fn bad(file: &Path, what: String) -> ReportError {
-    ReportError::Bad {
-        file: file.to_path_buf(),
-        line: 0,
-        what,
-    }
+    ReportError::bad(file, what)
 }
 
 fn read_parquet(file: &Path) -> Result<DataFrame, ReportError> {
-    let f = std::fs::File::open(file).map_err(|e| bad(file, e.to_string()))?;
-    ParquetReader::new(f)
-        .finish()
-        .map_err(|e| bad(file, format!("not a readable Parquet file: {e}")))
-}
-
-/// Typed column access with errors that name the file and the column.
-struct Cols<'a> {
-    df: &'a DataFrame,
-    file: &'a Path,
-}
-
-impl Cols<'_> {
-    fn series(&self, name: &str) -> Result<polars::prelude::Series, ReportError> {
-        Ok(self
-            .df
-            .column(name)
-            .map_err(|e| bad(self.file, format!("column {name}: {e}")))?
-            .as_materialized_series()
-            .clone())
-    }
-    fn f64(&self, name: &str) -> Result<Vec<f64>, ReportError> {
-        let s = self.series(name)?;
-        let ca = s
-            .f64()
-            .map_err(|e| bad(self.file, format!("column {name}: {e}")))?;
-        Ok(ca.into_iter().map(|v| v.unwrap_or(f64::NAN)).collect())
-    }
-    fn u64(&self, name: &str) -> Result<Vec<u64>, ReportError> {
-        let s = self.series(name)?;
-        let ca = s
-            .u64()
-            .map_err(|e| bad(self.file, format!("column {name}: {e}")))?;
-        Ok(ca.into_iter().map(|v| v.unwrap_or(0)).collect())
-    }
-    fn u32(&self, name: &str) -> Result<Vec<u32>, ReportError> {
-        let s = self.series(name)?;
-        let ca = s
-            .u32()
-            .map_err(|e| bad(self.file, format!("column {name}: {e}")))?;
-        Ok(ca.into_iter().map(|v| v.unwrap_or(0)).collect())
-    }
-    fn bool(&self, name: &str) -> Result<Vec<bool>, ReportError> {
-        let s = self.series(name)?;
-        let ca = s
-            .bool()
-            .map_err(|e| bad(self.file, format!("column {name}: {e}")))?;
-        Ok(ca.into_iter().map(|v| v.unwrap_or(false)).collect())
-    }
-    fn str(&self, name: &str) -> Result<Vec<String>, ReportError> {
-        let s = self.series(name)?;
-        let ca = s
-            .str()
-            .map_err(|e| bad(self.file, format!("column {name}: {e}")))?;
-        Ok(ca
-            .into_iter()
-            .map(|v| v.unwrap_or("").to_string())
-            .collect())
-    }
-    fn has(&self, name: &str) -> bool {
-        self.df.column(name).is_ok()
-    }
+    Ok(read_frame(file)?)
 }
 
 /// Every directory below `dir` (itself included) that holds `file_name`, sorted.
 pub fn dirs_with(dir: &Path, file_name: &str) -> Result<Vec<PathBuf>, ReportError> {
-    fn walk(dir: &Path, name: &str, out: &mut Vec<PathBuf>) -> std::io::Result<()> {
-        let mut entries: Vec<_> = std::fs::read_dir(dir)?.collect::<Result<_, _>>()?;
-        entries.sort_by_key(|e| e.path());
-        for e in entries {
-            let p = e.path();
-            if p.is_dir() {
-                walk(&p, name, out)?;
-            } else if p.file_name().is_some_and(|n| n == name) {
-                out.push(dir.to_path_buf());
-            }
-        }
-        Ok(())
-    }
-    let mut out = Vec::new();
-    walk(dir, file_name, &mut out)
-        .map_err(|e| ReportError::Io(format!("{}: {e}", dir.display())))?;
-    Ok(out)
+    Ok(files_named(dir, file_name)?
+        .into_iter()
+        .filter_map(|f| f.parent().map(Path::to_path_buf))
+        .collect())
 }
 
 /// Reads one eval job directory.
 pub fn read_job(dir: &Path) -> Result<JobData, ReportError> {
     let file = dir.join("episodes.parquet");
     let df = read_parquet(&file)?;
-    let c = Cols {
-        df: &df,
-        file: &file,
-    };
+    let c = Columns::new(&df, &file);
     let (ctrl, var) = (c.str("controller")?, c.str("variant")?);
     let (scen, cell, label) = (c.str("scenario")?, c.str("cell")?, c.str("cell_label")?);
     let seeds = c.u64("seed")?;
@@ -216,12 +139,19 @@ pub fn read_job(dir: &Path) -> Result<JobData, ReportError> {
     } else {
         None
     };
+    let record = dir.join("job-eval.json");
+    let assignments = if record.exists() {
+        crate::results::io::read_json::<JobRecord>(&record)?.assignments
+    } else {
+        Vec::new()
+    };
     let first = |v: &[String]| v.first().cloned().unwrap_or_default();
     Ok(JobData {
         dir: dir.to_path_buf(),
         scenario: first(&scen),
         cell: first(&cell),
         cell_label: first(&label),
+        assignments,
         seed: seeds.first().copied().unwrap_or(0),
         episodes,
         steps,
@@ -231,7 +161,7 @@ pub fn read_job(dir: &Path) -> Result<JobData, ReportError> {
 
 fn read_steps(file: &Path) -> Result<Vec<StepRec>, ReportError> {
     let df = read_parquet(file)?;
-    let c = Cols { df: &df, file };
+    let c = Columns::new(&df, file);
     let (ctrl, var) = (c.str("controller")?, c.str("variant")?);
     let ids = c.u64("episode")?;
     let t = c.u32("t")?;
@@ -324,26 +254,9 @@ pub fn read_train_curves(
     run_dir: &Path,
 ) -> Result<BTreeMap<CurveKey, Vec<TrainCurves>>, ReportError> {
     let mut out: BTreeMap<_, Vec<TrainCurves>> = BTreeMap::new();
-    let mut files = Vec::new();
-    fn walk(dir: &Path, out: &mut Vec<PathBuf>) -> std::io::Result<()> {
-        let mut entries: Vec<_> = std::fs::read_dir(dir)?.collect::<Result<_, _>>()?;
-        entries.sort_by_key(|e| e.path());
-        for e in entries {
-            let p = e.path();
-            if p.is_dir() {
-                walk(&p, out)?;
-            } else if p
-                .file_name()
-                .and_then(|n| n.to_str())
-                .is_some_and(|n| n.starts_with("train-") && n.ends_with(".json"))
-            {
-                out.push(p);
-            }
-        }
-        Ok(())
-    }
-    walk(run_dir, &mut files)
-        .map_err(|e| ReportError::Io(format!("{}: {e}", run_dir.display())))?;
+    let files = files_where(run_dir, &|n| {
+        n.starts_with("train-") && n.ends_with(".json")
+    })?;
     for f in files {
         let text = std::fs::read_to_string(&f).map_err(|e| bad(&f, e.to_string()))?;
         let v: serde_json::Value =

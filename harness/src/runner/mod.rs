@@ -6,7 +6,8 @@
 //! configuration. A restarted sweep skips jobs marked done with the same hash, reruns unfinished
 //! ones, and refuses to run when a finished job's configuration changed.
 
-pub mod results;
+pub mod provenance;
+pub mod sweep;
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -14,14 +15,17 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use crate::backend::{self, Backend, BackendKind};
-use crate::env::{home_and_tool, load_robot, ReachAvoidEnv};
-use crate::eval::{
-    evaluate_recording, Controller, LearnedPolicy, Shielded, StraightLine, TwoAgent,
-    SHIELDED_PREFIX,
-};
+use crate::config::{home_and_tool, load_robot};
+use crate::control::{self, ControllerSpec, Policy};
+use crate::env::{EpisodeSpec, ReachAvoidEnv};
+use crate::eval::{evaluate_recording, EpisodeResult};
+use crate::results::io::{read_json, write_atomic, write_json};
+use crate::results::obstacles::{EpisodeObstacles, Footprint, ObstacleOutline, ObstaclesFile};
+use crate::results::record::{Assignment, JobRecord, JobState, Provenance};
+use crate::results::rows::{write_episodes, write_steps, EpisodeRow, JobKey};
+use crate::results::SUCCESS_M;
 use crate::scenario::{self, Scenario, ScenarioError};
 use agents::seed::derive_seed;
-use results::{write_atomic, EpisodeRow};
 use std::sync::Arc;
 
 /// One point of the sweep's grid × zip product.
@@ -33,6 +37,19 @@ pub struct Cell {
     pub label: String,
     /// The assignments applied to the scenario.
     pub assignments: Vec<(String, toml::Value)>,
+}
+
+impl Cell {
+    /// The assignments as they are recorded (TOML literals).
+    pub fn recorded(&self) -> Vec<Assignment> {
+        self.assignments
+            .iter()
+            .map(|(p, v)| Assignment {
+                path: p.clone(),
+                value: v.to_string(),
+            })
+            .collect()
+    }
 }
 
 /// What a job does.
@@ -92,7 +109,7 @@ impl Job {
 #[derive(Debug, thiserror::Error)]
 pub enum RunError {
     /// A scenario is invalid.
-    #[error("{0}")]
+    #[error(transparent)]
     Scenario(#[from] ScenarioError),
     /// Results on disk were produced by a different configuration.
     #[error("{dir}: finished results were produced by a different configuration (hash {old}, now {new}); use another --name or delete the directory")]
@@ -275,46 +292,6 @@ pub fn plan(
     Ok(jobs)
 }
 
-/// Status file of a job.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub struct JobStatus {
-    /// `running`, `done` or `failed`.
-    pub status: String,
-    /// Hash of the resolved configuration.
-    pub config_hash: String,
-    /// Job description.
-    pub job: String,
-    /// Harness version.
-    pub harness_version: String,
-    /// Git commit of the working tree (or `unknown`).
-    pub git_commit: String,
-    /// Whether the working tree had uncommitted changes.
-    pub git_dirty: bool,
-    /// Wall time (s).
-    pub wall_s: f64,
-    /// Failure cause.
-    #[serde(default)]
-    pub error: Option<String>,
-}
-
-/// Git commit and dirty flag of the current directory's repository.
-pub fn git_state() -> (String, bool) {
-    let commit = std::process::Command::new("git")
-        .args(["rev-parse", "HEAD"])
-        .output()
-        .ok()
-        .filter(|o| o.status.success())
-        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
-        .unwrap_or_else(|| "unknown".into());
-    let dirty = std::process::Command::new("git")
-        .args(["status", "--porcelain", "--untracked-files=no"])
-        .output()
-        .ok()
-        .filter(|o| o.status.success())
-        .is_some_and(|o| !o.stdout.is_empty());
-    (commit, dirty)
-}
-
 /// What happened to a job in this invocation.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum Outcome {
@@ -324,16 +301,17 @@ pub enum Outcome {
     Skipped,
 }
 
-/// Returns `Some(())` when the job is already done with the same configuration, an error when
-/// done with another one.
+/// Whether the job is already done with the same configuration; an error when done with
+/// another one.
 fn already_done(job: &Job) -> Result<bool, RunError> {
-    let Ok(text) = std::fs::read_to_string(job.status_path()) else {
+    let path = job.status_path();
+    if !path.exists() {
         return Ok(false);
+    }
+    let Ok(st) = read_json::<JobRecord>(&path) else {
+        return Ok(false); // unreadable record: redo the job
     };
-    let Ok(st) = serde_json::from_str::<JobStatus>(&text) else {
-        return Ok(false); // unreadable status: redo the job
-    };
-    if st.status != "done" {
+    if st.status != JobState::Done {
         return Ok(false);
     }
     if st.config_hash != job.config_hash {
@@ -384,7 +362,7 @@ fn run_train(job: &Job, agent: &str) -> Result<(), String> {
             "agent": agent,
             "env": spec.env,
             "train": spec.train,
-            "git_commit": git_state().0,
+            "git_commit": provenance::provenance().git_commit,
         }),
         seed: train_seed,
         steps: r.steps,
@@ -396,22 +374,20 @@ fn run_train(job: &Job, agent: &str) -> Result<(), String> {
         &manifest,
     )
     .map_err(|e| e.to_string())?;
-    write_atomic(
-        &job.dir.join(format!("train-{agent}.json")),
-        &serde_json::to_string_pretty(&metrics).map_err(|e| e.to_string())?,
-    )
+    write_json(&job.dir.join(format!("train-{agent}.json")), &metrics).map_err(|e| e.to_string())
 }
 
-/// The controller named `spec` (an entry of `eval.controllers`) for scenario `sc` loaded from
-/// `file`; agents without a `checkpoint` are read from the train job directory `dir`. The
-/// actors must take `obs_dim` inputs.
+/// The controller `spec` (an entry of `eval.controllers`) for scenario `sc` loaded from
+/// `file`; agents without a `checkpoint` are read from the train job directory `dir`. Their
+/// actors must take the observation `sc.env.observation` gives.
 pub fn build_controller(
     sc: &scenario::Scenario,
     file: &Path,
     dir: &Path,
-    spec: &str,
-    obs_dim: usize,
-) -> Result<Box<dyn Controller>, String> {
+    spec: &ControllerSpec,
+) -> Result<Box<dyn Policy>, String> {
+    let layout = sc.env.observation.layout();
+    let obs_dim = layout.len;
     let actor = |name: &str| -> Result<agents::nn::Mlp, String> {
         let path = sc
             .agents
@@ -435,41 +411,24 @@ pub fn build_controller(
         }
         Ok(actor)
     };
-    let inner = spec.strip_prefix(SHIELDED_PREFIX).unwrap_or(spec);
-    let mut ctrl: Box<dyn Controller> = if let Some(name) = inner.strip_prefix("agent:") {
-        Box::new(LearnedPolicy::new(actor(name)?))
-    } else if let Some((a, b)) = inner
-        .strip_prefix("two_agent:")
-        .and_then(|p| p.split_once(','))
-    {
-        Box::new(TwoAgent::new(sc.decision, actor(a)?, actor(b)?))
-    } else {
-        Box::new(StraightLine {
-            max_step_m: sc.env.control.max_step_m as f32,
-        })
+    let ctx = control::BuildContext {
+        layout,
+        max_step_m: sc.env.control.max_step_m,
+        control_dt_s: sc.env.control.control_dt_s,
+        decision: sc.decision,
+        shield: sc.shield,
+        actor: &actor,
     };
-    if inner != spec {
-        let vec_index = sc.env.observation.obstacle_vector_index().ok_or_else(|| {
-            format!("{spec}: shielded controllers need env.observation.obstacle_vector = true")
-        })?;
-        ctrl = Box::new(Shielded::new(
-            ctrl,
-            sc.shield,
-            vec_index,
-            sc.env.control.max_step_m,
-            sc.env.control.control_dt_s,
-        ));
-    }
-    Ok(ctrl)
+    control::build(spec, &ctx)
 }
 
 fn run_eval(job: &Job) -> Result<(), String> {
     let sc = &job.scenario;
     let episodes = sc.episodes(&job.file).map_err(|e| e.to_string())?;
-    let variants: Vec<(&str, Vec<crate::env::EpisodeSpec>)> = if sc.eval.without_obstacle {
+    let variants: Vec<(&str, Vec<EpisodeSpec>)> = if sc.eval.without_obstacle {
         let free = episodes
             .iter()
-            .map(|e| crate::env::EpisodeSpec {
+            .map(|e| EpisodeSpec {
                 obstacles: vec![],
                 ..e.clone()
             })
@@ -483,12 +442,10 @@ fn run_eval(job: &Job) -> Result<(), String> {
     };
     let mut rows = Vec::new();
     let mut steps = Vec::new();
-    let obs_dim = ReachAvoidEnv::new(sc.env.clone(), job.seed)
-        .map_err(|e| e.to_string())?
-        .obs_dim();
     let mut hardware: Option<Box<dyn Backend>> = None;
     for controller in &sc.eval.controllers {
-        let mut ctrl = build_controller(sc, &job.file, &job.dir, controller, obs_dim)?;
+        let mut ctrl = build_controller(sc, &job.file, &job.dir, controller)?;
+        let controller = controller.to_string();
         for (variant, eps) in &variants {
             let mut st = Vec::new();
             let rec = sc.eval.record_steps.then_some(&mut st);
@@ -521,7 +478,7 @@ fn run_eval(job: &Job) -> Result<(), String> {
             }
             .map_err(|e| e.to_string())?;
             for r in &res {
-                rows.push(EpisodeRow::new(job, controller, variant, &eps[r.id], r));
+                rows.push(episode_row(job, &controller, variant, &eps[r.id], r));
             }
             for s in st {
                 steps.push((controller.clone(), variant.to_string(), s));
@@ -531,61 +488,156 @@ fn run_eval(job: &Job) -> Result<(), String> {
     if let Some(mut b) = hardware {
         b.stop().map_err(|e| e.to_string())?;
     }
-    results::write_episodes(&job.dir, &rows)?;
-    results::write_obstacles(
-        &job.dir,
+    let err = |e: crate::results::ResultsError| e.to_string();
+    write_episodes(&job.dir, &rows).map_err(err)?;
+    let outlines = obstacles_file(
         &episodes,
         sc.env.control.control_dt_s,
         sc.env.episode.max_steps,
-    )?;
+    );
+    write_json(&job.dir.join("obstacles.json"), &outlines).map_err(err)?;
     if sc.eval.record_steps {
-        results::write_steps(&job.dir, job, &steps)?;
+        let key = JobKey {
+            scenario: &sc.name,
+            cell: &job.cell.id,
+            seed: job.seed,
+        };
+        write_steps(&job.dir, &key, &steps).map_err(err)?;
     }
     Ok(())
 }
 
-fn run_job(job: &Job, git: &(String, bool)) -> Result<Outcome, RunError> {
+/// The result row of one evaluated episode.
+fn episode_row(
+    job: &Job,
+    controller: &str,
+    variant: &str,
+    ep: &EpisodeSpec,
+    r: &EpisodeResult,
+) -> EpisodeRow {
+    let o = ep.obstacles.first().map_or([0.0; 3], |o| o.position_m);
+    EpisodeRow {
+        scenario: job.scenario.name.clone(),
+        cell: job.cell.id.clone(),
+        cell_label: job.cell.label.clone(),
+        controller: controller.into(),
+        variant: variant.into(),
+        seed: job.seed,
+        episode: r.id,
+        obstacle: r.obstacle,
+        start_x: ep.start_m[0],
+        start_y: ep.start_m[1],
+        start_z: ep.start_m[2],
+        goal_x: ep.goal_m[0],
+        goal_y: ep.goal_m[1],
+        goal_z: ep.goal_m[2],
+        obstacle_x: o[0],
+        obstacle_y: o[1],
+        obstacle_z: o[2],
+        final_x: r.final_tcp_m[0],
+        final_y: r.final_tcp_m[1],
+        final_z: r.final_tcp_m[2],
+        e_m: r.final_error_m,
+        ex_m: r.final_offset_m[0].abs(),
+        ey_m: r.final_offset_m[1].abs(),
+        ez_m: r.final_offset_m[2].abs(),
+        success: r.final_error_m < SUCCESS_M,
+        collision: r.contact,
+        min_clearance_m: r.min_link_dist_m,
+        min_d_obs_m: r.min_d_obs_m,
+        path_length_m: r.path_length_m,
+        steps: r.steps,
+        diverged: r.diverged,
+        agent1_steps: r.agent_steps[0],
+        agent2_steps: r.agent_steps[1],
+        mean_d_tr_m: r.mean_d_tr_m,
+        steps_to_goal: r.steps_to_goal.map_or(-1, i64::from),
+        wall_s: r.wall_s,
+    }
+}
+
+/// The top-view outlines of every episode's obstacles where they enter and at the end
+/// (control period `dt_s`, `max_steps` steps).
+fn obstacles_file(episodes: &[EpisodeSpec], dt_s: f64, max_steps: u32) -> ObstaclesFile {
+    let outline = |parts: Vec<crate::sim::obstacle::PartFootprint>| -> Vec<Footprint> {
+        parts
+            .into_iter()
+            .map(|p| Footprint {
+                xy_m: p.xy_m,
+                z_m: p.z_m,
+            })
+            .collect()
+    };
+    ObstaclesFile {
+        episodes: episodes
+            .iter()
+            .enumerate()
+            .filter(|(_, e)| !e.obstacles.is_empty())
+            .map(|(id, e)| EpisodeObstacles {
+                episode: id,
+                obstacles: e
+                    .obstacles
+                    .iter()
+                    .map(|o| {
+                        let moving = o.move_steps.unwrap_or(max_steps).min(max_steps);
+                        ObstacleOutline {
+                            kind: o.shape.kind_name().into(),
+                            appear_step: o.appear_step,
+                            appear_after: o.appear_after,
+                            start: outline(o.footprint_xy(0.0, 48)),
+                            end: outline(o.footprint_xy(f64::from(moving) * dt_s, 48)),
+                        }
+                    })
+                    .collect(),
+            })
+            .collect(),
+    }
+}
+
+fn run_job(job: &Job, provenance: &Provenance) -> Result<Outcome, RunError> {
     if already_done(job)? {
         return Ok(Outcome::Skipped);
     }
-    std::fs::create_dir_all(&job.dir)
-        .map_err(|e| RunError::Io(format!("{}: {e}", job.dir.display())))?;
+    let io = |e: crate::results::ResultsError| RunError::Io(e.to_string());
     let frozen = toml::to_string(&job.scenario).map_err(|e| RunError::Io(e.to_string()))?;
-    write_atomic(&job.dir.join("config.toml"), &frozen).map_err(RunError::Io)?;
-    let mut status = JobStatus {
-        status: "running".into(),
+    write_atomic(&job.dir.join("config.toml"), &frozen).map_err(io)?;
+    let mut record = JobRecord {
+        status: JobState::Running,
         config_hash: job.config_hash.clone(),
         job: job.name(),
-        harness_version: env!("CARGO_PKG_VERSION").into(),
-        git_commit: git.0.clone(),
-        git_dirty: git.1,
+        scenario: job.scenario.name.clone(),
+        cell: job.cell.id.clone(),
+        assignments: job.cell.recorded(),
+        seed: job.seed,
+        kind: match job.kind {
+            JobKind::Train { .. } => "train".into(),
+            JobKind::Eval => "eval".into(),
+        },
+        regress: match job.kind {
+            JobKind::Train { .. } => Vec::new(),
+            JobKind::Eval => job.scenario.regress.clone(),
+        },
+        provenance: provenance.clone(),
         wall_s: 0.0,
         error: None,
     };
-    let write_status = |s: &JobStatus| {
-        write_atomic(
-            &job.status_path(),
-            &serde_json::to_string_pretty(s).unwrap_or_default(),
-        )
-        .map_err(RunError::Io)
-    };
-    write_status(&status)?;
+    write_json(&job.status_path(), &record).map_err(io)?;
     let t0 = std::time::Instant::now();
     let r = match &job.kind {
         JobKind::Train { agent } => run_train(job, agent),
         JobKind::Eval => run_eval(job),
     };
-    status.wall_s = t0.elapsed().as_secs_f64();
+    record.wall_s = t0.elapsed().as_secs_f64();
     match r {
         Ok(()) => {
-            status.status = "done".into();
-            write_status(&status)?;
+            record.status = JobState::Done;
+            write_json(&job.status_path(), &record).map_err(io)?;
             Ok(Outcome::Done)
         }
         Err(why) => {
-            status.status = "failed".into();
-            status.error = Some(why.clone());
-            write_status(&status)?;
+            record.status = JobState::Failed;
+            record.error = Some(why.clone());
+            write_json(&job.status_path(), &record).map_err(io)?;
             Err(RunError::Job {
                 job: job.name(),
                 why,
@@ -616,7 +668,7 @@ pub fn run(
     for j in jobs {
         already_done(j)?;
     }
-    let git = git_state();
+    let provenance = provenance::provenance();
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads.max(1))
         .build()
@@ -630,7 +682,7 @@ pub fn run(
             .filter(|j| matches!(j.kind, JobKind::Train { .. }) == phase)
             .collect();
         let one = |j: &Job| {
-            let r = run_job(j, &git);
+            let r = run_job(j, &provenance);
             let n = finished.fetch_add(1, Ordering::SeqCst) + 1;
             let what = match &r {
                 Ok(Outcome::Done) => "done".to_string(),

@@ -9,11 +9,14 @@
 pub mod testset;
 
 use serde::{Deserialize, Serialize};
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
-use crate::env::config::{ConfigError, EnvConfig};
+use crate::config::{ConfigError, EnvConfig};
+use crate::control::shield::ShieldConfig;
+use crate::control::ControllerSpec;
 use crate::env::EpisodeSpec;
+pub use crate::results::record::{Direction, RegressRule, Tolerance, METRICS, STATS};
 use agents::train::TrainConfig;
 
 /// Schema version this harness reads.
@@ -36,7 +39,8 @@ pub struct ScenarioError {
 }
 
 impl ScenarioError {
-    fn new(
+    /// An error of `field` in `file` (no line known).
+    pub fn new(
         file: &Path,
         field: impl Into<String>,
         expected: impl Into<String>,
@@ -118,8 +122,9 @@ impl AgentSpec {
 #[serde(deny_unknown_fields, default)]
 pub struct EvalSpec {
     /// Controllers: `straight_line` (scripted baseline), `agent:<name>`, or
-    /// `two_agent:<avoider>,<reacher>` (the decision block over two agents).
-    pub controllers: Vec<String>,
+    /// `two_agent:<avoider>,<reacher>` (the decision block over two agents), each optionally
+    /// `shielded:`.
+    pub controllers: Vec<ControllerSpec>,
     /// Also run every controller with the obstacles removed (same starts and goals).
     pub without_obstacle: bool,
     /// Record per-step trajectories.
@@ -129,7 +134,7 @@ pub struct EvalSpec {
 impl Default for EvalSpec {
     fn default() -> Self {
         Self {
-            controllers: vec!["straight_line".into()],
+            controllers: vec![ControllerSpec::StraightLine],
             without_obstacle: false,
             record_steps: true,
         }
@@ -156,44 +161,6 @@ impl Default for SweepSpec {
             zip: BTreeMap::new(),
         }
     }
-}
-
-/// Direction of a regression rule.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Direction {
-    /// Smaller is better (errors, collisions).
-    LowerIsBetter,
-    /// Larger is better (success rate).
-    HigherIsBetter,
-}
-
-/// Allowed change before a rule fails: `|now − baseline| ≤ abs + rel · |baseline|` in the bad
-/// direction.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
-#[serde(deny_unknown_fields, default)]
-pub struct Tolerance {
-    /// Relative part.
-    pub rel: f64,
-    /// Absolute part (in the metric's unit).
-    pub abs: f64,
-}
-
-/// A regression rule checked by `harness check`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct RegressRule {
-    /// Controller the rule is about (as in `eval.controllers`).
-    pub controller: String,
-    /// Metric: `e_mm`, `ex_mm`, `ey_mm`, `ez_mm`, `success`, `collision`, `min_clearance_mm`.
-    pub metric: String,
-    /// Statistic: `mean`, `std`, `max`, `min`.
-    pub stat: String,
-    /// Which way is better.
-    pub direction: Direction,
-    /// Allowed change.
-    #[serde(default)]
-    pub tolerance: Tolerance,
 }
 
 /// A fully resolved scenario.
@@ -231,9 +198,9 @@ pub struct Scenario {
     #[serde(default)]
     pub decision: agents::decision::DecisionConfig,
     /// The approach limit of `shielded:<controller>` controllers (see
-    /// [`crate::eval::ShieldConfig`]); not written into frozen configurations while default.
-    #[serde(default, skip_serializing_if = "crate::eval::ShieldConfig::is_default")]
-    pub shield: crate::eval::ShieldConfig,
+    /// [`ShieldConfig`]); not written into frozen configurations while default.
+    #[serde(default, skip_serializing_if = "ShieldConfig::is_default")]
+    pub shield: ShieldConfig,
     /// Regression rules.
     #[serde(default)]
     pub regress: Vec<RegressRule>,
@@ -245,19 +212,6 @@ pub struct Scenario {
     )]
     pub backend: crate::backend::BackendConfig,
 }
-
-/// Metrics a regression rule may name.
-pub const METRICS: [&str; 7] = [
-    "e_mm",
-    "ex_mm",
-    "ey_mm",
-    "ez_mm",
-    "success",
-    "collision",
-    "min_clearance_mm",
-];
-/// Statistics a regression rule may name.
-pub const STATS: [&str; 4] = ["mean", "std", "max", "min"];
 
 /// Converts a toml error on `text` of `file` into a located error.
 fn toml_error(file: &Path, text: &str, e: &toml::de::Error) -> ScenarioError {
@@ -400,6 +354,23 @@ pub fn parse_value(s: &str) -> toml::Value {
     }
 }
 
+/// Parses command-line overrides `key.path=value` (the value as TOML, bare words as strings).
+pub fn parse_overrides(set: &[String]) -> Result<Vec<(String, toml::Value)>, ScenarioError> {
+    set.iter()
+        .map(|kv| {
+            let (k, v) = kv.split_once('=').ok_or_else(|| {
+                ScenarioError::new(
+                    Path::new("<command line>"),
+                    format!("-s {kv}"),
+                    "key.path=value",
+                    "no '='",
+                )
+            })?;
+            Ok((k.trim().to_string(), parse_value(v.trim())))
+        })
+        .collect()
+}
+
 /// Reads a file and its `extends` chain into one merged value (base first).
 pub fn load_value(path: &Path) -> Result<toml::Value, ScenarioError> {
     load_value_depth(path, 0)
@@ -455,9 +426,23 @@ fn load_value_depth(path: &Path, depth: usize) -> Result<toml::Value, ScenarioEr
     Ok(base)
 }
 
+/// The typed scenario of a merged value (not yet validated).
+fn typed(file: &Path, value: &toml::Value) -> Result<Scenario, ScenarioError> {
+    let text = toml::to_string(value)
+        .map_err(|e| ScenarioError::new(file, "<toml>", "serialisable values", e))?;
+    toml::from_str(&text).map_err(|e| {
+        let mut err = toml_error(file, &text, &e);
+        err.line = None; // positions refer to the merged document, not the file
+        err
+    })
+}
+
 /// Turns a merged value into a typed, validated scenario. `file` is used in errors and for the
 /// default name.
 pub fn resolve(file: &Path, mut value: toml::Value) -> Result<Scenario, ScenarioError> {
+    // Typed check before the scenario's env is copied into every agent: a bad `env` field is
+    // reported as `env.…`, not as the first agent's copy of it.
+    typed(file, &value)?;
     // Each agent's env = scenario env ⊕ agent env.
     let env = value
         .get("env")
@@ -474,13 +459,7 @@ pub fn resolve(file: &Path, mut value: toml::Value) -> Result<Scenario, Scenario
             }
         }
     }
-    let text = toml::to_string(&value)
-        .map_err(|e| ScenarioError::new(file, "<toml>", "serialisable values", e))?;
-    let mut sc: Scenario = toml::from_str(&text).map_err(|e| {
-        let mut err = toml_error(file, &text, &e);
-        err.line = None; // positions refer to the merged document, not the file
-        err
-    })?;
+    let mut sc = typed(file, &value)?;
     // Fill the env defaults that serde's per-table defaults cannot know about.
     if sc.name.is_empty() {
         sc.name = file
@@ -507,21 +486,30 @@ fn valid_name(s: &str) -> bool {
             .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
 }
 
+/// A validation failure inside one section: field path, expected, found.
+type Invalid = (String, String, String);
+
+fn invalid(
+    field: impl Into<String>,
+    expected: impl Into<String>,
+    found: impl std::fmt::Display,
+) -> Invalid {
+    (field.into(), expected.into(), found.to_string())
+}
+
 impl Scenario {
-    /// Checks values that types alone cannot.
+    /// Checks values that types alone cannot, section by section; the error names the field.
     pub fn validate(&self, file: &Path) -> Result<(), ScenarioError> {
-        let err = |field: &str, expected: &str, found: &dyn std::fmt::Display| {
-            Err(ScenarioError::new(file, field, expected, found))
-        };
         if self.schema != SCHEMA_VERSION {
-            return err("schema", "1", &self.schema);
+            return Err(ScenarioError::new(file, "schema", "1", self.schema));
         }
         if !valid_name(&self.name) {
-            return err(
+            return Err(ScenarioError::new(
+                file,
                 "name",
                 "letters, digits, '-' or '_'",
-                &format!("{:?}", self.name),
-            );
+                format!("{:?}", self.name),
+            ));
         }
         self.env
             .validate()
@@ -529,46 +517,37 @@ impl Scenario {
         self.backend
             .validate()
             .map_err(|e| ScenarioError::from_config(file, "", e))?;
-        let ts = &self.testset;
-        let sources = usize::from(ts.file.is_some())
-            + usize::from(ts.generate.is_some())
-            + usize::from(ts.episodes.is_some());
-        if sources != 1 {
-            return err(
-                "testset",
-                "exactly one of file, generate, episodes",
-                &format!("{sources} given"),
-            );
-        }
-        if let Some(g) = &ts.generate {
-            if g.n == 0 {
-                return err("testset.generate.n", "at least 1", &0);
-            }
-        }
-        if let Some(eps) = &ts.episodes {
-            for (i, e) in eps.iter().enumerate() {
-                e.validate().map_err(|s| {
-                    ScenarioError::new(
-                        file,
-                        format!("testset.episodes[{i}].{}", s.field),
-                        s.expected,
-                        s.found,
-                    )
-                })?;
-            }
-        }
-        let mut names = std::collections::BTreeSet::new();
+        let names = self.validate_agents(file)?;
+        [
+            validate_testset(&self.testset),
+            validate_eval(&self.eval, &names, &self.env),
+            validate_decision(&self.decision),
+            validate_shield(&self.shield),
+            validate_sweep(&self.sweep),
+            validate_regress(&self.regress, &self.eval.controllers),
+        ]
+        .into_iter()
+        .collect::<Result<(), Invalid>>()
+        .map_err(|(field, expected, found)| ScenarioError::new(file, field, expected, found))
+    }
+
+    /// Checks `[[agents]]`; returns their names.
+    fn validate_agents(&self, file: &Path) -> Result<BTreeSet<String>, ScenarioError> {
+        let err = |field: String, expected: &str, found: &dyn std::fmt::Display| {
+            Err(ScenarioError::new(file, field, expected, found))
+        };
+        let mut names = BTreeSet::new();
         for (i, a) in self.agents.iter().enumerate() {
             if !valid_name(&a.name) {
                 return err(
-                    &format!("agents[{i}].name"),
+                    format!("agents[{i}].name"),
                     "letters, digits, '-' or '_'",
                     &format!("{:?}", a.name),
                 );
             }
             if !names.insert(a.name.clone()) {
                 return err(
-                    &format!("agents[{i}].name"),
+                    format!("agents[{i}].name"),
                     "a unique name",
                     &format!("{:?} twice", a.name),
                 );
@@ -579,7 +558,7 @@ impl Scenario {
             if let Some(c) = a.checkpoint_file(file) {
                 if !c.is_file() {
                     return err(
-                        &format!("agents[{i}].checkpoint"),
+                        format!("agents[{i}].checkpoint"),
                         "an existing checkpoint file (relative to the scenario file)",
                         &c.display(),
                     );
@@ -587,25 +566,25 @@ impl Scenario {
             }
             if a.env.observation != self.env.observation {
                 return err(
-                    &format!("agents[{i}].env.observation"),
+                    format!("agents[{i}].env.observation"),
                     "the scenario's env.observation (agents evaluated together must see the same observation; set it once under [env.observation])",
                     &format!("{:?}", a.env.observation),
                 );
             }
             let t = &a.train;
             if t.total_steps == 0 {
-                return err(&format!("agents[{i}].train.total_steps"), "at least 1", &0);
+                return err(format!("agents[{i}].train.total_steps"), "at least 1", &0);
             }
             if t.batch_size == 0 || t.train_freq == 0 {
                 return err(
-                    &format!("agents[{i}].train"),
+                    format!("agents[{i}].train"),
                     "batch_size and train_freq of at least 1",
                     &format!("{} and {}", t.batch_size, t.train_freq),
                 );
             }
             if t.her.buffer_size <= a.env.episode.max_steps as usize {
                 return err(
-                    &format!("agents[{i}].train.her.buffer_size"),
+                    format!("agents[{i}].train.her.buffer_size"),
                     &format!(
                         "more than env.episode.max_steps = {}",
                         a.env.episode.max_steps
@@ -614,135 +593,7 @@ impl Scenario {
                 );
             }
         }
-        if self.eval.controllers.is_empty() {
-            return err(
-                "eval.controllers",
-                "at least one controller",
-                &"an empty list",
-            );
-        }
-        for (i, full) in self.eval.controllers.iter().enumerate() {
-            let c = full
-                .strip_prefix(crate::eval::SHIELDED_PREFIX)
-                .unwrap_or(full);
-            if c != full && !self.env.observation.obstacle_vector {
-                return err(
-                    &format!("eval.controllers[{i}]"),
-                    "shielded: controllers only with env.observation.obstacle_vector = true \
-                     (the shield needs the obstacle's direction)",
-                    &format!("{full:?}"),
-                );
-            }
-            let two = c
-                .strip_prefix("two_agent:")
-                .and_then(|p| p.split_once(','))
-                .is_some_and(|(a, b)| names.contains(a) && names.contains(b));
-            let ok = c == "straight_line"
-                || two
-                || c.strip_prefix("agent:").is_some_and(|n| names.contains(n));
-            if !ok {
-                return err(
-                    &format!("eval.controllers[{i}]"),
-                    "straight_line, agent:<name> or two_agent:<avoider>,<reacher> naming [[agents]] \
-                     entries, optionally prefixed by shielded:",
-                    &format!("{full:?}"),
-                );
-            }
-        }
-        let d = &self.decision;
-        if !(d.threshold > 0.0 && d.threshold.is_finite()) {
-            return err(
-                "decision.threshold",
-                "a positive distance (m)",
-                &d.threshold,
-            );
-        }
-        if !(d.release_below >= 0.0 && d.release_below.is_finite()) {
-            return err(
-                "decision.release_below",
-                "a non-negative distance to the goal (m; 0 = off)",
-                &d.release_below,
-            );
-        }
-        if !(d.hysteresis >= 0.0 && d.hysteresis.is_finite()) {
-            return err(
-                "decision.hysteresis",
-                "a non-negative distance (m)",
-                &d.hysteresis,
-            );
-        }
-        let sh = &self.shield;
-        if !(sh.margin_m >= 0.0 && sh.margin_m.is_finite()) {
-            return err(
-                "shield.margin_m",
-                "a non-negative distance (m)",
-                &sh.margin_m,
-            );
-        }
-        if !(sh.gain > 0.0 && sh.gain <= 1.0) {
-            return err("shield.gain", "a share in (0, 1]", &sh.gain);
-        }
-        if !(sh.lag_steps >= 0.0 && sh.lag_steps.is_finite()) {
-            return err(
-                "shield.lag_steps",
-                "a non-negative number of control periods",
-                &sh.lag_steps,
-            );
-        }
-        if self.sweep.seeds.is_empty() {
-            return err("sweep.seeds", "at least one seed", &"an empty list");
-        }
-        for (k, v) in &self.sweep.grid {
-            if v.is_empty() {
-                return err(
-                    &format!("sweep.grid.{k}"),
-                    "at least one value",
-                    &"an empty list",
-                );
-            }
-        }
-        for (name, axes) in &self.sweep.zip {
-            let lens: Vec<usize> = axes.values().map(|v| v.len()).collect();
-            if lens.is_empty() || lens.iter().any(|l| *l != lens[0]) || lens[0] == 0 {
-                return err(
-                    &format!("sweep.zip.{name}"),
-                    "paths with value lists of one common, non-zero length",
-                    &format!("lengths {lens:?}"),
-                );
-            }
-        }
-        for (i, r) in self.regress.iter().enumerate() {
-            if !self.eval.controllers.contains(&r.controller) {
-                return err(
-                    &format!("regress[{i}].controller"),
-                    "one of eval.controllers",
-                    &format!("{:?}", r.controller),
-                );
-            }
-            if !METRICS.contains(&r.metric.as_str()) {
-                return err(
-                    &format!("regress[{i}].metric"),
-                    &format!("one of {METRICS:?}"),
-                    &format!("{:?}", r.metric),
-                );
-            }
-            if !STATS.contains(&r.stat.as_str()) {
-                return err(
-                    &format!("regress[{i}].stat"),
-                    &format!("one of {STATS:?}"),
-                    &format!("{:?}", r.stat),
-                );
-            }
-            if !(r.tolerance.rel >= 0.0 && r.tolerance.abs >= 0.0) {
-                return err(
-                    &format!("regress[{i}].tolerance"),
-                    "non-negative rel and abs",
-                    &format!("{:?}", r.tolerance),
-                );
-            }
-        }
-        // The evaluation workspace must contain the test episodes' goals.
-        Ok(())
+        Ok(names)
     }
 
     /// The evaluation episodes (loading a CSV or generating as configured).
@@ -754,7 +605,7 @@ impl Scenario {
         if let Some(g) = &ts.generate {
             let mut cfg = self.env.clone();
             cfg.episode.appear_step = g.appear_step;
-            return crate::eval::generate_testset(&cfg, g.n, g.seed).map_err(|e| {
+            return testset::generate_testset(&cfg, g.n, g.seed).map_err(|e| {
                 ScenarioError::new(
                     file,
                     "testset.generate",
@@ -765,4 +616,158 @@ impl Scenario {
         }
         Ok(ts.episodes.clone().unwrap_or_default())
     }
+}
+
+fn validate_testset(ts: &TestsetSpec) -> Result<(), Invalid> {
+    let sources = usize::from(ts.file.is_some())
+        + usize::from(ts.generate.is_some())
+        + usize::from(ts.episodes.is_some());
+    if sources != 1 {
+        return Err(invalid(
+            "testset",
+            "exactly one of file, generate, episodes",
+            format!("{sources} given"),
+        ));
+    }
+    if ts.generate.is_some_and(|g| g.n == 0) {
+        return Err(invalid("testset.generate.n", "at least 1", 0));
+    }
+    for (i, e) in ts.episodes.iter().flatten().enumerate() {
+        e.validate().map_err(|s| {
+            invalid(
+                format!("testset.episodes[{i}].{}", s.field),
+                s.expected,
+                s.found,
+            )
+        })?;
+    }
+    Ok(())
+}
+
+fn validate_eval(
+    eval: &EvalSpec,
+    agents: &BTreeSet<String>,
+    env: &EnvConfig,
+) -> Result<(), Invalid> {
+    if eval.controllers.is_empty() {
+        return Err(invalid(
+            "eval.controllers",
+            "at least one controller",
+            "an empty list",
+        ));
+    }
+    for (i, c) in eval.controllers.iter().enumerate() {
+        c.validate(agents, &env.observation).map_err(|expected| {
+            invalid(
+                format!("eval.controllers[{i}]"),
+                expected,
+                format!("{:?}", c.to_string()),
+            )
+        })?;
+    }
+    Ok(())
+}
+
+fn validate_decision(d: &agents::decision::DecisionConfig) -> Result<(), Invalid> {
+    if !(d.threshold > 0.0 && d.threshold.is_finite()) {
+        return Err(invalid(
+            "decision.threshold",
+            "a positive distance (m)",
+            d.threshold,
+        ));
+    }
+    if !(d.release_below >= 0.0 && d.release_below.is_finite()) {
+        return Err(invalid(
+            "decision.release_below",
+            "a non-negative distance to the goal (m; 0 = off)",
+            d.release_below,
+        ));
+    }
+    if !(d.hysteresis >= 0.0 && d.hysteresis.is_finite()) {
+        return Err(invalid(
+            "decision.hysteresis",
+            "a non-negative distance (m)",
+            d.hysteresis,
+        ));
+    }
+    Ok(())
+}
+
+fn validate_shield(sh: &ShieldConfig) -> Result<(), Invalid> {
+    if !(sh.margin_m >= 0.0 && sh.margin_m.is_finite()) {
+        return Err(invalid(
+            "shield.margin_m",
+            "a non-negative distance (m)",
+            sh.margin_m,
+        ));
+    }
+    if !(sh.gain > 0.0 && sh.gain <= 1.0) {
+        return Err(invalid("shield.gain", "a share in (0, 1]", sh.gain));
+    }
+    if !(sh.lag_steps >= 0.0 && sh.lag_steps.is_finite()) {
+        return Err(invalid(
+            "shield.lag_steps",
+            "a non-negative number of control periods",
+            sh.lag_steps,
+        ));
+    }
+    Ok(())
+}
+
+fn validate_sweep(sweep: &SweepSpec) -> Result<(), Invalid> {
+    if sweep.seeds.is_empty() {
+        return Err(invalid("sweep.seeds", "at least one seed", "an empty list"));
+    }
+    if let Some((k, _)) = sweep.grid.iter().find(|(_, v)| v.is_empty()) {
+        return Err(invalid(
+            format!("sweep.grid.{k}"),
+            "at least one value",
+            "an empty list",
+        ));
+    }
+    for (name, axes) in &sweep.zip {
+        let lens: Vec<usize> = axes.values().map(|v| v.len()).collect();
+        if lens.is_empty() || lens.iter().any(|l| *l != lens[0]) || lens[0] == 0 {
+            return Err(invalid(
+                format!("sweep.zip.{name}"),
+                "paths with value lists of one common, non-zero length",
+                format!("lengths {lens:?}"),
+            ));
+        }
+    }
+    Ok(())
+}
+
+fn validate_regress(rules: &[RegressRule], controllers: &[ControllerSpec]) -> Result<(), Invalid> {
+    for (i, r) in rules.iter().enumerate() {
+        if !controllers.iter().any(|c| c.to_string() == r.controller) {
+            return Err(invalid(
+                format!("regress[{i}].controller"),
+                "one of eval.controllers",
+                format!("{:?}", r.controller),
+            ));
+        }
+        if !METRICS.contains(&r.metric.as_str()) {
+            return Err(invalid(
+                format!("regress[{i}].metric"),
+                format!("one of {METRICS:?}"),
+                format!("{:?}", r.metric),
+            ));
+        }
+        if !STATS.contains(&r.stat.as_str()) {
+            return Err(invalid(
+                format!("regress[{i}].stat"),
+                format!("one of {STATS:?}"),
+                format!("{:?}", r.stat),
+            ));
+        }
+        if !(r.tolerance.rel >= 0.0 && r.tolerance.abs >= 0.0) {
+            return Err(invalid(
+                format!("regress[{i}].tolerance"),
+                "non-negative rel and abs",
+                format!("{:?}", r.tolerance),
+            ));
+        }
+    }
+    Ok(())
 }

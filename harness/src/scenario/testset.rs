@@ -1,10 +1,12 @@
-//! Fixed test sets as CSV (metres), one episode per row.
+//! Fixed test sets: generated with Algorithm 1 from a scenario's `env.episode` rules, stored as
+//! CSV (metres), one episode per row, and read back with validation.
 
-use std::path::Path;
+use agents::EnvError;
+use std::path::{Path, PathBuf};
 
 use super::ScenarioError;
-use crate::env::config::EnvConfig;
-use crate::env::EpisodeSpec;
+use crate::config::{BuildError, EnvConfig};
+use crate::env::{EpisodeSpec, ReachAvoidEnv};
 use crate::sim::obstacle::ObstacleSpec;
 
 /// The columns, in order.
@@ -164,4 +166,90 @@ pub fn parse_csv(
         return Err(at(hl + 1, "rows", "at least one episode", &"none"));
     }
     Ok(out)
+}
+
+/// Generates `n` episodes with Algorithm 1 from `seed` (a fixed test set).
+pub fn generate_testset(
+    cfg: &EnvConfig,
+    n: usize,
+    seed: u64,
+) -> Result<Vec<EpisodeSpec>, TestsetError> {
+    let mut env = ReachAvoidEnv::new(cfg.clone(), seed)?;
+    (0..n)
+        .map(|_| env.sample_episode().map_err(TestsetError::from))
+        .collect()
+}
+
+/// `set` with every obstacle moved to a new position drawn from `seed` (starts and goals kept).
+pub fn redraw_testset_obstacles(
+    cfg: &EnvConfig,
+    set: &[EpisodeSpec],
+    seed: u64,
+) -> Result<Vec<EpisodeSpec>, TestsetError> {
+    let mut env = ReachAvoidEnv::new(cfg.clone(), seed)?;
+    set.iter()
+        .map(|e| env.redraw_obstacles(e).map_err(TestsetError::from))
+        .collect()
+}
+
+/// Why a test set could not be generated.
+#[derive(Debug, thiserror::Error)]
+pub enum TestsetError {
+    /// The environment could not be built.
+    #[error(transparent)]
+    Build(#[from] BuildError),
+    /// Sampling failed.
+    #[error(transparent)]
+    Env(#[from] EnvError),
+}
+
+/// `harness testset`: which rules, how many episodes, and where to.
+#[derive(Debug, Clone, clap::Args)]
+pub struct TestsetArgs {
+    /// Scenario whose env.episode rules are used; the paper defaults when absent.
+    pub scenario: Option<PathBuf>,
+    /// Seed of the generator.
+    #[arg(long, default_value_t = 2022)]
+    pub seed: u64,
+    /// Number of episodes.
+    #[arg(long, default_value_t = 50)]
+    pub n: usize,
+    /// Step at which the obstacle appears.
+    #[arg(long, default_value_t = 0)]
+    pub appear_step: u32,
+    /// Output file (written atomically); stdout when absent.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Keep the starts and goals of this test set (CSV) and draw new obstacle positions
+    /// (the paper's Table 2 protocol); `--n` is then ignored.
+    #[arg(long)]
+    pub keep_start_goal: Option<PathBuf>,
+}
+
+/// The test set `a` asks for, as CSV text.
+pub fn generate(a: &TestsetArgs) -> Result<String, ScenarioError> {
+    let mut cfg = match &a.scenario {
+        Some(p) => super::load(p, &[])?.env,
+        None => EnvConfig::paper(),
+    };
+    cfg.episode.appear_step = a.appear_step;
+    let origin = a
+        .scenario
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("<paper defaults>"));
+    let failed = |e: TestsetError| {
+        ScenarioError::new(
+            &origin,
+            "env.episode",
+            "rules that produce valid episodes",
+            e,
+        )
+    };
+    let set = match &a.keep_start_goal {
+        Some(file) => {
+            redraw_testset_obstacles(&cfg, &read_csv(file, &cfg)?, a.seed).map_err(failed)?
+        }
+        None => generate_testset(&cfg, a.n, a.seed).map_err(failed)?,
+    };
+    Ok(to_csv(&set))
 }

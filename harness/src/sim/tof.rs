@@ -4,7 +4,7 @@
 //! the sample as the serial frame of [`crate::protocol::head_frame`] and delivers it after a
 //! latency, and the value is held until the next frame arrives, whatever the control period.
 //!
-//! The model (datasheet facts and assumptions: `../shared/notes/robot-sensor-protocol.md` §3;
+//! The model (datasheet facts and assumptions: the reference notes, `robot-sensor-protocol.md` §3;
 //! choices: `docs/faithfulness.md`), per sensor and sample:
 //! - `rays` directions spread uniformly over the solid angle of a cone of full angle `fov_deg`
 //!   around the sensor axis (a sunflower pattern);

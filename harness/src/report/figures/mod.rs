@@ -19,6 +19,8 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
 
+use crate::results::record::Assignment;
+
 /// Agent#1 (obstacle avoidance, `a_obs`): the paper's purple.
 pub const AGENT1: RGBColor = RGBColor(140, 40, 170);
 /// Agent#2 (reach, `a_dtr`): the paper's cyan.
@@ -119,17 +121,15 @@ pub fn save(
         plot.draw(&root)?;
         root.present().map_err(|e| e.to_string())?;
     }
-    crate::runner::results::write_atomic(&svg, &text)?;
+    crate::results::write_atomic(&svg, &text).map_err(err)?;
     if png {
-        // The bitmap encoder writes to a path: draw to a temporary name, then rename.
-        let tmp = dir.join(format!(".{stem}.{}.tmp.png", std::process::id()));
-        {
-            let root = BitMapBackend::new(&tmp, size).into_drawing_area();
+        crate::results::io::write_atomic_via(&png_path, |tmp| {
+            let root = BitMapBackend::new(tmp, size).into_drawing_area();
             root.fill(&WHITE).map_err(|e| e.to_string())?;
             plot.draw(&root)?;
-            root.present().map_err(|e| e.to_string())?;
-        }
-        std::fs::rename(&tmp, &png_path).map_err(|e| format!("{}: {e}", png_path.display()))?;
+            root.present().map_err(|e| e.to_string())
+        })
+        .map_err(err)?;
     }
     Ok(Figure {
         section: section.into(),
@@ -158,16 +158,13 @@ pub fn slug(s: &str) -> String {
     out.trim_matches('-').to_string()
 }
 
-/// A short, readable form of a cell label (`a.b.c="x",d=1` → `c=x, d=1`).
-pub fn short_cell(label: &str) -> String {
-    if label.is_empty() {
-        return String::new();
-    }
-    split_assignments(label)
-        .into_iter()
-        .map(|(k, v)| {
-            let k = k.rsplit('.').next().unwrap_or(&k).to_string();
-            let v = v.trim_matches('"');
+/// A short, readable form of a cell's assignments (`a.b.c="x/y.z"`, `d=1` → `c=y.z, d=1`).
+pub fn short_cell(assignments: &[Assignment]) -> String {
+    assignments
+        .iter()
+        .map(|a| {
+            let k = a.path.rsplit('.').next().unwrap_or(&a.path);
+            let v = a.plain_value();
             let v = Path::new(v)
                 .file_name()
                 .and_then(|f| f.to_str())
@@ -177,32 +174,6 @@ pub fn short_cell(label: &str) -> String {
         })
         .collect::<Vec<_>>()
         .join(", ")
-}
-
-/// Splits a cell label into (key, value) assignments, respecting quotes.
-pub fn split_assignments(label: &str) -> Vec<(String, String)> {
-    let mut parts = Vec::new();
-    let (mut cur, mut quoted) = (String::new(), false);
-    for c in label.chars() {
-        match c {
-            '"' => {
-                quoted = !quoted;
-                cur.push(c);
-            }
-            ',' if !quoted => parts.push(std::mem::take(&mut cur)),
-            _ => cur.push(c),
-        }
-    }
-    if !cur.is_empty() {
-        parts.push(cur);
-    }
-    parts
-        .into_iter()
-        .filter_map(|p| {
-            let (k, v) = p.split_once('=')?;
-            Some((k.trim().to_string(), v.trim().to_string()))
-        })
-        .collect()
 }
 
 /// A padded range around `values` (at least `min_span` wide).

@@ -13,10 +13,12 @@ use super::cloud::CloudFigure;
 use super::curves::{AgentCurves, CurvesFigure};
 use super::distribution::{BoxGroup, ErrorBoxFigure, SweepFigure, SweepPoint, SweepSeries};
 use super::trajectory::{ObstacleDraw, TrajPoint, TrajectoryFigure};
-use super::{save, short_cell, slug, split_assignments, Figure};
+use super::{save, short_cell, slug, Figure};
 use crate::report::read::{dirs_with, read_job, read_train_curves, JobData, StepRec};
-use crate::report::{GroupStats, ReportError};
-use crate::runner::results::ObstacleOutline;
+use crate::report::ReportError;
+use crate::results::obstacles::{Footprint, ObstacleOutline};
+use crate::results::record::{Assignment, JobRecord};
+use crate::results::summary::GroupStats;
 
 /// Final errors (mm) per (cell label, controller, variant) of one scenario.
 type GroupErrors = BTreeMap<(String, String, String), Vec<f64>>;
@@ -92,7 +94,7 @@ fn path_of(steps: &[&StepRec], start_m: [f64; 3]) -> Vec<TrajPoint> {
 }
 
 fn obstacle_draws(outlines: &[ObstacleOutline], steps: &[&StepRec]) -> Vec<ObstacleDraw> {
-    let poly = |parts: &[crate::sim::obstacle::PartFootprint]| -> Vec<Vec<(f64, f64)>> {
+    let poly = |parts: &[Footprint]| -> Vec<Vec<(f64, f64)>> {
         parts
             .iter()
             .map(|p| p.xy_m.iter().map(|q| (q[0] * 1e3, q[1] * 1e3)).collect())
@@ -150,6 +152,7 @@ pub fn figures_for_run(
     fig_dir: &Path,
     prefix: &str,
     stats: &[GroupStats],
+    records: &[JobRecord],
     opts: FigureOptions,
 ) -> Result<Vec<Figure>, ReportError> {
     let mut figs = Vec::new();
@@ -204,7 +207,7 @@ pub fn figures_for_run(
                 chosen.push(c.episode);
             }
         }
-        let cell = short_cell(&job.cell_label);
+        let cell = short_cell(&job.assignments);
         let section = job.scenario.clone();
         for ep in chosen {
             if let Some((fig, stem, caption)) = episode_figure(job, &ctrl, ep, prefix) {
@@ -271,7 +274,9 @@ pub fn figures_for_run(
     }
     // Error distributions per scenario.
     let mut by_scenario: BTreeMap<&str, GroupErrors> = BTreeMap::new();
+    let mut cell_of: BTreeMap<String, &[Assignment]> = BTreeMap::new();
     for job in &jobs {
+        cell_of.insert(job.cell_label.clone(), &job.assignments);
         for e in &job.episodes {
             if e.controller == "straight_line" {
                 continue;
@@ -299,7 +304,7 @@ pub fn figures_for_run(
             .iter()
             .map(|((cell, ctrl, variant), e)| BoxGroup {
                 label: {
-                    let c = short_cell(cell);
+                    let c = short_cell(cell_of.get(cell).copied().unwrap_or_default());
                     let c = if c.chars().count() > 60 {
                         format!("{}…", c.chars().take(59).collect::<String>())
                     } else {
@@ -329,7 +334,7 @@ pub fn figures_for_run(
         );
         figs.push(save(&fig, fig_dir, &stem, scenario, &caption, opts.png).map_err(io)?);
     }
-    figs.extend(sweep_figures(stats, fig_dir, prefix, opts)?);
+    figs.extend(sweep_figures(stats, records, fig_dir, prefix, opts)?);
     // Learning curves.
     let mut curves: BTreeMap<(String, String), Vec<AgentCurves>> = BTreeMap::new();
     for ((scenario, cell, agent), seeds) in read_train_curves(run_dir)? {
@@ -387,7 +392,7 @@ pub fn episode_figure(
         .find(|e| e.episode == ep)
         .map(|o| obstacle_draws(&o.obstacles, &with_steps))
         .unwrap_or_default();
-    let cell = short_cell(&job.cell_label);
+    let cell = short_cell(&job.assignments);
     let title = format!(
         "{} · {}episode {ep} · {ctrl}{}",
         job.scenario,
@@ -462,9 +467,24 @@ pub fn plot_episode(
     )))
 }
 
+/// The (path, TOML value) assignments of a group's cell, from the run's job records.
+fn assignments_of(records: &[JobRecord], g: &GroupStats) -> Vec<(String, String)> {
+    records
+        .iter()
+        .find(|r| r.scenario == g.key.scenario && r.cell == g.key.cell)
+        .map(|r| {
+            r.assignments
+                .iter()
+                .map(|a| (a.path.clone(), a.value.clone()))
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
 /// Mean e and collision rate against each numeric cell parameter with two or more values.
 fn sweep_figures(
     stats: &[GroupStats],
+    records: &[JobRecord],
     fig_dir: &Path,
     prefix: &str,
     opts: FigureOptions,
@@ -479,7 +499,7 @@ fn sweep_figures(
             .collect();
         let mut axes: BTreeMap<String, BTreeSet<String>> = BTreeMap::new();
         for g in &groups {
-            for (k, v) in split_assignments(&g.key.cell_label) {
+            for (k, v) in assignments_of(records, g) {
                 axes.entry(k).or_default().insert(v);
             }
         }
@@ -489,7 +509,7 @@ fn sweep_figures(
             }
             let mut series: BTreeMap<String, Vec<SweepPoint>> = BTreeMap::new();
             for g in &groups {
-                let a = split_assignments(&g.key.cell_label);
+                let a = assignments_of(records, g);
                 let Some(x) = a
                     .iter()
                     .find(|(k, _)| *k == axis)
@@ -515,7 +535,7 @@ fn sweep_figures(
                 series.entry(label).or_default().push((
                     x,
                     g.e_mean_mm,
-                    g.e_ci95_mm,
+                    (g.e_ci95_lo_mm, g.e_ci95_hi_mm),
                     g.collision_rate,
                 ));
             }

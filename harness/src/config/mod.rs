@@ -1,6 +1,8 @@
 //! Configuration of the reach-avoid environment. Every field has a default (the paper's setting
 //! where the paper gives one) and a unit. Validation names the offending field.
 
+pub mod robot;
+
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 
@@ -8,6 +10,9 @@ use crate::sim::obstacle::ShapeSpec;
 use crate::sim::physics::PhysicsConfig;
 use crate::sim::robot::IkOptions;
 use crate::sim::tof::SensorHeadConfig;
+
+/// Length of the paper's observation (extras from `env.observation` follow it).
+pub const OBS_DIM: usize = 11;
 
 /// An invalid configuration value.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -37,6 +42,7 @@ impl ConfigError {
 }
 
 pub use crate::sim::SimMode;
+pub use robot::{home_and_tool, load_robot, BuildError};
 
 /// The robot: a URDF and how it is used.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -492,16 +498,63 @@ pub struct ObservationConfig {
 }
 
 impl ObservationConfig {
+    /// Where each quantity sits in the observation this configuration gives.
+    pub fn layout(&self) -> ObservationLayout {
+        let mut next = OBS_DIM;
+        let mut take3 = |on: bool| {
+            on.then(|| {
+                next += 3;
+                next - 3..next
+            })
+        };
+        let goal_delta = take3(self.goal_delta);
+        let obstacle_vector = take3(self.obstacle_vector);
+        ObservationLayout {
+            tcp: 0..3,
+            velocity: 3..6,
+            goal: 6..9,
+            d_obs: 9,
+            contact: 10,
+            goal_delta,
+            obstacle_vector,
+            len: next,
+        }
+    }
+
     /// Length of the observation: the paper's 11 values, then the goal delta and the obstacle
     /// vector when enabled (in that order, as `ReachAvoidEnv` writes them).
     pub fn obs_dim(&self) -> usize {
-        super::OBS_DIM + 3 * usize::from(self.goal_delta) + 3 * usize::from(self.obstacle_vector)
+        self.layout().len
     }
+}
 
-    /// Where the obstacle vector starts in the observation, when it is part of it.
-    pub fn obstacle_vector_index(&self) -> Option<usize> {
-        self.obstacle_vector
-            .then_some(super::OBS_DIM + 3 * usize::from(self.goal_delta))
+/// The observation's entries by name (f32 values, SI units): the paper's 11 values first —
+/// TCP position (m), TCP velocity (m/s), goal (m), `d_obs` (m), contact `c` (0/1) — then the
+/// enabled extras. Controllers read observations through this, never by literal index.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ObservationLayout {
+    /// TCP position x, y, z (m).
+    pub tcp: std::ops::Range<usize>,
+    /// TCP linear velocity (m/s, mean over the last control period).
+    pub velocity: std::ops::Range<usize>,
+    /// Goal x, y, z (m).
+    pub goal: std::ops::Range<usize>,
+    /// `d_obs` (m), the decision block's signal.
+    pub d_obs: usize,
+    /// Contact flag `c` (0/1).
+    pub contact: usize,
+    /// (goal − TCP) / `control.max_step_m` (steps), when enabled.
+    pub goal_delta: Option<std::ops::Range<usize>>,
+    /// TCP → nearest obstacle point (m), when enabled.
+    pub obstacle_vector: Option<std::ops::Range<usize>>,
+    /// Number of entries.
+    pub len: usize,
+}
+
+impl ObservationLayout {
+    /// The three values of `part` in `obs`.
+    pub fn xyz(obs: &[f32], part: &std::ops::Range<usize>) -> [f32; 3] {
+        [obs[part.start], obs[part.start + 1], obs[part.start + 2]]
     }
 }
 

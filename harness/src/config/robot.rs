@@ -1,0 +1,79 @@
+//! Loading the robot a configuration names, and the errors of building an environment or a
+//! backend from a configuration (both live here, below `env` and `backend`, so that neither
+//! imports the other).
+
+use nalgebra::UnitQuaternion;
+use std::path::Path;
+
+use super::{ConfigError, EnvConfig, RobotConfig};
+use crate::sim::robot::{RobotError, RobotModel};
+use crate::sim::{builtin_robot, BUILTIN_ROBOTS};
+
+/// Errors building the environment.
+#[derive(Debug, thiserror::Error)]
+pub enum BuildError {
+    /// A configuration value is invalid.
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    /// The robot description is invalid.
+    #[error(transparent)]
+    Robot(#[from] RobotError),
+    /// The physics world could not be built.
+    #[error(transparent)]
+    Physics(#[from] crate::sim::physics::PhysicsError),
+}
+
+/// Loads the robot named by the configuration.
+pub fn load_robot(cfg: &RobotConfig) -> Result<RobotModel, BuildError> {
+    let model = match &cfg.urdf {
+        Some(path) => RobotModel::from_urdf_file(path, &cfg.tcp_link)?,
+        None => {
+            let text = builtin_robot(&cfg.model).ok_or_else(|| {
+                ConfigError::new(
+                    "robot.model",
+                    format!("one of {BUILTIN_ROBOTS:?} (or set robot.urdf)"),
+                    format!("{:?}", cfg.model),
+                )
+            })?;
+            RobotModel::from_urdf_str(
+                text,
+                &cfg.tcp_link,
+                Path::new(&format!("<builtin {}>", cfg.model)),
+            )?
+        }
+    };
+    if cfg.home_deg.len() != model.dof() {
+        return Err(ConfigError::new(
+            "robot.home_deg",
+            format!(
+                "{} angles (the robot has {} joints)",
+                model.dof(),
+                model.dof()
+            ),
+            cfg.home_deg.len(),
+        )
+        .into());
+    }
+    Ok(model)
+}
+
+/// Home joint angles (rad) and the fixed tool orientation of `cfg` on `model`.
+pub fn home_and_tool(
+    cfg: &EnvConfig,
+    model: &RobotModel,
+) -> Result<(Vec<f64>, UnitQuaternion<f64>), BuildError> {
+    let home: Vec<f64> = cfg.robot.home_deg.iter().map(|d| d.to_radians()).collect();
+    if home.len() != model.dof() {
+        return Err(ConfigError::new(
+            "robot.home_deg",
+            format!("{} angles", model.dof()),
+            home.len(),
+        )
+        .into());
+    }
+    let tool_rot = match cfg.robot.tool_rpy_rad {
+        Some([r, p, y]) => UnitQuaternion::from_euler_angles(r, p, y),
+        None => model.fk(&home).rotation,
+    };
+    Ok((home, tool_rot))
+}

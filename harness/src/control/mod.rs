@@ -1,0 +1,63 @@
+//! Controllers: everything an evaluation can put in charge of the arm, behind the one policy
+//! interface ([`Policy`], from the learning crate). A controller is named in
+//! `eval.controllers` ([`ControllerSpec`]) and built here from the scenario's settings; each
+//! kind lives in its own file: the scripted [`straight_line`], the [`learned`] agents and the
+//! two-agent system, and the [`shield`] that wraps any of them. Controllers read observations
+//! through [`ObservationLayout`], never by literal index.
+
+pub mod learned;
+pub mod shield;
+pub mod spec;
+pub mod straight_line;
+
+pub use agents::policy::Policy;
+pub use spec::{ControllerSpec, SHIELDED_PREFIX};
+
+use crate::config::ObservationLayout;
+use agents::decision::{ActorPolicy, DecisionConfig};
+use agents::nn::Mlp;
+
+/// What building a controller needs from the scenario.
+pub struct BuildContext<'a> {
+    /// The observation's layout (from `env.observation`).
+    pub layout: ObservationLayout,
+    /// `env.control.max_step_m` (m per unit action).
+    pub max_step_m: f64,
+    /// `env.control.control_dt_s` (s).
+    pub control_dt_s: f64,
+    /// The decision block of `two_agent:`.
+    pub decision: DecisionConfig,
+    /// The approach limit of `shielded:`.
+    pub shield: shield::ShieldConfig,
+    /// The actor network of the agent with this name (checked against the layout's length).
+    pub actor: &'a dyn Fn(&str) -> Result<Mlp, String>,
+}
+
+/// Builds the controller `spec` names.
+pub fn build(spec: &ControllerSpec, ctx: &BuildContext) -> Result<Box<dyn Policy>, String> {
+    Ok(match spec {
+        ControllerSpec::StraightLine => Box::new(straight_line::StraightLine {
+            max_step_m: ctx.max_step_m as f32,
+            layout: ctx.layout.clone(),
+        }),
+        ControllerSpec::Agent(name) => Box::new(ActorPolicy::new((ctx.actor)(name)?)),
+        ControllerSpec::TwoAgent { avoider, reacher } => Box::new(learned::two_agent(
+            ctx.decision,
+            &ctx.layout,
+            (ctx.actor)(avoider)?,
+            (ctx.actor)(reacher)?,
+        )),
+        ControllerSpec::Shielded(inner) => Box::new(
+            shield::Shielded::new(
+                build(inner, ctx)?,
+                ctx.shield,
+                &ctx.layout,
+                ctx.max_step_m,
+                ctx.control_dt_s,
+            )
+            .ok_or_else(|| {
+                format!("{spec}: shielded controllers need env.observation.obstacle_vector = true")
+            })?,
+        ),
+    })
+}

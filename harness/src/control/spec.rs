@@ -1,0 +1,176 @@
+//! The names of controllers in `eval.controllers`, parsed once: the schema deserialises them,
+//! the scenario check validates them against the agents and the observation, and the runner
+//! builds them.
+
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeSet;
+
+use crate::config::ObservationConfig;
+
+/// Prefix of a controller that runs inside the shield ([`super::shield::Shielded`]).
+pub const SHIELDED_PREFIX: &str = "shielded:";
+
+/// A controller of `eval.controllers`, written as in the scenario file.
+#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(try_from = "String", into = "String")]
+pub enum ControllerSpec {
+    /// `straight_line`: the scripted baseline, straight at the goal, no avoidance.
+    StraightLine,
+    /// `agent:<name>`: the actor of the agent called `name`.
+    Agent(String),
+    /// `two_agent:<avoider>,<reacher>`: the paper's decision block over two agents.
+    TwoAgent {
+        /// Agent#1, acting below the decision threshold.
+        avoider: String,
+        /// Agent#2.
+        reacher: String,
+    },
+    /// `shielded:<controller>`: any other controller inside the approach limit.
+    Shielded(Box<ControllerSpec>),
+}
+
+/// What a controller name may be, for error messages.
+pub const EXPECTED: &str = "straight_line, agent:<name> or two_agent:<avoider>,<reacher> naming \
+                            [[agents]] entries, optionally prefixed by shielded:";
+
+impl std::str::FromStr for ControllerSpec {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, String> {
+        if let Some(inner) = s.strip_prefix(SHIELDED_PREFIX) {
+            return match inner.parse()? {
+                ControllerSpec::Shielded(_) => Err(format!("{s:?}: shielded twice")),
+                c => Ok(Self::Shielded(Box::new(c))),
+            };
+        }
+        let name_ok = |n: &str| {
+            !n.is_empty()
+                && n.chars()
+                    .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
+        };
+        if s == "straight_line" {
+            Ok(Self::StraightLine)
+        } else if let Some(n) = s.strip_prefix("agent:").filter(|n| name_ok(n)) {
+            Ok(Self::Agent(n.into()))
+        } else if let Some((a, b)) = s
+            .strip_prefix("two_agent:")
+            .and_then(|p| p.split_once(','))
+            .filter(|(a, b)| name_ok(a) && name_ok(b))
+        {
+            Ok(Self::TwoAgent {
+                avoider: a.into(),
+                reacher: b.into(),
+            })
+        } else {
+            Err(format!("{s:?} is not a controller: expected {EXPECTED}"))
+        }
+    }
+}
+
+impl TryFrom<String> for ControllerSpec {
+    type Error = String;
+    fn try_from(s: String) -> Result<Self, String> {
+        s.parse()
+    }
+}
+
+impl std::fmt::Display for ControllerSpec {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::StraightLine => write!(f, "straight_line"),
+            Self::Agent(n) => write!(f, "agent:{n}"),
+            Self::TwoAgent { avoider, reacher } => write!(f, "two_agent:{avoider},{reacher}"),
+            Self::Shielded(c) => write!(f, "{SHIELDED_PREFIX}{c}"),
+        }
+    }
+}
+
+impl From<ControllerSpec> for String {
+    fn from(c: ControllerSpec) -> String {
+        c.to_string()
+    }
+}
+
+impl ControllerSpec {
+    /// The agents the controller uses, in order.
+    pub fn agents(&self) -> Vec<&str> {
+        match self {
+            Self::StraightLine => vec![],
+            Self::Agent(n) => vec![n],
+            Self::TwoAgent { avoider, reacher } => vec![avoider, reacher],
+            Self::Shielded(c) => c.agents(),
+        }
+    }
+
+    /// Checks the controller against the scenario: every agent it names exists, and a shield
+    /// has the obstacle direction it needs. The error says what was expected.
+    pub fn validate(
+        &self,
+        agents: &BTreeSet<String>,
+        observation: &ObservationConfig,
+    ) -> Result<(), String> {
+        if let Self::Shielded(_) = self {
+            if observation.layout().obstacle_vector.is_none() {
+                return Err(
+                    "shielded: controllers only with env.observation.obstacle_vector = \
+                            true (the shield needs the obstacle's direction)"
+                        .into(),
+                );
+            }
+        }
+        match self.agents().into_iter().find(|a| !agents.contains(*a)) {
+            Some(missing) => Err(format!("{EXPECTED} (no agent named {missing:?})")),
+            None => Ok(()),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn controller_names_parse_and_print_back_unchanged() {
+        for s in [
+            "straight_line",
+            "agent:reach",
+            "two_agent:avoid,reach",
+            "shielded:two_agent:avoid_head,reach",
+            "shielded:straight_line",
+        ] {
+            let c: ControllerSpec = s.parse().unwrap();
+            assert_eq!(c.to_string(), s);
+        }
+        for bad in [
+            "",
+            "agent:",
+            "two_agent:a",
+            "two_agent:a,",
+            "shielded:shielded:agent:a",
+            "walk",
+        ] {
+            assert!(bad.parse::<ControllerSpec>().is_err(), "{bad:?} parsed");
+        }
+    }
+
+    #[test]
+    fn validation_names_a_missing_agent_and_a_shield_without_obstacle_direction() {
+        let agents: BTreeSet<String> = ["avoid".to_string()].into();
+        let obs = ObservationConfig::default();
+        let two: ControllerSpec = "two_agent:avoid,reach".parse().unwrap();
+        assert!(two
+            .validate(&agents, &obs)
+            .unwrap_err()
+            .contains("\"reach\""));
+        let sh: ControllerSpec = "shielded:agent:avoid".parse().unwrap();
+        assert!(sh
+            .validate(&agents, &obs)
+            .unwrap_err()
+            .contains("obstacle_vector"));
+        let with_vec = ObservationConfig {
+            obstacle_vector: true,
+            ..obs
+        };
+        assert_eq!(sh.validate(&agents, &with_vec), Ok(()));
+    }
+}

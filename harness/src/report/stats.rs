@@ -1,0 +1,267 @@
+//! Statistics of a run: read every `episodes.parquet` below a run directory, group by
+//! (scenario, cell, controller, variant) and aggregate across episodes and seeds.
+//!
+//! - `e` = ‖p_T − g‖ at the last step, in mm; mean, sample standard deviation σ (n − 1), max;
+//! - `|ex|, |ey|, |ez|` = absolute per-axis final offsets, mean ± σ, mm;
+//! - 95 % CI of mean e: percentile bootstrap, 2,000 resamples, fixed seed (byte-stable);
+//! - success = share of episodes with e < 10 mm; collisions = episodes with any link contact;
+//! - min clearance = smallest link–obstacle distance over the episodes with an obstacle, mm;
+//! - across seeds (two or more): each seed's statistic over its own episodes, then mean ± the
+//!   exact 95 % Student-t half-width over the seeds.
+
+use polars::prelude::DataFrame;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use statrs::distribution::{ContinuousCDF, StudentsT};
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::Path;
+
+use super::ReportError;
+use crate::results::io::{files_named, read_frame, Columns};
+use crate::results::summary::{GroupKey, GroupStats};
+
+/// The columns a report needs from one episode row (mm where a length).
+#[derive(Debug, Clone)]
+struct Ep {
+    seed: u64,
+    d_tr: f64,
+    path: f64,
+    to_goal: i64,
+    agent_steps: [u32; 2],
+    obstacle: bool,
+    e: f64,
+    ax: [f64; 3],
+    success: bool,
+    collision: bool,
+    clearance: f64,
+}
+
+/// Two-sided 95 % Student-t quantile for `df` degrees of freedom.
+pub fn t975(df: usize) -> f64 {
+    StudentsT::new(0.0, 1.0, df as f64).map_or(f64::NAN, |t| t.inverse_cdf(0.975))
+}
+
+/// Mean and sample standard deviation (n − 1; 0 for one value).
+pub fn mean_std(v: &[f64]) -> (f64, f64) {
+    let n = v.len() as f64;
+    let m = v.iter().sum::<f64>() / n;
+    let var = if v.len() > 1 {
+        v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0)
+    } else {
+        0.0
+    };
+    (m, var.sqrt())
+}
+
+fn bootstrap_ci(v: &[f64]) -> (f64, f64) {
+    let mut rng = ChaCha8Rng::seed_from_u64(0x7ab1e1);
+    let mut means: Vec<f64> = (0..2000)
+        .map(|_| {
+            (0..v.len())
+                .map(|_| v[rng.random_range(0..v.len())])
+                .sum::<f64>()
+                / v.len() as f64
+        })
+        .collect();
+    means.sort_by(f64::total_cmp);
+    (means[49], means[1949])
+}
+
+/// Reads every `episodes.parquet` below `run_dir` into one table.
+pub fn read_episodes(run_dir: &Path) -> Result<DataFrame, ReportError> {
+    let mut all: Option<DataFrame> = None;
+    for f in files_named(run_dir, "episodes.parquet")? {
+        let df = read_frame(&f)?;
+        match &mut all {
+            None => all = Some(df),
+            Some(a) => {
+                a.vstack_mut(&df).map_err(|e| {
+                    ReportError::bad(
+                        &f,
+                        format!("columns differ from the other result files: {e}"),
+                    )
+                })?;
+            }
+        }
+    }
+    all.ok_or_else(|| ReportError::Empty(run_dir.to_path_buf()))
+}
+
+fn read_groups(run_dir: &Path) -> Result<BTreeMap<GroupKey, Vec<Ep>>, ReportError> {
+    let df = read_episodes(run_dir)?;
+    let file = run_dir.join("episodes.parquet");
+    let bad = |what: String| ReportError::bad(&file, what);
+    let keys = ["scenario", "cell", "cell_label", "controller", "variant"];
+    let parts = df
+        .partition_by_stable(keys, true)
+        .map_err(|e| bad(e.to_string()))?;
+    let mut groups = BTreeMap::new();
+    for part in parts {
+        let c = Columns::new(&part, &file);
+        let first = |name: &str| -> Result<String, ReportError> {
+            Ok(c.str(name)?.into_iter().next().unwrap_or_default())
+        };
+        let (f, b) = (|n: &str| c.f64(n), |n: &str| c.bool(n));
+        let seeds = c.u64("seed")?;
+        let to_goal = c.i64("steps_to_goal")?;
+        let u32s = |n: &str| c.u32(n);
+        let (a1, a2) = (u32s("agent1_steps")?, u32s("agent2_steps")?);
+        let (d_tr, path) = (f("mean_d_tr_m")?, f("path_length_m")?);
+        let key = GroupKey {
+            scenario: first("scenario")?,
+            cell: first("cell")?,
+            cell_label: first("cell_label")?,
+            controller: first("controller")?,
+            variant: first("variant")?,
+        };
+        let (e, ex, ey, ez, clear) = (
+            f("e_m")?,
+            f("ex_m")?,
+            f("ey_m")?,
+            f("ez_m")?,
+            f("min_clearance_m")?,
+        );
+        let (obstacle, success, collision) = (b("obstacle")?, b("success")?, b("collision")?);
+        let eps = (0..part.height())
+            .map(|i| Ep {
+                seed: seeds[i],
+                d_tr: d_tr[i] * 1e3,
+                path: path[i] * 1e3,
+                to_goal: to_goal[i],
+                agent_steps: [a1[i], a2[i]],
+                obstacle: obstacle[i],
+                e: e[i] * 1e3,
+                ax: [ex[i] * 1e3, ey[i] * 1e3, ez[i] * 1e3],
+                success: success[i],
+                collision: collision[i],
+                clearance: clear[i] * 1e3,
+            })
+            .collect();
+        groups.insert(key, eps);
+    }
+    Ok(groups)
+}
+
+/// Per-seed statistics of a group, mean and 95 % half-width over the seeds; `None` with fewer
+/// than two seeds.
+struct AcrossSeeds {
+    e_mean: (f64, f64),
+    e_max: (f64, f64),
+    collisions: (f64, f64),
+    d_tr: (f64, f64),
+}
+
+fn across_seeds(eps: &[Ep]) -> Option<AcrossSeeds> {
+    let mut by_seed: BTreeMap<u64, Vec<&Ep>> = BTreeMap::new();
+    for e in eps {
+        by_seed.entry(e.seed).or_default().push(e);
+    }
+    let n = by_seed.len();
+    if n < 2 {
+        return None;
+    }
+    let stat = |f: &dyn Fn(&[&Ep]) -> f64| {
+        let v: Vec<f64> = by_seed.values().map(|g| f(g)).collect();
+        let (m, s) = mean_std(&v);
+        (m, t975(n - 1) * s / (n as f64).sqrt())
+    };
+    let mean = |g: &[&Ep], f: fn(&Ep) -> f64| g.iter().map(|x| f(x)).sum::<f64>() / g.len() as f64;
+    Some(AcrossSeeds {
+        e_mean: stat(&|g| mean(g, |x| x.e)),
+        e_max: stat(&|g| g.iter().map(|x| x.e).fold(0.0, f64::max)),
+        collisions: stat(&|g| g.iter().filter(|x| x.collision).count() as f64),
+        d_tr: stat(&|g| mean(g, |x| x.d_tr)),
+    })
+}
+
+fn group_stats(key: GroupKey, eps: &[Ep]) -> GroupStats {
+    let e: Vec<f64> = eps.iter().map(|x| x.e).collect();
+    let (m, s) = mean_std(&e);
+    let axis = [0, 1, 2].map(|i| mean_std(&eps.iter().map(|x| x.ax[i]).collect::<Vec<_>>()));
+    let seeds = eps.iter().map(|x| x.seed).collect::<BTreeSet<_>>().len();
+    let collisions = eps.iter().filter(|x| x.collision).count();
+    let clear = eps
+        .iter()
+        .filter(|x| x.obstacle)
+        .map(|x| x.clearance)
+        .fold(f64::INFINITY, f64::min);
+    let reached: Vec<f64> = eps
+        .iter()
+        .filter(|x| x.to_goal >= 0)
+        .map(|x| x.to_goal as f64)
+        .collect();
+    let (a1, a2) = eps.iter().fold((0u64, 0u64), |(a, b), x| {
+        (
+            a + u64::from(x.agent_steps[0]),
+            b + u64::from(x.agent_steps[1]),
+        )
+    });
+    let ci = bootstrap_ci(&e);
+    let across = across_seeds(eps);
+    let pick = |f: fn(&AcrossSeeds) -> (f64, f64)| across.as_ref().map(f);
+    let n = eps.len() as f64;
+    GroupStats {
+        key,
+        episodes: eps.len(),
+        seeds,
+        e_mean_mm: m,
+        e_std_mm: s,
+        e_ci95_lo_mm: ci.0,
+        e_ci95_hi_mm: ci.1,
+        e_max_mm: e.iter().cloned().fold(0.0, f64::max),
+        ex_mean_mm: axis[0].0,
+        ex_std_mm: axis[0].1,
+        ey_mean_mm: axis[1].0,
+        ey_std_mm: axis[1].1,
+        ez_mean_mm: axis[2].0,
+        ez_std_mm: axis[2].1,
+        success_rate: eps.iter().filter(|x| x.success).count() as f64 / n,
+        collisions,
+        collision_rate: collisions as f64 / n,
+        min_clearance_mm: clear.is_finite().then_some(clear),
+        mean_d_tr_mm: eps.iter().map(|x| x.d_tr).sum::<f64>() / n,
+        path_length_mm: eps.iter().map(|x| x.path).sum::<f64>() / n,
+        steps_to_goal: (!reached.is_empty())
+            .then(|| reached.iter().sum::<f64>() / reached.len() as f64),
+        agent1_share: if a1 + a2 > 0 {
+            a1 as f64 / (a1 + a2) as f64
+        } else {
+            0.0
+        },
+        seeds_e_mean_mm: pick(|a| a.e_mean).map(|v| v.0),
+        seeds_e_mean_hw_mm: pick(|a| a.e_mean).map(|v| v.1),
+        seeds_e_max_mm: pick(|a| a.e_max).map(|v| v.0),
+        seeds_e_max_hw_mm: pick(|a| a.e_max).map(|v| v.1),
+        seeds_collisions: pick(|a| a.collisions).map(|v| v.0),
+        seeds_collisions_hw: pick(|a| a.collisions).map(|v| v.1),
+        seeds_mean_d_tr_mm: pick(|a| a.d_tr).map(|v| v.0),
+        seeds_mean_d_tr_hw_mm: pick(|a| a.d_tr).map(|v| v.1),
+    }
+}
+
+/// Aggregates every group of a run directory, in key order.
+pub fn summarize(run_dir: &Path) -> Result<Vec<GroupStats>, ReportError> {
+    Ok(read_groups(run_dir)?
+        .into_iter()
+        .map(|(key, eps)| group_stats(key, &eps))
+        .collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_student_t_quantile_is_exact_for_every_sample_size() {
+        // Reference values of the two-sided 95 % quantile.
+        for (df, q) in [
+            (1, 12.7062),
+            (4, 2.7764),
+            (12, 2.1788),
+            (20, 2.0860),
+            (60, 2.0003),
+        ] {
+            assert!((t975(df) - q).abs() < 1e-4, "df {df}: {}", t975(df));
+        }
+    }
+}

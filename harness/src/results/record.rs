@@ -1,0 +1,170 @@
+//! The job record (`job-train-<agent>.json`, `job-eval.json`): what a job is (scenario, cell
+//! and its assignments, seed, kind), the hash of its resolved configuration, how it ended, the
+//! regression rules its scenario declares, and where the binary came from. Resume, `check` and
+//! the report read this file; none of them re-parses a scenario.
+
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+use super::io::{files_where, read_json, ResultsError};
+
+/// How far a job got.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum JobState {
+    /// Started and not (yet) finished; a record left in this state was interrupted.
+    Running,
+    /// Finished; its result files are complete.
+    Done,
+    /// Ended with an error (in `error`).
+    Failed,
+}
+
+/// One assignment of a sweep cell: a dotted scenario path and the TOML literal set there.
+#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+pub struct Assignment {
+    /// Dotted field path (`agents.avoid.train.ddpg.gamma`).
+    pub path: String,
+    /// The value as a TOML literal (`0.98`, `"text"`, `[1, 2]`).
+    pub value: String,
+}
+
+impl Assignment {
+    /// The value without the quotes of a TOML string.
+    pub fn plain_value(&self) -> &str {
+        self.value.trim_matches('"')
+    }
+}
+
+/// Joins assignments into a cell label, `path=value,…`.
+pub fn cell_label(assignments: &[Assignment]) -> String {
+    assignments
+        .iter()
+        .map(|a| format!("{}={}", a.path, a.value))
+        .collect::<Vec<_>>()
+        .join(",")
+}
+
+/// Which way a regression rule counts as worse.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Direction {
+    /// Smaller is better (errors, collisions).
+    LowerIsBetter,
+    /// Larger is better (success rate).
+    HigherIsBetter,
+}
+
+/// Allowed change before a rule fails: `|now − baseline| ≤ abs + rel · |baseline|` in the bad
+/// direction.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct Tolerance {
+    /// Relative part (share of the baseline's magnitude).
+    pub rel: f64,
+    /// Absolute part (in the metric's unit).
+    pub abs: f64,
+}
+
+/// A regression rule checked by `harness check`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RegressRule {
+    /// Controller the rule is about (as in `eval.controllers`).
+    pub controller: String,
+    /// Metric: one of [`METRICS`].
+    pub metric: String,
+    /// Statistic: one of [`STATS`].
+    pub stat: String,
+    /// Which way is better.
+    pub direction: Direction,
+    /// Allowed change.
+    #[serde(default)]
+    pub tolerance: Tolerance,
+}
+
+/// Metrics a regression rule may name (mm for lengths, shares for `success` and `collision`).
+pub const METRICS: [&str; 7] = [
+    "e_mm",
+    "ex_mm",
+    "ey_mm",
+    "ez_mm",
+    "success",
+    "collision",
+    "min_clearance_mm",
+];
+/// Statistics a regression rule may name.
+pub const STATS: [&str; 4] = ["mean", "std", "max", "min"];
+
+/// The job record.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct JobRecord {
+    /// How far the job got.
+    pub status: JobState,
+    /// Hash of the resolved configuration, seed and kind (16 hex digits).
+    pub config_hash: String,
+    /// Job description for logs (`<scenario>/<cell>/seed-<k> <kind>`).
+    pub job: String,
+    /// Scenario name.
+    #[serde(default)]
+    pub scenario: String,
+    /// Cell id.
+    #[serde(default)]
+    pub cell: String,
+    /// The cell's assignments, in application order.
+    #[serde(default)]
+    pub assignments: Vec<Assignment>,
+    /// Seed.
+    #[serde(default)]
+    pub seed: u64,
+    /// `train` or `eval`.
+    #[serde(default)]
+    pub kind: String,
+    /// The scenario's regression rules (eval jobs).
+    #[serde(default)]
+    pub regress: Vec<RegressRule>,
+    /// Where the binary came from.
+    #[serde(flatten)]
+    pub provenance: Provenance,
+    /// Wall time of the job (s).
+    pub wall_s: f64,
+    /// Failure cause.
+    #[serde(default)]
+    pub error: Option<String>,
+}
+
+/// The build a result came from.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Provenance {
+    /// Harness version (Cargo package version).
+    pub harness_version: String,
+    /// Git commit the binary was built from (`unknown` when it was built outside a repository).
+    pub git_commit: String,
+    /// Whether that working tree had uncommitted changes to tracked files.
+    pub git_dirty: bool,
+    /// `build` when commit and flag were embedded at build time, `cwd` when they were read
+    /// from the working directory's repository at run time, `unknown` otherwise.
+    #[serde(default)]
+    pub git_source: String,
+}
+
+/// Every job record below a run directory, in walk order, with its path.
+pub fn read_records(run_dir: &Path) -> Result<Vec<(PathBuf, JobRecord)>, ResultsError> {
+    files_where(run_dir, &|n| n.starts_with("job-") && n.ends_with(".json"))?
+        .into_iter()
+        .map(|p| read_json(&p).map(|r| (p, r)))
+        .collect()
+}
+
+/// The regression rules of every eval record below a run directory, deduplicated, in walk order.
+pub fn rules_of_run(run_dir: &Path) -> Result<Vec<RegressRule>, ResultsError> {
+    let mut rules: Vec<RegressRule> = Vec::new();
+    for (_, r) in read_records(run_dir)? {
+        for rule in r.regress {
+            if !rules.contains(&rule) {
+                rules.push(rule);
+            }
+        }
+    }
+    Ok(rules)
+}

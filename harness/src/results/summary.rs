@@ -1,0 +1,104 @@
+//! The statistics of a report (`summary.json`, `summary.csv`, `harness eval --json`, the
+//! tables on the page): one flat record per (scenario, cell, controller, variant) group, with
+//! one set of names everywhere. Lengths in mm, shares in [0, 1].
+
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+use super::io::{read_json, records_frame, write_frame, write_json, ResultsError};
+
+/// What a group is: the episodes of one controller and variant in one cell of a scenario,
+/// pooled across seeds.
+#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+pub struct GroupKey {
+    /// Scenario name.
+    pub scenario: String,
+    /// Cell id.
+    pub cell: String,
+    /// Cell assignments, `path=value,…`.
+    pub cell_label: String,
+    /// Controller.
+    pub controller: String,
+    /// Variant (`as_given`, `with_obstacle`, `without_obstacle`).
+    pub variant: String,
+}
+
+/// The statistics of one group.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GroupStats {
+    /// The group.
+    #[serde(flatten)]
+    pub key: GroupKey,
+    /// Episodes.
+    pub episodes: usize,
+    /// Distinct seeds.
+    pub seeds: usize,
+    /// Mean final error e (mm).
+    pub e_mean_mm: f64,
+    /// Sample standard deviation (n − 1) of e (mm).
+    pub e_std_mm: f64,
+    /// Lower end of the 95 % percentile-bootstrap interval of mean e (mm).
+    pub e_ci95_lo_mm: f64,
+    /// Upper end of that interval (mm).
+    pub e_ci95_hi_mm: f64,
+    /// Largest e (mm).
+    pub e_max_mm: f64,
+    /// Mean |ex| (mm).
+    pub ex_mean_mm: f64,
+    /// σ of |ex| (mm).
+    pub ex_std_mm: f64,
+    /// Mean |ey| (mm).
+    pub ey_mean_mm: f64,
+    /// σ of |ey| (mm).
+    pub ey_std_mm: f64,
+    /// Mean |ez| (mm).
+    pub ez_mean_mm: f64,
+    /// σ of |ez| (mm).
+    pub ez_std_mm: f64,
+    /// Share of episodes with e < 10 mm.
+    pub success_rate: f64,
+    /// Episodes with any link–obstacle contact.
+    pub collisions: usize,
+    /// Share of episodes with contact.
+    pub collision_rate: f64,
+    /// Smallest link clearance over the episodes with an obstacle (mm); null when none had one.
+    pub min_clearance_mm: Option<f64>,
+    /// Mean over episodes of the mean TCP distance from the start–goal line (mm).
+    pub mean_d_tr_mm: f64,
+    /// Mean TCP path length (mm).
+    pub path_length_mm: f64,
+    /// Mean first step within 10 mm of the goal, over the episodes that got there (steps);
+    /// null when none did.
+    pub steps_to_goal: Option<f64>,
+    /// Share of steps taken by Agent#1 (two-agent controllers; 0 otherwise).
+    pub agent1_share: f64,
+    /// Across seeds (null with fewer than two): mean over seeds of each seed's mean e (mm).
+    pub seeds_e_mean_mm: Option<f64>,
+    /// 95 % Student-t half-width of that mean (mm).
+    pub seeds_e_mean_hw_mm: Option<f64>,
+    /// Mean over seeds of each seed's max e (mm).
+    pub seeds_e_max_mm: Option<f64>,
+    /// 95 % half-width of that mean (mm).
+    pub seeds_e_max_hw_mm: Option<f64>,
+    /// Mean over seeds of each seed's collision episodes (episodes).
+    pub seeds_collisions: Option<f64>,
+    /// 95 % half-width of that mean (episodes).
+    pub seeds_collisions_hw: Option<f64>,
+    /// Mean over seeds of each seed's mean d_tr (mm).
+    pub seeds_mean_d_tr_mm: Option<f64>,
+    /// 95 % half-width of that mean (mm).
+    pub seeds_mean_d_tr_hw_mm: Option<f64>,
+}
+
+/// Writes `summary.json` and `summary.csv` (the same records and names) into `dir`.
+pub fn write_summary(dir: &Path, stats: &[GroupStats]) -> Result<(), ResultsError> {
+    write_json(&dir.join("summary.json"), &stats)?;
+    let csv = dir.join("summary.csv");
+    let mut df = records_frame(stats).map_err(|e| ResultsError::format(&csv, e))?;
+    write_frame(&csv, &mut df)
+}
+
+/// Reads a `summary.json` (a run's or a baseline's).
+pub fn read_summary(path: &Path) -> Result<Vec<GroupStats>, ResultsError> {
+    read_json(path)
+}

@@ -1,0 +1,256 @@
+//! What `harness sweep|train|eval` and `harness validate` do, as library functions: resolve
+//! the paths, name the sweep, plan the jobs (the embedded quick-start scenario when no path is
+//! given), run them with a progress display, and check scenario files the way a sweep would.
+
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+
+use super::{cells, plan, run, scenario_files, Job, JobKind, RunError, SweepSummary};
+use crate::results::io::write_atomic;
+use crate::scenario::{self, ScenarioError};
+
+/// The quick-start scenario the sweep runs without paths.
+pub const QUICKSTART: &str = include_str!("../../../scenarios/quickstart.toml");
+
+/// Which jobs of the plan run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Phase {
+    /// Train and eval jobs (train first).
+    All,
+    /// Train jobs only.
+    Train,
+    /// Eval jobs only (checkpoints of finished train jobs are reused).
+    Eval,
+}
+
+/// A sweep as the command line states it.
+#[derive(Debug, Clone)]
+pub struct SweepRequest {
+    /// Scenario files or folders; empty = the embedded quick-start scenario.
+    pub paths: Vec<PathBuf>,
+    /// Overrides `key.path=value`, as typed.
+    pub set: Vec<String>,
+    /// A test-set CSV that replaces every scenario's test set.
+    pub test_set: Option<PathBuf>,
+    /// Sweep name (default: the single scenario file's stem, else `sweep`).
+    pub name: Option<String>,
+    /// Results root.
+    pub out: PathBuf,
+    /// Which jobs run.
+    pub phase: Phase,
+}
+
+/// A planned sweep.
+#[derive(Debug, Clone)]
+pub struct PlannedSweep {
+    /// Sweep name.
+    pub name: String,
+    /// Its run directory (`out/name`).
+    pub run_dir: PathBuf,
+    /// The jobs of the requested phase.
+    pub jobs: Vec<Job>,
+}
+
+/// Resolves and plans a sweep; every configuration error surfaces here, before any work.
+pub fn prepare(req: &SweepRequest) -> Result<PlannedSweep, RunError> {
+    let mut overrides = scenario::parse_overrides(&req.set)?;
+    if let Some(ts) = &req.test_set {
+        let abs = std::path::absolute(ts)
+            .map_err(|e| ScenarioError::new(ts, "--test-set", "a usable path", e))?;
+        let mut t = toml::Table::new();
+        t.insert(
+            "file".into(),
+            toml::Value::String(abs.to_string_lossy().into_owned()),
+        );
+        overrides.push(("testset".into(), toml::Value::Table(t)));
+    }
+    let mut paths = req.paths.clone();
+    let name = match (&req.name, paths.as_slice()) {
+        (Some(n), _) => n.clone(),
+        (None, []) => "quickstart".into(),
+        (None, [p]) if p.is_file() => p
+            .file_stem()
+            .map_or("sweep".into(), |s| s.to_string_lossy().into_owned()),
+        _ => "sweep".into(),
+    };
+    let run_dir = req.out.join(&name);
+    if paths.is_empty() {
+        let p = run_dir.join("quickstart.toml");
+        write_atomic(&p, QUICKSTART).map_err(|e| RunError::Io(e.to_string()))?;
+        paths.push(p);
+    }
+    let mut jobs = plan(&paths, &overrides, &req.out, &name)?;
+    match req.phase {
+        Phase::All => {}
+        Phase::Train => jobs.retain(|j| matches!(j.kind, JobKind::Train { .. })),
+        Phase::Eval => jobs.retain(|j| matches!(j.kind, JobKind::Eval)),
+    }
+    if jobs.is_empty() {
+        return Err(RunError::Scenario(ScenarioError::new(
+            paths.first().map_or(Path::new("."), |p| p.as_path()),
+            "<paths>",
+            "at least one scenario (a file with `schema = 1`) with jobs of this phase",
+            "no jobs",
+        )));
+    }
+    Ok(PlannedSweep {
+        name,
+        run_dir,
+        jobs,
+    })
+}
+
+/// The dry-run listing: one line per job, then the first job's resolved configuration.
+pub fn dry_run_listing(jobs: &[Job]) -> String {
+    let mut s = String::new();
+    for j in jobs {
+        s.push_str(&format!(
+            "{}  [{}]  -> {}\n",
+            j.name(),
+            j.cell.label,
+            j.dir.display()
+        ));
+    }
+    s.push_str(&format!("{} jobs (dry run: nothing was run)\n", jobs.len()));
+    if let Some(j) = jobs.first() {
+        s.push_str(&format!(
+            "\nresolved configuration of {}:\n{}",
+            j.name(),
+            toml::to_string(&j.scenario).unwrap_or_default()
+        ));
+    }
+    s
+}
+
+/// Runs the planned jobs on `threads` threads with a progress bar on a terminal (one line per
+/// finished job under CI or into a pipe). A sweep with hardware jobs installs a Ctrl-C handler
+/// that ends the hardware session with END (a second Ctrl-C exits at once, code 130).
+pub fn run_planned(sweep: &PlannedSweep, threads: usize) -> Result<SweepSummary, RunError> {
+    let jobs = &sweep.jobs;
+    let plain = std::env::var("CI").is_ok_and(|v| v == "true") || !std::io::stderr().is_terminal();
+    let bar = if plain {
+        indicatif::ProgressBar::hidden()
+    } else {
+        let b = indicatif::ProgressBar::new(jobs.len() as u64);
+        b.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{bar:30} {pos}/{len} jobs, {elapsed} elapsed, ETA {eta} {msg}",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        );
+        b
+    };
+    eprintln!(
+        "sweep {}: {} jobs on {threads} threads -> {}",
+        sweep.name,
+        jobs.len(),
+        sweep.run_dir.display()
+    );
+    let progress = |n: usize, total: usize, job: &str, what: &str| {
+        if plain {
+            eprintln!("[{n}/{total}] {job}: {what}");
+        } else {
+            bar.set_position(n as u64);
+            bar.set_message(format!("{job}: {what}"));
+        }
+    };
+    if jobs.iter().any(|j| j.scenario.backend.exclusive()) {
+        use crate::backend::melfa::INTERRUPTED;
+        use std::sync::atomic::Ordering;
+        let _ = ctrlc::set_handler(|| {
+            if INTERRUPTED.swap(true, Ordering::SeqCst) {
+                std::process::exit(130);
+            }
+            eprintln!("interrupted: ending the hardware session (Ctrl-C again to exit at once)");
+        });
+    }
+    let t0 = std::time::Instant::now();
+    let summary = run(jobs, threads, &progress)?;
+    bar.finish_and_clear();
+    eprintln!(
+        "sweep {}: {} run, {} skipped (already done), {} failed in {:.1} s",
+        sweep.name,
+        summary.done,
+        summary.skipped,
+        summary.failed.len(),
+        t0.elapsed().as_secs_f64()
+    );
+    for f in &summary.failed {
+        eprintln!("  {f}");
+    }
+    Ok(summary)
+}
+
+/// How one file fared in [`validate_paths`].
+#[derive(Debug)]
+pub enum FileCheck {
+    /// A scenario; every cell resolved, validated and found its test set.
+    Scenario {
+        /// File.
+        file: PathBuf,
+        /// Sweep cells.
+        cells: usize,
+        /// Seeds.
+        seeds: usize,
+        /// Agents.
+        agents: usize,
+        /// Test episodes (of the first cell).
+        episodes: usize,
+    },
+    /// A fragment used through `extends` (no `schema`); checked for unknown fields only.
+    Fragment(PathBuf),
+    /// Invalid.
+    Invalid(ScenarioError),
+}
+
+/// Checks scenario files as a sweep would plan them: the file, the overrides, and every cell
+/// of its grid and zip (an unknown field in a sweep axis is an error here too).
+pub fn validate_paths(paths: &[PathBuf], set: &[String]) -> Result<Vec<FileCheck>, RunError> {
+    let overrides = scenario::parse_overrides(set)?;
+    let files = scenario_files(paths)?;
+    let mut out = Vec::new();
+    for f in files {
+        let value = match scenario::load_value(&f) {
+            Ok(v) => v,
+            Err(e) => {
+                out.push(FileCheck::Invalid(e));
+                continue;
+            }
+        };
+        if value.get("schema").is_none() {
+            out.push(FileCheck::Fragment(f));
+            continue;
+        }
+        out.push(match check_scenario(&f, &overrides) {
+            Ok(c) => c,
+            Err(e) => FileCheck::Invalid(e),
+        });
+    }
+    Ok(out)
+}
+
+fn check_scenario(
+    f: &Path,
+    overrides: &[(String, toml::Value)],
+) -> Result<FileCheck, ScenarioError> {
+    let base = scenario::load(f, overrides)?;
+    let all_cells = cells(&base.sweep);
+    let mut episodes = None;
+    for cell in &all_cells {
+        let mut all = overrides.to_vec();
+        all.extend(cell.assignments.iter().cloned());
+        let sc = scenario::load(f, &all).map_err(|mut e| {
+            e.field = format!("{} (sweep {}: {})", e.field, cell.id, cell.label);
+            e
+        })?;
+        let n = sc.episodes(f)?.len();
+        episodes.get_or_insert(n);
+    }
+    Ok(FileCheck::Scenario {
+        file: f.to_path_buf(),
+        cells: all_cells.len(),
+        seeds: base.sweep.seeds.len(),
+        agents: base.agents.len(),
+        episodes: episodes.unwrap_or(0),
+    })
+}

@@ -1,0 +1,96 @@
+#!/usr/bin/env python3
+"""Rewrites a summary.json of the first layout (nested `key`, `n`, `e_ci95_mm`, `axis_mm`,
+`success`, `across_seeds`) into the flat layout of docs/results.md and writes summary.csv beside
+it. Values are carried over unchanged, except the across-seed half-widths, which the first
+layout computed with an approximate Student-t quantile (a step table): they are rescaled to the
+exact quantile. Standard library only.
+
+    python3 scripts/migrate-summary.py reports/agents/summary.json [more.json ...]
+"""
+import csv
+import json
+import math
+import sys
+from pathlib import Path
+
+FLAT = [
+    "scenario", "cell", "cell_label", "controller", "variant", "episodes", "seeds",
+    "e_mean_mm", "e_std_mm", "e_ci95_lo_mm", "e_ci95_hi_mm", "e_max_mm",
+    "ex_mean_mm", "ex_std_mm", "ey_mean_mm", "ey_std_mm", "ez_mean_mm", "ez_std_mm",
+    "success_rate", "collisions", "collision_rate", "min_clearance_mm", "mean_d_tr_mm",
+    "path_length_mm", "steps_to_goal", "agent1_share",
+    "seeds_e_mean_mm", "seeds_e_mean_hw_mm", "seeds_e_max_mm", "seeds_e_max_hw_mm",
+    "seeds_collisions", "seeds_collisions_hw", "seeds_mean_d_tr_mm", "seeds_mean_d_tr_hw_mm",
+]
+
+
+def old_t975(df):
+    table = [12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228]
+    if 1 <= df <= 10:
+        return table[df - 1]
+    return 2.1 if df <= 20 else 2.03 if df <= 60 else 1.96
+
+
+def t_cdf(x, df):
+    """P(T <= x) for x >= 0 by Simpson's rule on the density (plenty for 6 digits)."""
+    c = math.gamma((df + 1) / 2) / (math.sqrt(df * math.pi) * math.gamma(df / 2))
+    pdf = lambda t: c * (1 + t * t / df) ** (-(df + 1) / 2)
+    n = 20000
+    h = x / n
+    s = pdf(0) + pdf(x) + sum((4 if i % 2 else 2) * pdf(i * h) for i in range(1, n))
+    return 0.5 + s * h / 3
+
+
+def t975(df):
+    lo, hi = 0.0, 100.0
+    for _ in range(80):
+        mid = (lo + hi) / 2
+        lo, hi = (mid, hi) if t_cdf(mid, df) < 0.975 else (lo, mid)
+    return (lo + hi) / 2
+
+
+def migrate(g):
+    if "episodes" in g:
+        return g  # already flat
+    k = g["key"]
+    out = {name: k[name] for name in ["scenario", "cell", "cell_label", "controller", "variant"]}
+    out.update(
+        episodes=g["n"], seeds=g["seeds"],
+        e_mean_mm=g["e_mean_mm"], e_std_mm=g["e_std_mm"],
+        e_ci95_lo_mm=g["e_ci95_mm"][0], e_ci95_hi_mm=g["e_ci95_mm"][1],
+        e_max_mm=g["e_max_mm"],
+    )
+    for axis, (m, s) in zip("xyz", g["axis_mm"]):
+        out[f"e{axis}_mean_mm"] = m
+        out[f"e{axis}_std_mm"] = s
+    out.update(
+        success_rate=g["success"], collisions=g["collisions"],
+        collision_rate=g["collision_rate"], min_clearance_mm=g["min_clearance_mm"],
+        mean_d_tr_mm=g.get("mean_d_tr_mm", 0.0), path_length_mm=g.get("path_length_mm", 0.0),
+        steps_to_goal=g.get("steps_to_goal"), agent1_share=g.get("agent1_share", 0.0),
+    )
+    a = g.get("across_seeds")
+    scale = t975(a["seeds"] - 1) / old_t975(a["seeds"] - 1) if a else None
+    for new, old in [("e_mean_mm", "e_mean_mm"), ("e_max_mm", "e_max_mm"),
+                     ("collisions", "collisions"), ("mean_d_tr_mm", "mean_d_tr_mm")]:
+        unit = "_mm" if new.endswith("_mm") else ""
+        stem = new[: -len(unit)] if unit else new
+        out[f"seeds_{new}"] = a[old][0] if a else None
+        out[f"seeds_{stem}_hw{unit}"] = a[old][1] * scale if a else None
+    return {name: out[name] for name in FLAT}
+
+
+def main(paths):
+    for p in map(Path, paths):
+        groups = [migrate(g) for g in json.loads(p.read_text())]
+        p.write_text(json.dumps(groups, indent=2, ensure_ascii=False) + "\n")
+        with open(p.with_name("summary.csv"), "w", newline="") as f:
+            w = csv.writer(f, lineterminator="\n")
+            w.writerow(FLAT)
+            for g in groups:
+                w.writerow("" if g[c] is None else str(g[c]).lower() if isinstance(g[c], bool) else g[c] for c in FLAT)
+        print(f"{p}: {len(groups)} groups")
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])

@@ -3,7 +3,10 @@
 `success`, `across_seeds`) into the flat layout of docs/results.md and writes summary.csv beside
 it. Values are carried over unchanged, except the across-seed half-widths, which the first
 layout computed with an approximate Student-t quantile (a step table): they are rescaled to the
-exact quantile. Standard library only.
+exact quantile. Fields added later are filled where the summary allows (the Wilson interval of
+the collision rate) and left null where they need the episodes (clean success, stuck rate,
+collision-free error, never-appeared count). Also brings a flat summary up to the current
+fields. Standard library only.
 
     python3 scripts/migrate-summary.py reports/agents/summary.json [more.json ...]
 """
@@ -17,8 +20,10 @@ FLAT = [
     "scenario", "cell", "cell_label", "controller", "variant", "episodes", "seeds",
     "e_mean_mm", "e_std_mm", "e_ci95_lo_mm", "e_ci95_hi_mm", "e_max_mm",
     "ex_mean_mm", "ex_std_mm", "ey_mean_mm", "ey_std_mm", "ez_mean_mm", "ez_std_mm",
-    "success_rate", "collisions", "collision_rate", "min_clearance_mm", "mean_d_tr_mm",
-    "path_length_mm", "steps_to_goal", "agent1_share",
+    "success_rate", "collisions", "collision_rate", "collision_ci95_lo", "collision_ci95_hi",
+    "clean_success_rate", "stuck_rate", "e_mean_clear_mm", "e_max_clear_mm",
+    "min_clearance_mm", "mean_d_tr_mm",
+    "path_length_mm", "steps_to_goal", "never_appeared", "agent1_share", "step_time_us",
     "seeds_e_mean_mm", "seeds_e_mean_hw_mm", "seeds_e_max_mm", "seeds_e_max_hw_mm",
     "seeds_collisions", "seeds_collisions_hw", "seeds_mean_d_tr_mm", "seeds_mean_d_tr_hw_mm",
 ]
@@ -49,9 +54,25 @@ def t975(df):
     return (lo + hi) / 2
 
 
+def wilson95(k, n):
+    """Wilson score 95 % interval of k / n (as harness/src/report/stats.rs computes it)."""
+    z, p = 1.959963984540054, k / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    lo = 0.0 if k == 0 else max(centre - half, 0.0)
+    hi = 1.0 if k == n else min(centre + half, 1.0)
+    return lo, hi
+
+
 def migrate(g):
     if "episodes" in g:
-        return g  # already flat
+        # Flat, before the later counts existed: those that need the episodes stay null.
+        g.setdefault("never_appeared", None)
+        for name in ["clean_success_rate", "stuck_rate", "e_mean_clear_mm", "e_max_clear_mm", "step_time_us"]:
+            g.setdefault(name, None)
+        if "collision_ci95_lo" not in g:
+            g["collision_ci95_lo"], g["collision_ci95_hi"] = wilson95(g["collisions"], g["episodes"])
+        return {name: g[name] for name in FLAT}
     k = g["key"]
     out = {name: k[name] for name in ["scenario", "cell", "cell_label", "controller", "variant"]}
     out.update(
@@ -66,9 +87,13 @@ def migrate(g):
     out.update(
         success_rate=g["success"], collisions=g["collisions"],
         collision_rate=g["collision_rate"], min_clearance_mm=g["min_clearance_mm"],
+        clean_success_rate=None, stuck_rate=None, e_mean_clear_mm=None, e_max_clear_mm=None,
+        step_time_us=None,
         mean_d_tr_mm=g.get("mean_d_tr_mm", 0.0), path_length_mm=g.get("path_length_mm", 0.0),
-        steps_to_goal=g.get("steps_to_goal"), agent1_share=g.get("agent1_share", 0.0),
+        steps_to_goal=g.get("steps_to_goal"), never_appeared=None,
+        agent1_share=g.get("agent1_share", 0.0),
     )
+    out["collision_ci95_lo"], out["collision_ci95_hi"] = wilson95(g["collisions"], g["n"])
     a = g.get("across_seeds")
     scale = t975(a["seeds"] - 1) / old_t975(a["seeds"] - 1) if a else None
     for new, old in [("e_mean_mm", "e_mean_mm"), ("e_max_mm", "e_max_mm"),

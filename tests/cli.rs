@@ -283,6 +283,68 @@ fn every_class_of_bad_input_is_rejected_naming_the_field_without_a_panic() {
     assert!(!d.join("runs").exists(), "a rejected sweep started work");
 }
 
+#[test]
+fn a_test_set_row_whose_goal_lies_in_the_obstacle_is_refused_naming_file_row_and_field() {
+    let d = tmpdir("goalinside");
+    let sc = write_smoke(&d);
+    // Row 3: the obstacle stands on the goal.
+    let csv = "id,start_x,start_y,start_z,goal_x,goal_y,goal_z,obstacle_x,obstacle_y,obstacle_z,obstacle_present,appear_step\n\
+               0,0.8,-0.2,0.7,0.9,0.2,0.7,0.9,0.0,0.6,1,0\n\
+               1,0.8,-0.2,0.7,0.95,0.25,0.75,0.95,0.25,0.6,1,0\n";
+    let file = d.join("inside.csv");
+    std::fs::write(&file, csv).unwrap();
+    let out = harness()
+        .arg("eval")
+        .arg(&sc)
+        .arg("--test-set")
+        .arg(&file)
+        .arg("--out")
+        .arg(d.join("runs"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(96), "{err}");
+    assert!(err.contains("inside.csv:3:1: goal_x/y/z"), "{err}");
+    assert!(
+        !d.join("runs").exists(),
+        "work started on a refused test set"
+    );
+}
+
+#[test]
+fn testset_require_avoidance_writes_the_draw_counts_beside_the_set_and_is_reproducible() {
+    let d = tmpdir("reqavoid");
+    let sc = repo().join("scenarios/benchmark/static.toml");
+    let draw = |name: &str| {
+        let out = d.join(name);
+        let r = harness()
+            .arg("testset")
+            .arg(&sc)
+            .args(["--require-avoidance", "--n", "8", "--seed", "5", "--out"])
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert_success(&r);
+        out
+    };
+    let (a, b) = (draw("a.csv"), draw("b.csv"));
+    assert_eq!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("a.draws.json")).unwrap()).unwrap();
+    let reasons: u64 = report["reasons"]
+        .as_object()
+        .unwrap()
+        .values()
+        .map(|v| v.as_u64().unwrap())
+        .sum();
+    assert_eq!(report["kept"].as_u64(), Some(8));
+    assert_eq!(reasons, report["rejected"].as_u64().unwrap(), "{report}");
+    assert_eq!(
+        report["candidates"].as_u64().unwrap(),
+        8 + report["rejected"].as_u64().unwrap()
+    );
+}
+
 /// Regressions: a bad `env` field given on the command line was named after the first agent's
 /// copy (`agents.env.…`), and wrapped errors printed their message twice (`X: X`).
 #[test]

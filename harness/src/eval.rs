@@ -43,6 +43,11 @@ pub struct EpisodeResult {
     pub mean_d_tr_m: f64,
     /// First step with ‖p − g‖ < 10 mm, if any.
     pub steps_to_goal: Option<u32>,
+    /// The steps at which the episode's obstacles appeared, in order (0 = present from the
+    /// start); one entry per obstacle that appeared.
+    pub appeared_steps: Vec<u32>,
+    /// Obstacles of the episode that never appeared (a run-time gate held them back).
+    pub never_appeared: u32,
 }
 
 /// Runs `ctrl` on every episode; per-step rows are appended to `steps` when given.
@@ -75,6 +80,9 @@ pub fn evaluate_recording<B: Backend>(
         let mut agent_steps = [0u32; 2];
         let mut d_tr_sum = 0.0;
         let mut steps_to_goal = None;
+        // Obstacles never disappear: each rise of the present count is one appearance.
+        let mut present = env.record().meas.present;
+        let mut appeared_steps = vec![0; present];
         let start = env.record().tcp_m;
         ctrl.reset();
         loop {
@@ -115,6 +123,10 @@ pub fn evaluate_recording<B: Backend>(
                 .sqrt();
             if steps_to_goal.is_none() && dist < 0.01 {
                 steps_to_goal = Some(r.t);
+            }
+            if r.meas.present > present {
+                appeared_steps.extend(std::iter::repeat_n(r.t, r.meas.present - present));
+                present = r.meas.present;
             }
             if let Some(rows) = steps_out.as_deref_mut() {
                 rows.push(StepRow {
@@ -163,6 +175,8 @@ pub fn evaluate_recording<B: Backend>(
             agent_steps,
             mean_d_tr_m: d_tr_sum / f64::from(steps.max(1)),
             steps_to_goal,
+            never_appeared: ep.obstacles.len().saturating_sub(appeared_steps.len()) as u32,
+            appeared_steps,
         });
     }
     Ok(out)

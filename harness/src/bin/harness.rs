@@ -259,10 +259,22 @@ fn run(cli: Cli) -> Result<(), Failure> {
                 EmulateError::Run(_) => run_failed(e),
             }),
         Cmd::Testset(a) => {
-            let csv = testset::generate(&a).map_err(config)?;
+            let (csv, draws) = testset::generate(&a).map_err(config)?;
             match &a.out {
-                Some(p) => harness::results::write_atomic(p, csv).map_err(run_failed)?,
+                Some(p) => {
+                    harness::results::write_atomic(p, csv).map_err(run_failed)?;
+                    if let Some(d) = &draws {
+                        let path = testset::draws_path(p);
+                        harness::results::io::write_json(&path, d).map_err(run_failed)?;
+                    }
+                }
                 None => print!("{csv}"),
+            }
+            if let Some(d) = &draws {
+                eprintln!(
+                    "{} kept of {} candidates; rejected: {:?}",
+                    d.kept, d.candidates, d.reasons
+                );
             }
             Ok(())
         }

@@ -2,10 +2,12 @@
 //! interface ([`Policy`], from the learning crate). A controller is named in
 //! `eval.controllers` ([`ControllerSpec`]) and built here from the scenario's settings; each
 //! kind lives in its own file: the scripted [`straight_line`], the [`learned`] agents and the
-//! two-agent system, and the [`shield`] that wraps any of them. Controllers read observations
+//! two-agent system, the classical [`potential_field`], and the [`shield`] that wraps any of
+//! them. Controllers read observations
 //! through [`ObservationLayout`], never by literal index.
 
 pub mod learned;
+pub mod potential_field;
 pub mod shield;
 pub mod spec;
 pub mod straight_line;
@@ -29,6 +31,8 @@ pub struct BuildContext<'a> {
     pub decision: DecisionConfig,
     /// The approach limit of `shielded:`.
     pub shield: shield::ShieldConfig,
+    /// The gains of `potential_field`.
+    pub potential_field: potential_field::PotentialFieldConfig,
     /// The actor network of the agent with this name (checked against the layout's length).
     pub actor: &'a dyn Fn(&str) -> Result<Mlp, String>,
 }
@@ -40,6 +44,10 @@ pub fn build(spec: &ControllerSpec, ctx: &BuildContext) -> Result<Box<dyn Policy
             max_step_m: ctx.max_step_m as f32,
             layout: ctx.layout.clone(),
         }),
+        ControllerSpec::PotentialField => Box::new(
+            potential_field::PotentialField::new(ctx.potential_field, &ctx.layout, ctx.max_step_m)
+                .ok_or_else(|| format!("{spec}: needs env.observation.obstacle_vector = true"))?,
+        ),
         ControllerSpec::Agent(name) => Box::new(ActorPolicy::new((ctx.actor)(name)?)),
         ControllerSpec::TwoAgent { avoider, reacher } => Box::new(learned::two_agent(
             ctx.decision,

@@ -16,6 +16,8 @@ pub const SHIELDED_PREFIX: &str = "shielded:";
 pub enum ControllerSpec {
     /// `straight_line`: the scripted baseline, straight at the goal, no avoidance.
     StraightLine,
+    /// `potential_field`: the classical reactive baseline ([`super::potential_field`]).
+    PotentialField,
     /// `agent:<name>`: the actor of the agent called `name`.
     Agent(String),
     /// `two_agent:<avoider>,<reacher>`: the paper's decision block over two agents.
@@ -30,8 +32,9 @@ pub enum ControllerSpec {
 }
 
 /// What a controller name may be, for error messages.
-pub const EXPECTED: &str = "straight_line, agent:<name> or two_agent:<avoider>,<reacher> naming \
-                            [[agents]] entries, optionally prefixed by shielded:";
+pub const EXPECTED: &str = "straight_line, potential_field, agent:<name> or \
+                            two_agent:<avoider>,<reacher> naming [[agents]] entries, optionally \
+                            prefixed by shielded:";
 
 impl std::str::FromStr for ControllerSpec {
     type Err = String;
@@ -50,6 +53,8 @@ impl std::str::FromStr for ControllerSpec {
         };
         if s == "straight_line" {
             Ok(Self::StraightLine)
+        } else if s == "potential_field" {
+            Ok(Self::PotentialField)
         } else if let Some(n) = s.strip_prefix("agent:").filter(|n| name_ok(n)) {
             Ok(Self::Agent(n.into()))
         } else if let Some((a, b)) = s
@@ -78,6 +83,7 @@ impl std::fmt::Display for ControllerSpec {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             Self::StraightLine => write!(f, "straight_line"),
+            Self::PotentialField => write!(f, "potential_field"),
             Self::Agent(n) => write!(f, "agent:{n}"),
             Self::TwoAgent { avoider, reacher } => write!(f, "two_agent:{avoider},{reacher}"),
             Self::Shielded(c) => write!(f, "{SHIELDED_PREFIX}{c}"),
@@ -95,7 +101,7 @@ impl ControllerSpec {
     /// The agents the controller uses, in order.
     pub fn agents(&self) -> Vec<&str> {
         match self {
-            Self::StraightLine => vec![],
+            Self::StraightLine | Self::PotentialField => vec![],
             Self::Agent(n) => vec![n],
             Self::TwoAgent { avoider, reacher } => vec![avoider, reacher],
             Self::Shielded(c) => c.agents(),
@@ -137,6 +143,8 @@ mod tests {
             "two_agent:avoid,reach",
             "shielded:two_agent:avoid_head,reach",
             "shielded:straight_line",
+            "potential_field",
+            "shielded:potential_field",
         ] {
             let c: ControllerSpec = s.parse().unwrap();
             assert_eq!(c.to_string(), s);

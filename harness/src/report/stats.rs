@@ -34,11 +34,37 @@ struct Ep {
     success: bool,
     collision: bool,
     clearance: f64,
+    /// An obstacle of the episode never appeared; `None` in result files without the column.
+    hidden: Option<bool>,
+    /// Wall time per control step (µs).
+    step_us: f64,
 }
 
 /// Two-sided 95 % Student-t quantile for `df` degrees of freedom.
 pub fn t975(df: usize) -> f64 {
     StudentsT::new(0.0, 1.0, df as f64).map_or(f64::NAN, |t| t.inverse_cdf(0.975))
+}
+
+/// Wilson score 95 % interval of a share `k / n`.
+pub fn wilson95(k: usize, n: usize) -> (f64, f64) {
+    if n == 0 {
+        return (f64::NAN, f64::NAN);
+    }
+    let (z, n, p) = (1.959_963_984_540_054, n as f64, k as f64 / n as f64);
+    let centre = (p + z * z / (2.0 * n)) / (1.0 + z * z / n);
+    let half = z * (p * (1.0 - p) / n + z * z / (4.0 * n * n)).sqrt() / (1.0 + z * z / n);
+    // At the ends the interval closes exactly on 0 or 1 (rounding would leave 1e-18).
+    let lo = if k == 0 {
+        0.0
+    } else {
+        (centre - half).max(0.0)
+    };
+    let hi = if k as f64 == n {
+        1.0
+    } else {
+        (centre + half).min(1.0)
+    };
+    (lo, hi)
 }
 
 /// Mean and sample standard deviation (n − 1; 0 for one value).
@@ -105,6 +131,12 @@ fn read_groups(run_dir: &Path) -> Result<BTreeMap<GroupKey, Vec<Ep>>, ReportErro
         let seeds = c.u64("seed")?;
         let to_goal = c.i64("steps_to_goal")?;
         let u32s = |n: &str| c.u32(n);
+        let (wall, steps) = (f("wall_s")?, u32s("steps")?);
+        let never = if c.has("never_appeared") {
+            Some(c.u32("never_appeared")?)
+        } else {
+            None
+        };
         let (a1, a2) = (u32s("agent1_steps")?, u32s("agent2_steps")?);
         let (d_tr, path) = (f("mean_d_tr_m")?, f("path_length_m")?);
         let key = GroupKey {
@@ -135,6 +167,8 @@ fn read_groups(run_dir: &Path) -> Result<BTreeMap<GroupKey, Vec<Ep>>, ReportErro
                 success: success[i],
                 collision: collision[i],
                 clearance: clear[i] * 1e3,
+                hidden: never.as_ref().map(|n| n[i] > 0),
+                step_us: wall[i] * 1e6 / f64::from(steps[i].max(1)),
             })
             .collect();
         groups.insert(key, eps);
@@ -197,6 +231,7 @@ fn group_stats(key: GroupKey, eps: &[Ep]) -> GroupStats {
         )
     });
     let ci = bootstrap_ci(&e);
+    let clear_e: Vec<f64> = eps.iter().filter(|x| !x.collision).map(|x| x.e).collect();
     let across = across_seeds(eps);
     let pick = |f: fn(&AcrossSeeds) -> (f64, f64)| across.as_ref().map(f);
     let n = eps.len() as f64;
@@ -218,11 +253,25 @@ fn group_stats(key: GroupKey, eps: &[Ep]) -> GroupStats {
         success_rate: eps.iter().filter(|x| x.success).count() as f64 / n,
         collisions,
         collision_rate: collisions as f64 / n,
+        collision_ci95_lo: wilson95(collisions, eps.len()).0,
+        collision_ci95_hi: wilson95(collisions, eps.len()).1,
+        clean_success_rate: Some(
+            eps.iter().filter(|x| x.success && !x.collision).count() as f64 / n,
+        ),
+        stuck_rate: Some(eps.iter().filter(|x| x.e > 50.0).count() as f64 / n),
+        e_mean_clear_mm: (!clear_e.is_empty())
+            .then(|| clear_e.iter().sum::<f64>() / clear_e.len() as f64),
+        e_max_clear_mm: clear_e.iter().cloned().reduce(f64::max),
         min_clearance_mm: clear.is_finite().then_some(clear),
         mean_d_tr_mm: eps.iter().map(|x| x.d_tr).sum::<f64>() / n,
         path_length_mm: eps.iter().map(|x| x.path).sum::<f64>() / n,
         steps_to_goal: (!reached.is_empty())
             .then(|| reached.iter().sum::<f64>() / reached.len() as f64),
+        never_appeared: eps
+            .iter()
+            .map(|x| x.hidden.map(usize::from))
+            .sum::<Option<usize>>(),
+        step_time_us: Some(eps.iter().map(|x| x.step_us).sum::<f64>() / n),
         agent1_share: if a1 + a2 > 0 {
             a1 as f64 / (a1 + a2) as f64
         } else {
@@ -250,6 +299,19 @@ pub fn summarize(run_dir: &Path) -> Result<Vec<GroupStats>, ReportError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_wilson_interval_matches_reference_values_and_stays_inside_zero_one() {
+        let (lo, hi) = wilson95(1, 50);
+        assert!(
+            (lo - 0.00354).abs() < 1e-4 && (hi - 0.10499).abs() < 1e-4,
+            "{lo} {hi}"
+        );
+        let (lo, hi) = wilson95(0, 200);
+        assert_eq!(lo, 0.0);
+        assert!((hi - 0.01884).abs() < 1e-4, "{hi}");
+        assert_eq!(wilson95(200, 200).1, 1.0);
+    }
 
     #[test]
     fn the_student_t_quantile_is_exact_for_every_sample_size() {

@@ -72,6 +72,27 @@ pub fn markdown(stats: &[GroupStats]) -> String {
             ax[0].0, ax[0].1, ax[1].0, ax[1].1, ax[2].0, ax[2].1
         ));
     }
+    let hidden: Vec<String> = stats
+        .iter()
+        .filter(|g| g.never_appeared.is_some_and(|n| n > 0))
+        .map(|g| {
+            format!(
+                "{} {} {} {}: {} of {}",
+                g.key.scenario,
+                g.key.cell,
+                g.key.controller,
+                g.key.variant,
+                g.never_appeared.unwrap_or(0),
+                g.episodes
+            )
+        })
+        .collect();
+    if !hidden.is_empty() {
+        s.push_str(&format!(
+            "\nObstacle never appeared (held back by the run-time appearance gate, `env.episode.appear_clearance_m`; nothing was avoided in these episodes): {}.\n",
+            hidden.join("; ")
+        ));
+    }
     let multi: Vec<_> = stats
         .iter()
         .filter(|g| g.seeds_e_mean_mm.is_some())
@@ -89,6 +110,78 @@ pub fn markdown(stats: &[GroupStats]) -> String {
             ));
         }
         s.push('\n');
+    }
+    s.push_str(&leaderboard(stats));
+    s
+}
+
+/// The leaderboard of every (scenario, cell) whose run has the straight line with the
+/// obstacle: the suite's difficulty (how often the straight line touches) above a table of every
+/// controller's episodes with the obstacle, best benchmark success first. Empty otherwise.
+pub fn leaderboard(stats: &[GroupStats]) -> String {
+    let mut s = String::new();
+    let mut cells: Vec<(&str, &str, &str)> = stats
+        .iter()
+        .map(|g| {
+            (
+                g.key.scenario.as_str(),
+                g.key.cell.as_str(),
+                g.key.cell_label.as_str(),
+            )
+        })
+        .collect();
+    cells.dedup();
+    let pct = |x: Option<f64>| x.map_or("–".to_string(), |v| format!("{:.1} %", v * 100.0));
+    let mm = |x: Option<f64>| x.map_or("–".to_string(), |v| format!("{v:.2}"));
+    for (scenario, cell, label) in cells {
+        let with: Vec<&GroupStats> = stats
+            .iter()
+            .filter(|g| {
+                g.key.scenario == scenario
+                    && g.key.cell == cell
+                    && g.key.variant != "without_obstacle"
+            })
+            .collect();
+        let Some(line) = with.iter().find(|g| g.key.controller == "straight_line") else {
+            continue;
+        };
+        if s.is_empty() {
+            s.push_str("\n## Leaderboards\n\nPer scenario and cell, the episodes with the obstacle. Difficulty = how often the scripted straight line touches the obstacle. Success = e < 10 mm and no contact; collisions with their Wilson 95 % interval; stuck = e > 50 mm; e over all episodes and over the collision-free ones (mm); path = mean TCP path length (mm); to goal = mean first step within 10 mm; step = mean wall time per control step (µs, this machine).\n");
+        }
+        s.push_str(&format!(
+            "\n### {scenario} · {cell}{}\n\nDifficulty: the straight line touches in {} of {} episodes ({:.1} %).\n\n| controller | success | collisions (95 % CI) | stuck | e mean ± σ | max e | e mean, no contact | path | to goal | step |\n|---|---|---|---|---|---|---|---|---|---|\n",
+            if label.is_empty() { String::new() } else { format!(" ({label})") },
+            line.collisions,
+            line.episodes,
+            line.collision_rate * 100.0
+        ));
+        let mut rows = with.clone();
+        rows.sort_by(|a, b| {
+            b.clean_success_rate
+                .unwrap_or(0.0)
+                .total_cmp(&a.clean_success_rate.unwrap_or(0.0))
+                .then(a.collisions.cmp(&b.collisions))
+                .then(a.key.controller.cmp(&b.key.controller))
+        });
+        for g in rows {
+            s.push_str(&format!(
+                "| {} | {} | {} / {} ({:.1}–{:.1} %) | {} | {:.2} ± {:.2} | {:.2} | {} | {:.0} | {} | {} |\n",
+                g.key.controller,
+                pct(g.clean_success_rate),
+                g.collisions,
+                g.episodes,
+                g.collision_ci95_lo * 100.0,
+                g.collision_ci95_hi * 100.0,
+                pct(g.stuck_rate),
+                g.e_mean_mm,
+                g.e_std_mm,
+                g.e_max_mm,
+                mm(g.e_mean_clear_mm),
+                g.path_length_mm,
+                g.steps_to_goal.map_or("–".to_string(), |v| format!("{v:.1}")),
+                g.step_time_us.map_or("–".to_string(), |v| format!("{v:.0}")),
+            ));
+        }
     }
     s
 }

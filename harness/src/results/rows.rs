@@ -81,6 +81,10 @@ pub struct EpisodeRow {
     pub mean_d_tr_m: f64,
     /// First step within 10 mm of the goal; −1 when never.
     pub steps_to_goal: i64,
+    /// Step at which the first obstacle appeared (0 = from the start); −1 when none did.
+    pub first_appeared_step: i64,
+    /// Obstacles of the episode that never appeared.
+    pub never_appeared: u32,
     /// Wall time of the episode (s).
     pub wall_s: f64,
 }
@@ -129,6 +133,8 @@ pub fn episodes_frame(rows: &[EpisodeRow]) -> Result<DataFrame, String> {
         col!(rows, "agent2_steps", |r| r.agent2_steps),
         col!(rows, "mean_d_tr_m", |r| r.mean_d_tr_m),
         col!(rows, "steps_to_goal", |r| r.steps_to_goal),
+        col!(rows, "first_appeared_step", |r| r.first_appeared_step),
+        col!(rows, "never_appeared", |r| r.never_appeared),
         col!(rows, "wall_s", |r| r.wall_s),
     ])
     .map_err(|e| e.to_string())

@@ -61,6 +61,26 @@ pub struct GroupStats {
     pub collisions: usize,
     /// Share of episodes with contact.
     pub collision_rate: f64,
+    /// Lower end of the Wilson 95 % interval of the collision rate.
+    #[serde(default)]
+    pub collision_ci95_lo: f64,
+    /// Upper end of that interval.
+    #[serde(default)]
+    pub collision_ci95_hi: f64,
+    /// Share of episodes that end within 10 mm of the goal without any contact: the
+    /// benchmark's success (null in summaries written before it was counted, as for the
+    /// other fields below that older summaries lack).
+    #[serde(default)]
+    pub clean_success_rate: Option<f64>,
+    /// Share of episodes that end more than 50 mm from the goal (stuck or lost).
+    #[serde(default)]
+    pub stuck_rate: Option<f64>,
+    /// Mean e over the episodes without contact (mm); null when every episode had one.
+    #[serde(default)]
+    pub e_mean_clear_mm: Option<f64>,
+    /// Max e over the episodes without contact (mm); null when every episode had one.
+    #[serde(default)]
+    pub e_max_clear_mm: Option<f64>,
     /// Smallest link clearance over the episodes with an obstacle (mm); null when none had one.
     pub min_clearance_mm: Option<f64>,
     /// Mean over episodes of the mean TCP distance from the start–goal line (mm).
@@ -70,8 +90,17 @@ pub struct GroupStats {
     /// Mean first step within 10 mm of the goal, over the episodes that got there (steps);
     /// null when none did.
     pub steps_to_goal: Option<f64>,
+    /// Episodes in which an obstacle of the test set never appeared (a run-time appearance
+    /// gate held it back, so nothing was avoided); null for result files that predate the
+    /// count.
+    #[serde(default)]
+    pub never_appeared: Option<usize>,
     /// Share of steps taken by Agent#1 (two-agent controllers; 0 otherwise).
     pub agent1_share: f64,
+    /// Mean wall time per control step (µs): the controller and the environment together, on
+    /// the machine that ran it (not deterministic; never a regression metric).
+    #[serde(default)]
+    pub step_time_us: Option<f64>,
     /// Across seeds (null with fewer than two): mean over seeds of each seed's mean e (mm).
     pub seeds_e_mean_mm: Option<f64>,
     /// 95 % Student-t half-width of that mean (mm).

@@ -417,6 +417,7 @@ pub fn build_controller(
         control_dt_s: sc.env.control.control_dt_s,
         decision: sc.decision,
         shield: sc.shield,
+        potential_field: sc.potential_field,
         actor: &actor,
     };
     control::build(spec, &ctx)
@@ -552,6 +553,8 @@ fn episode_row(
         agent2_steps: r.agent_steps[1],
         mean_d_tr_m: r.mean_d_tr_m,
         steps_to_goal: r.steps_to_goal.map_or(-1, i64::from),
+        first_appeared_step: r.appeared_steps.first().map_or(-1, |&t| i64::from(t)),
+        never_appeared: r.never_appeared,
         wall_s: r.wall_s,
     }
 }

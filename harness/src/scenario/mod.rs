@@ -6,6 +6,8 @@
 //! environment. Unknown fields and wrong types are rejected with file, line and column; values
 //! are validated with the field path.
 
+pub mod benchmark;
+pub mod reference;
 pub mod testset;
 
 use serde::{Deserialize, Serialize};
@@ -13,6 +15,7 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
 use crate::config::{ConfigError, EnvConfig};
+use crate::control::potential_field::PotentialFieldConfig;
 use crate::control::shield::ShieldConfig;
 use crate::control::ControllerSpec;
 use crate::env::EpisodeSpec;
@@ -121,7 +124,8 @@ impl AgentSpec {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct EvalSpec {
-    /// Controllers: `straight_line` (scripted baseline), `agent:<name>`, or
+    /// Controllers: `straight_line` (scripted baseline), `potential_field` (classical reactive
+    /// baseline), `agent:<name>`, or
     /// `two_agent:<avoider>,<reacher>` (the decision block over two agents), each optionally
     /// `shielded:`.
     pub controllers: Vec<ControllerSpec>,
@@ -201,6 +205,10 @@ pub struct Scenario {
     /// [`ShieldConfig`]); not written into frozen configurations while default.
     #[serde(default, skip_serializing_if = "ShieldConfig::is_default")]
     pub shield: ShieldConfig,
+    /// The gains of `potential_field` controllers (see [`PotentialFieldConfig`]); not written
+    /// into frozen configurations while default.
+    #[serde(default, skip_serializing_if = "PotentialFieldConfig::is_default")]
+    pub potential_field: PotentialFieldConfig,
     /// Regression rules.
     #[serde(default)]
     pub regress: Vec<RegressRule>,
@@ -523,6 +531,7 @@ impl Scenario {
             validate_eval(&self.eval, &names, &self.env),
             validate_decision(&self.decision),
             validate_shield(&self.shield),
+            self.potential_field.validate(),
             validate_sweep(&self.sweep),
             validate_regress(&self.regress, &self.eval.controllers),
         ]

@@ -54,15 +54,119 @@ pub fn to_csv(episodes: &[EpisodeSpec]) -> String {
 pub fn read_csv(path: &Path, env: &EnvConfig) -> Result<Vec<EpisodeSpec>, ScenarioError> {
     let text = std::fs::read_to_string(path)
         .map_err(|e| ScenarioError::new(path, "testset.file", "a readable CSV file", e))?;
-    parse_csv(path, &text, env)
+    let rows = parse_rows(path, &text, env)?;
+    check_geometry(path, &rows, env)?;
+    Ok(rows.into_iter().map(|(_, e)| e).collect())
 }
 
-/// Parses test-set CSV text; `path` is used in errors.
+/// Refuses rows no controller can solve cleanly, as the generator would: a start or goal the
+/// arm cannot reach with the fixed tool orientation, a goal inside or touching an obstacle, an
+/// arm posed at the goal that touches one (where a moving one ends), or a start pose touching
+/// an obstacle present from step 0. The error names the file, the line and the columns.
+fn check_geometry(
+    path: &Path,
+    rows: &[(usize, EpisodeSpec)],
+    env: &EnvConfig,
+) -> Result<(), ScenarioError> {
+    use super::reference::ReferenceModel;
+    use nalgebra::Vector3;
+    if rows.iter().all(|(_, e)| e.obstacles.is_empty()) {
+        return Ok(());
+    }
+    let reference = ReferenceModel::new(env).map_err(|e| {
+        ScenarioError::new(
+            path,
+            "env.robot",
+            "a robot the test set can be checked on",
+            e,
+        )
+    })?;
+    let at = |line: usize, field: &str, expected: &str, found: String| ScenarioError {
+        file: path.to_path_buf(),
+        line: Some((line, 1)),
+        field: field.to_string(),
+        expected: expected.to_string(),
+        found,
+    };
+    let end = env.episode.max_steps;
+    for (ln, e) in rows.iter().filter(|(_, e)| !e.obstacles.is_empty()) {
+        let mut scene = crate::sim::obstacle::Scene::new(
+            e.obstacles
+                .iter()
+                .map(|o| ObstacleSpec {
+                    appear_step: 0,
+                    appear_after: None,
+                    ..o.clone()
+                })
+                .collect(),
+        );
+        scene.update(end, env.control.control_dt_s);
+        if scene
+            .distance_to_point(&Vector3::from(e.goal_m))
+            .is_some_and(|d| d <= 0.0)
+        {
+            return Err(at(
+                *ln,
+                "goal_x/y/z",
+                "a goal outside every obstacle",
+                format!("{:?}, inside or on the obstacle", e.goal_m),
+            ));
+        }
+        let pose = |name: &str, p: [f64; 3]| {
+            reference.pose_at(p).ok_or_else(|| {
+                at(
+                    *ln,
+                    &format!("{name}_x/y/z"),
+                    "a point the arm reaches with the fixed tool orientation",
+                    format!("{p:?}"),
+                )
+            })
+        };
+        let (q_goal, q_start) = (pose("goal", e.goal_m)?, pose("start", e.start_m)?);
+        if reference.clearance(&q_goal, &e.obstacles, end).contact {
+            return Err(at(
+                *ln,
+                "goal_x/y/z",
+                "a goal whose arm pose touches no obstacle",
+                format!("{:?}: the arm posed there touches the obstacle", e.goal_m),
+            ));
+        }
+        let at_start: Vec<ObstacleSpec> = e
+            .obstacles
+            .iter()
+            .filter(|o| o.appear_step == 0)
+            .cloned()
+            .collect();
+        if !at_start.is_empty() && reference.clearance(&q_start, &at_start, 0).contact {
+            return Err(at(
+                *ln,
+                "start_x/y/z",
+                "a start whose arm pose touches no obstacle present from step 0",
+                format!("{:?}: the arm posed there touches the obstacle", e.start_m),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Parses test-set CSV text (columns and values only, no geometry); `path` is used in errors.
 pub fn parse_csv(
     path: &Path,
     text: &str,
     env: &EnvConfig,
 ) -> Result<Vec<EpisodeSpec>, ScenarioError> {
+    Ok(parse_rows(path, text, env)?
+        .into_iter()
+        .map(|(_, e)| e)
+        .collect())
+}
+
+/// [`parse_csv`] with each episode's 1-based line number.
+fn parse_rows(
+    path: &Path,
+    text: &str,
+    env: &EnvConfig,
+) -> Result<Vec<(usize, EpisodeSpec)>, ScenarioError> {
     let at =
         |line: usize, field: &str, expected: &str, found: &dyn std::fmt::Display| ScenarioError {
             file: path.to_path_buf(),
@@ -144,23 +248,26 @@ pub fn parse_csv(
             return Err(at(ln, "obstacle_present", "0 or 1", &present));
         }
         let appear = int(11)?;
-        out.push(EpisodeSpec {
-            start_m: start,
-            goal_m: goal,
-            obstacles: if present == 1 {
-                vec![ObstacleSpec {
-                    shape: env.episode.obstacle_shape.clone(),
-                    position_m: obstacle,
-                    yaw_rad: 0.0,
-                    appear_step: appear,
-                    velocity_mps: [0.0; 3],
-                    move_steps: None,
-                    appear_after: None,
-                }]
-            } else {
-                vec![]
+        out.push((
+            ln,
+            EpisodeSpec {
+                start_m: start,
+                goal_m: goal,
+                obstacles: if present == 1 {
+                    vec![ObstacleSpec {
+                        shape: env.episode.obstacle_shape.clone(),
+                        position_m: obstacle,
+                        yaw_rad: 0.0,
+                        appear_step: appear,
+                        velocity_mps: [0.0; 3],
+                        move_steps: None,
+                        appear_after: None,
+                    }]
+                } else {
+                    vec![]
+                },
             },
-        });
+        ));
     }
     if out.is_empty() {
         return Err(at(hl + 1, "rows", "at least one episode", &"none"));
@@ -224,10 +331,45 @@ pub struct TestsetArgs {
     /// (the paper's Table 2 protocol); `--n` is then ignored.
     #[arg(long)]
     pub keep_start_goal: Option<PathBuf>,
+    /// Benchmark rules: keep only episodes that are fair against the reference arm (the
+    /// straight line): its start pose and, at the obstacle's appearance step, every link at
+    /// least `--appear-margin-m` from the obstacle, and the goal pose touching nothing. The
+    /// counts of candidates and rejections go to `<out stem>.draws.json` (stderr without
+    /// `--out`).
+    #[arg(long)]
+    pub benchmark: bool,
+    /// Benchmark rules, and keep only episodes in which the straight line touches the
+    /// obstacle (first at step 3 or later).
+    #[arg(long)]
+    pub require_avoidance: bool,
+    /// `--require-avoidance`, with each obstacle appearing mid-path: at the largest step ≥ 2
+    /// at which the reference arm is still `--appear-margin-m` away.
+    #[arg(long)]
+    pub sudden: bool,
+    /// The benchmark rules' clearance (m).
+    #[arg(long, default_value_t = 0.10)]
+    pub appear_margin_m: f64,
 }
 
-/// The test set `a` asks for, as CSV text.
-pub fn generate(a: &TestsetArgs) -> Result<String, ScenarioError> {
+impl TestsetArgs {
+    /// The benchmark filter the flags ask for, if any.
+    pub fn filter(&self) -> Option<super::benchmark::EpisodeFilter> {
+        (self.benchmark || self.require_avoidance || self.sudden).then(|| {
+            super::benchmark::EpisodeFilter {
+                appear_margin_m: self.appear_margin_m,
+                require_avoidance: self.require_avoidance || self.sudden,
+                sudden: self.sudden,
+                ..Default::default()
+            }
+        })
+    }
+}
+
+/// A generated test set as CSV text, and how it was drawn when benchmark rules applied.
+pub type Generated = (String, Option<super::benchmark::DrawReport>);
+
+/// The test set `a` asks for.
+pub fn generate(a: &TestsetArgs) -> Result<Generated, ScenarioError> {
     let mut cfg = match &a.scenario {
         Some(p) => super::load(p, &[])?.env,
         None => EnvConfig::paper(),
@@ -245,11 +387,42 @@ pub fn generate(a: &TestsetArgs) -> Result<String, ScenarioError> {
             e,
         )
     };
-    let set = match &a.keep_start_goal {
-        Some(file) => {
-            redraw_testset_obstacles(&cfg, &read_csv(file, &cfg)?, a.seed).map_err(failed)?
+    if !(a.appear_margin_m >= 0.0 && a.appear_margin_m.is_finite()) {
+        return Err(ScenarioError::new(
+            &origin,
+            "--appear-margin-m",
+            "a non-negative distance (m)",
+            a.appear_margin_m,
+        ));
+    }
+    let (set, report) = match (&a.keep_start_goal, a.filter()) {
+        (Some(_), Some(_)) => {
+            return Err(ScenarioError::new(
+                &origin,
+                "--keep-start-goal",
+                "no benchmark flags with it (the starts and goals are given)",
+                "--benchmark, --require-avoidance or --sudden",
+            ))
         }
-        None => generate_testset(&cfg, a.n, a.seed).map_err(failed)?,
+        (Some(file), None) => (
+            redraw_testset_obstacles(&cfg, &read_csv(file, &cfg)?, a.seed).map_err(failed)?,
+            None,
+        ),
+        (None, Some(f)) => {
+            let (set, report) =
+                super::benchmark::generate(&cfg, a.n, a.seed, &f).map_err(failed)?;
+            (set, Some(report))
+        }
+        (None, None) => (generate_testset(&cfg, a.n, a.seed).map_err(failed)?, None),
     };
-    Ok(to_csv(&set))
+    Ok((to_csv(&set), report))
+}
+
+/// Where the draw report of a test set written to `out` goes: `<stem>.draws.json` beside it.
+pub fn draws_path(out: &Path) -> PathBuf {
+    let stem = out
+        .file_stem()
+        .and_then(|s| s.to_str())
+        .unwrap_or("testset");
+    out.with_file_name(format!("{stem}.draws.json"))
 }

@@ -1,0 +1,203 @@
+//! Benchmark test sets: Algorithm 1's episodes kept only when the reference arm
+//! ([`super::reference`]) says they are fair and, on request, that they need avoidance. Every
+//! candidate Algorithm 1 draws is either kept or rejected for exactly one reason, and the
+//! counts are reported beside the test set.
+//!
+//! The rules, in order (the first that fails names the rejection):
+//! 1. an obstacle (when avoidance is required);
+//! 2. the straight line runs and the goal is reachable with the fixed tool orientation;
+//! 3. the arm posed at the goal touches no obstacle (wherever a moving one ends);
+//! 4. the start pose is at least `appear_margin_m` from every obstacle;
+//! 5. with avoidance required: the straight line touches an obstacle, first at step
+//!    `min_contact_step` or later;
+//! 6. the appearance step: as drawn, where the reference arm must be at least `appear_margin_m`
+//!    from the obstacle; or, `sudden`, the largest step from `min_appear_step` on, before the
+//!    first contact, at which it still is (then every obstacle of the episode appears there).
+
+use serde::Serialize;
+use std::collections::BTreeMap;
+
+use super::reference::{ReferenceModel, StepClearance};
+use crate::config::EnvConfig;
+use crate::env::{EpisodeSpec, ReachAvoidEnv};
+
+/// What a benchmark test set requires of its episodes.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct EpisodeFilter {
+    /// Clearance (m) between the obstacle and every link of the reference arm at the
+    /// obstacle's appearance step, and of the start pose.
+    pub appear_margin_m: f64,
+    /// Keep only episodes in which the straight line touches an obstacle.
+    pub require_avoidance: bool,
+    /// Earliest step of the straight line's first contact (a contact within a step or two of
+    /// the start leaves no room to avoid).
+    pub min_contact_step: u32,
+    /// The obstacle appears mid-path: at the largest step at which the reference arm is still
+    /// `appear_margin_m` away.
+    pub sudden: bool,
+    /// Earliest appearance step of a sudden obstacle.
+    pub min_appear_step: u32,
+}
+
+impl Default for EpisodeFilter {
+    fn default() -> Self {
+        Self {
+            appear_margin_m: 0.10,
+            require_avoidance: false,
+            min_contact_step: 3,
+            sudden: false,
+            min_appear_step: 2,
+        }
+    }
+}
+
+/// Why a candidate was rejected (one reason per candidate).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Rejection {
+    /// Avoidance is required but the episode has no obstacle.
+    NoObstacle,
+    /// The straight line could not be run, or the goal pose has no IK solution.
+    Unreachable,
+    /// The arm posed at the goal touches an obstacle: no controller can end clear.
+    GoalPoseTouches,
+    /// The start pose is closer to an obstacle than the margin.
+    StartTooClose,
+    /// The straight line never touches an obstacle.
+    LineClear,
+    /// The straight line touches before `min_contact_step`.
+    ContactTooEarly,
+    /// The reference arm is within the margin at the appearance step (or, sudden, at every
+    /// step from `min_appear_step` to the first contact).
+    NoFairAppearance,
+}
+
+impl Rejection {
+    /// The name used in the draw report.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::NoObstacle => "no_obstacle",
+            Self::Unreachable => "unreachable",
+            Self::GoalPoseTouches => "goal_pose_touches_obstacle",
+            Self::StartTooClose => "start_within_margin",
+            Self::LineClear => "straight_line_does_not_touch",
+            Self::ContactTooEarly => "straight_line_touches_too_early",
+            Self::NoFairAppearance => "no_appearance_step_with_margin",
+        }
+    }
+}
+
+/// How a filtered test set was drawn: written beside it as `<name>.draws.json`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct DrawReport {
+    /// Generator seed.
+    pub seed: u64,
+    /// The rules applied.
+    pub filter: EpisodeFilter,
+    /// Episodes Algorithm 1 drew.
+    pub candidates: usize,
+    /// Episodes kept.
+    pub kept: usize,
+    /// Episodes rejected (`candidates − kept`).
+    pub rejected: usize,
+    /// Rejections per reason; they add up to `rejected`.
+    pub reasons: BTreeMap<String, usize>,
+}
+
+/// Checks one candidate against the rules; returns it with its appearance step fixed.
+pub fn admit(
+    reference: &mut ReferenceModel,
+    filter: &EpisodeFilter,
+    ep: &EpisodeSpec,
+) -> Result<EpisodeSpec, Rejection> {
+    if ep.obstacles.is_empty() {
+        return if filter.require_avoidance {
+            Err(Rejection::NoObstacle)
+        } else {
+            Ok(ep.clone())
+        };
+    }
+    let arm = reference.arm(ep).map_err(|_| Rejection::Unreachable)?;
+    let goal_pose = arm.goal_pose.as_ref().ok_or(Rejection::Unreachable)?;
+    let end = reference.max_steps();
+    if reference.clearance(goal_pose, &ep.obstacles, end).contact {
+        return Err(Rejection::GoalPoseTouches);
+    }
+    let clear: Vec<StepClearance> = reference.along(&arm, &ep.obstacles);
+    let fair = |t: usize| clear[t].min_link_dist_m >= filter.appear_margin_m;
+    if !fair(0) {
+        return Err(Rejection::StartTooClose);
+    }
+    let first_contact = clear.iter().position(|c| c.contact);
+    if filter.require_avoidance {
+        match first_contact {
+            None => return Err(Rejection::LineClear),
+            Some(c) if (c as u32) < filter.min_contact_step => {
+                return Err(Rejection::ContactTooEarly)
+            }
+            Some(_) => {}
+        }
+    }
+    let mut out = ep.clone();
+    if filter.sudden {
+        let until = first_contact.unwrap_or(clear.len());
+        let from = filter.min_appear_step as usize;
+        let k = (from..until)
+            .rev()
+            .find(|&t| fair(t))
+            .ok_or(Rejection::NoFairAppearance)?;
+        for o in &mut out.obstacles {
+            o.appear_step = k as u32;
+        }
+    } else {
+        for o in &ep.obstacles {
+            let k = (o.appear_step as usize).min(clear.len() - 1);
+            if !fair(k) {
+                return Err(Rejection::NoFairAppearance);
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// Draws episodes with Algorithm 1 from `seed` until `n` pass the filter.
+pub fn generate(
+    cfg: &EnvConfig,
+    n: usize,
+    seed: u64,
+    filter: &EpisodeFilter,
+) -> Result<(Vec<EpisodeSpec>, DrawReport), super::testset::TestsetError> {
+    let mut env = ReachAvoidEnv::new(cfg.clone(), seed)?;
+    let mut reference = ReferenceModel::new(cfg)?;
+    let mut kept = Vec::with_capacity(n);
+    let mut reasons: BTreeMap<String, usize> = BTreeMap::new();
+    let mut candidates = 0;
+    // A generous bound: a filter that keeps almost nothing is a configuration error, not a
+    // loop that never ends.
+    let limit = 1000 * n.max(1);
+    while kept.len() < n {
+        if candidates >= limit {
+            return Err(super::testset::TestsetError::Env(agents::EnvError::Failed(
+                format!(
+                    "only {} of {n} episodes passed the filter in {candidates} candidates \
+                     ({reasons:?}); relax the filter or the episode rules",
+                    kept.len()
+                ),
+            )));
+        }
+        let ep = env.sample_episode()?;
+        candidates += 1;
+        match admit(&mut reference, filter, &ep) {
+            Ok(e) => kept.push(e),
+            Err(r) => *reasons.entry(r.name().to_string()).or_default() += 1,
+        }
+    }
+    let report = DrawReport {
+        seed,
+        filter: *filter,
+        candidates,
+        kept: kept.len(),
+        rejected: candidates - kept.len(),
+        reasons,
+    };
+    Ok((kept, report))
+}

@@ -181,7 +181,7 @@ pub struct HeadArgs {
 
 /// The head stream `a` describes: the episode's obstacles, all present, seen from the TCP.
 pub fn head_stream(a: &HeadArgs) -> Result<super::head::HeadStream, EmulateError> {
-    use crate::sim::obstacle::{ObstacleSpec, Scene};
+    use crate::sim::obstacle::Scene;
     let (sc, env) = a.setting.load()?;
     let episode = match (&sc, &a.setting.scenario) {
         (Some(s), Some(f)) => s
@@ -204,18 +204,7 @@ pub fn head_stream(a: &HeadArgs) -> Result<super::head::HeadStream, EmulateError
         _ => return Err(config("--tcp-m: expected x,y,z (m)")),
     };
     let tcp = nalgebra::Isometry3::from_parts(nalgebra::Translation3::new(p[0], p[1], p[2]), tool);
-    let mut scene = Scene::new(
-        episode
-            .obstacles
-            .iter()
-            .map(|o| ObstacleSpec {
-                appear_step: 0,
-                appear_after: None,
-                ..o.clone()
-            })
-            .collect(),
-    );
-    scene.update(0, 0.0);
+    let scene = Scene::all_present(&episode.obstacles, 0, 0.0);
     let head = crate::sim::tof::SensorHead::new(env.sensor_head.clone(), 1)
         .map_err(|e| config(format!("sensor_head.{}: {}", e.field, e.expected)))?;
     Ok(super::head::HeadStream {

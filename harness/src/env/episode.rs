@@ -141,20 +141,7 @@ fn ik_at(
 /// Whether any arm collider at joint angles `q` comes closer than `margin` (m; 0 = touches) to an
 /// obstacle of `scene`.
 fn arm_within(cfg: &EnvConfig, model: &RobotModel, scene: &Scene, q: &[f64], margin: f64) -> bool {
-    let mut frames = Vec::new();
-    model.frames(q, &mut frames);
-    let poses: Vec<_> = model
-        .shapes
-        .iter()
-        .map(|s| to_parry(&(frames[s.frame] * s.local)))
-        .collect();
-    let tcp = frames[model.dof()] * model.tool;
-    let m = scene.measure(
-        &tcp.translation.vector,
-        &model.shapes,
-        &poses,
-        cfg.absent_distance_m,
-    );
+    let m = crate::sim::measure_pose(model, scene, q, cfg.absent_distance_m);
     m.contact || m.min_link_dist_m < margin
 }
 

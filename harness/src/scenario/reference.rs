@@ -11,8 +11,9 @@ use crate::config::{load_robot, BuildError, EnvConfig, SimMode};
 use crate::control::straight_line::StraightLine;
 use crate::control::Policy;
 use crate::env::{EpisodeSpec, ReachAvoidEnv};
+use crate::sim::measure_pose;
 use crate::sim::obstacle::{ObstacleSpec, Scene};
-use crate::sim::robot::{to_parry, RobotModel};
+use crate::sim::robot::RobotModel;
 
 /// The reference arm's joint angles (rad) at every step of the straight line, the start pose
 /// first (index = step).
@@ -104,32 +105,8 @@ impl ReferenceModel {
     /// The clearance of joint angles `q` to `obstacles`, all taken as present and placed where
     /// they stand at `step`.
     pub fn clearance(&self, q: &[f64], obstacles: &[ObstacleSpec], step: u32) -> StepClearance {
-        let mut scene = Scene::new(
-            obstacles
-                .iter()
-                .map(|o| ObstacleSpec {
-                    appear_step: 0,
-                    appear_after: None,
-                    ..o.clone()
-                })
-                .collect(),
-        );
-        scene.update(step, self.cfg.control.control_dt_s);
-        let model = self.env.model();
-        let mut frames = Vec::new();
-        model.frames(q, &mut frames);
-        let poses: Vec<_> = model
-            .shapes
-            .iter()
-            .map(|s| to_parry(&(frames[s.frame] * s.local)))
-            .collect();
-        let tcp = frames[model.dof()] * model.tool;
-        let m = scene.measure(
-            &tcp.translation.vector,
-            &model.shapes,
-            &poses,
-            self.cfg.absent_distance_m,
-        );
+        let scene = Scene::all_present(obstacles, step, self.cfg.control.control_dt_s);
+        let m = measure_pose(self.env.model(), &scene, q, self.cfg.absent_distance_m);
         StepClearance {
             min_link_dist_m: m.min_link_dist_m,
             contact: m.contact,

@@ -90,17 +90,8 @@ fn check_geometry(
     };
     let end = env.episode.max_steps;
     for (ln, e) in rows.iter().filter(|(_, e)| !e.obstacles.is_empty()) {
-        let mut scene = crate::sim::obstacle::Scene::new(
-            e.obstacles
-                .iter()
-                .map(|o| ObstacleSpec {
-                    appear_step: 0,
-                    appear_after: None,
-                    ..o.clone()
-                })
-                .collect(),
-        );
-        scene.update(end, env.control.control_dt_s);
+        let scene =
+            crate::sim::obstacle::Scene::all_present(&e.obstacles, end, env.control.control_dt_s);
         if scene
             .distance_to_point(&Vector3::from(e.goal_m))
             .is_some_and(|d| d <= 0.0)

@@ -25,6 +25,30 @@ pub enum SimMode {
     Physics,
 }
 
+/// `d_obs`, contact and link clearance of `model` posed at joint angles `q` (rad) against the
+/// present obstacles of `scene` (`absent_distance_m` when none is present).
+pub fn measure_pose(
+    model: &RobotModel,
+    scene: &obstacle::Scene,
+    q: &[f64],
+    absent_distance_m: f64,
+) -> obstacle::Measurement {
+    let mut frames = Vec::new();
+    model.frames(q, &mut frames);
+    let poses: Vec<_> = model
+        .shapes
+        .iter()
+        .map(|s| to_parry(&(frames[s.frame] * s.local)))
+        .collect();
+    let tcp = frames[model.dof()] * model.tool;
+    scene.measure(
+        &tcp.translation.vector,
+        &model.shapes,
+        &poses,
+        absent_distance_m,
+    )
+}
+
 /// URDF text of the built-in robots, by name.
 pub fn builtin_robot(name: &str) -> Option<&'static str> {
     match name {

@@ -363,6 +363,24 @@ impl Scene {
         scene
     }
 
+    /// A scene of `specs` all present from the start (no appearance step, no waiting), placed
+    /// where they stand at `step` (time `step · dt_s`): the scene that checks a pose against
+    /// every obstacle of an episode.
+    pub fn all_present(specs: &[ObstacleSpec], step: u32, dt_s: f64) -> Self {
+        let mut scene = Self::new(
+            specs
+                .iter()
+                .map(|o| ObstacleSpec {
+                    appear_step: 0,
+                    appear_after: None,
+                    ..o.clone()
+                })
+                .collect(),
+        );
+        scene.update(step, dt_s);
+        scene
+    }
+
     /// Whether obstacle `i` has appeared.
     pub fn has_appeared(&self, i: usize) -> bool {
         self.appeared.get(i).copied().unwrap_or(false)

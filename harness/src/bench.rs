@@ -84,6 +84,16 @@ pub enum BenchCmd {
         #[arg(long, default_value_t = 5_000)]
         steps: u64,
     },
+    /// The `rrt_connect` planner on a scenario's test set (kinematic mode): how often it
+    /// finds a path, its planning time per plan (median, max) and the executed paths' contacts.
+    Rrt {
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+        /// Scenario whose environment, test set and `[rrt_connect]` settings are used.
+        #[arg(long, default_value = "scenarios/benchmark/static.toml")]
+        scenario: std::path::PathBuf,
+    },
     /// Our damped-least-squares IK against rapier's multibody IK on random workspace targets.
     Ik {
         /// Print JSON.
@@ -140,6 +150,10 @@ pub fn run(cmd: &BenchCmd) -> Result<serde_json::Value, BenchError> {
         BenchCmd::Train { steps, .. } => {
             let b = bench_train(*steps, 3)?;
             serde_json::json!({ "bench": "train", "threads": 1, "result": b })
+        }
+        BenchCmd::Rrt { scenario, .. } => {
+            let b = bench_rrt(scenario)?;
+            serde_json::json!({ "bench": "rrt", "threads": 1, "result": b })
         }
         BenchCmd::Ik { targets, .. } => {
             let b = bench_ik(*targets, 11)?;
@@ -603,5 +617,85 @@ pub fn bench_train(steps: u64, seed: u64) -> Result<TrainBench, BenchError> {
         env_steps_per_s: steps as f64 / el,
         seconds: el,
         sb3_reference_steps_per_s: 50.0,
+    })
+}
+
+/// Result of `harness bench rrt`.
+#[derive(Debug, Clone, Serialize)]
+pub struct RrtBench {
+    /// Scenario name.
+    pub scenario: String,
+    /// Episodes run (the scenario's test set, kinematic mode).
+    pub episodes: usize,
+    /// Episodes whose first plan found a path.
+    pub first_plan_found: usize,
+    /// Share of episodes whose first plan found a path.
+    pub found_rate: f64,
+    /// Plans made (first plans and replans).
+    pub plans: usize,
+    /// Plans that found no path.
+    pub failures: usize,
+    /// Median planning time per plan (ms).
+    pub plan_ms_median: f64,
+    /// Largest planning time of a plan (ms).
+    pub plan_ms_max: f64,
+    /// Episodes whose executed path touched an obstacle.
+    pub contacts: usize,
+    /// Episodes that ended within 10 mm of the goal without contact.
+    pub clean_successes: usize,
+    /// Mean wall time per control step, planning included (µs).
+    pub us_per_step: f64,
+}
+
+/// Runs `rrt_connect` on the test set of `scenario` in kinematic mode.
+pub fn bench_rrt(scenario: &std::path::Path) -> Result<RrtBench, BenchError> {
+    use crate::control::rrt_connect::{EpisodeFeed, RrtConnect, RrtSetting};
+    let sc = crate::scenario::load(scenario, &[])?;
+    let episodes = sc.episodes(scenario)?;
+    let mut cfg = sc.env.clone();
+    cfg.control.mode = SimMode::Kinematic;
+    let mut env = ReachAvoidEnv::new(cfg.clone(), 0)?;
+    let model = std::sync::Arc::clone(env.model());
+    let setting = RrtSetting {
+        model,
+        tool: env.tool_rotation(),
+        home: env.home().to_vec(),
+        ik: cfg.robot.ik,
+        workspace: cfg.episode.workspace,
+        control_dt_s: cfg.control.control_dt_s,
+        max_step_m: cfg.control.max_step_m,
+        absent_distance_m: cfg.absent_distance_m,
+    };
+    let feed = EpisodeFeed::default();
+    let stats = std::rc::Rc::new(std::cell::RefCell::new(Default::default()));
+    let mut planner = RrtConnect::new(
+        sc.rrt_connect,
+        setting,
+        &cfg.observation.layout(),
+        feed.clone(),
+        0,
+        stats.clone(),
+    );
+    let t = Instant::now();
+    let res = crate::eval::evaluate_fed(&mut env, &episodes, &mut planner, None, Some(&feed))?;
+    let wall = t.elapsed().as_secs_f64();
+    let st = stats.borrow();
+    let mut times: Vec<f64> = st.plan_times_s.iter().map(|s| s * 1e3).collect();
+    let steps: u32 = res.iter().map(|r| r.steps).sum();
+    Ok(RrtBench {
+        scenario: sc.name.clone(),
+        episodes: res.len(),
+        first_plan_found: res.len() - st.first_plan_failures,
+        found_rate: (res.len() - st.first_plan_failures) as f64 / res.len().max(1) as f64,
+        plans: st.plans,
+        failures: st.failures,
+        plan_ms_max: times.iter().cloned().fold(0.0, f64::max),
+        plan_ms_median: median(&mut times),
+        contacts: res.iter().filter(|r| r.contact).count(),
+        clean_successes: res
+            .iter()
+            .filter(|r| !r.contact && r.final_error_m < crate::results::SUCCESS_M)
+            .count(),
+        us_per_step: wall * 1e6 / f64::from(steps.max(1)),
     })
 }

@@ -6,6 +6,7 @@ use agents::GoalEnv;
 use serde::Serialize;
 
 use crate::backend::Backend;
+use crate::control::rrt_connect::EpisodeFeed;
 use crate::control::Policy;
 use crate::env::{EpisodeSpec, ReachAvoidEnv};
 use crate::results::rows::{HeadReading, StepRow};
@@ -64,7 +65,19 @@ pub fn evaluate_recording<B: Backend>(
     env: &mut ReachAvoidEnv<B>,
     episodes: &[EpisodeSpec],
     ctrl: &mut dyn Policy,
+    steps_out: Option<&mut Vec<StepRow>>,
+) -> Result<Vec<EpisodeResult>, EnvError> {
+    evaluate_fed(env, episodes, ctrl, steps_out, None)
+}
+
+/// [`evaluate_recording`] that also puts each episode into `feed` before the controller's
+/// reset, for planners that know the obstacles ([`crate::control::rrt_connect`]).
+pub fn evaluate_fed<B: Backend>(
+    env: &mut ReachAvoidEnv<B>,
+    episodes: &[EpisodeSpec],
+    ctrl: &mut dyn Policy,
     mut steps_out: Option<&mut Vec<StepRow>>,
+    feed: Option<&EpisodeFeed>,
 ) -> Result<Vec<EpisodeResult>, EnvError> {
     let mut out = Vec::with_capacity(episodes.len());
     for (id, ep) in episodes.iter().enumerate() {
@@ -84,6 +97,9 @@ pub fn evaluate_recording<B: Backend>(
         let mut present = env.record().meas.present;
         let mut appeared_steps = vec![0; present];
         let start = env.record().tcp_m;
+        if let Some(f) = feed {
+            *f.borrow_mut() = Some(ep.clone());
+        }
         ctrl.reset();
         loop {
             let mut a = [0.0f32; 3];

@@ -117,3 +117,20 @@ fn a_sudden_obstacle_appears_at_the_step_the_test_set_fixes_whatever_the_control
         assert_eq!((x.never_appeared, y.never_appeared), (0, 0));
     }
 }
+
+#[test]
+fn rrt_connect_plans_every_static_suite_episode_and_its_executed_paths_never_touch() {
+    let file =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/benchmark/static.toml");
+    let b = harness::bench::bench_rrt(&file).unwrap();
+    assert_eq!(b.episodes, 200);
+    assert!(b.found_rate >= 0.99, "{b:?}");
+    assert_eq!(b.contacts, 0, "{b:?}");
+    assert!(b.clean_successes >= 198, "{b:?}");
+    // Seeded: the same episodes give the same outcome.
+    let again = harness::bench::bench_rrt(&file).unwrap();
+    assert_eq!(
+        (again.plans, again.failures, again.clean_successes),
+        (b.plans, b.failures, b.clean_successes)
+    );
+}

@@ -327,7 +327,9 @@ fn the_shield_keeps_the_sensor_head_system_off_the_pillar_it_touched_unshielded(
     let run = |spec: &str| {
         let mut env = ReachAvoidEnv::new(sc.env.clone(), job.seed).unwrap();
         let spec = spec.parse().unwrap();
-        let mut ctrl = harness::runner::build_controller(sc, &job.file, &job.dir, &spec).unwrap();
+        let feed = Default::default();
+        let mut ctrl =
+            harness::runner::build_controller(sc, &job.file, &job.dir, &spec, &feed, 0).unwrap();
         evaluate(&mut env, &episodes, ctrl.as_mut()).unwrap()
     };
     let plain = run("two_agent:avoid,reach");

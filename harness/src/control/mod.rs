@@ -2,12 +2,13 @@
 //! interface ([`Policy`], from the learning crate). A controller is named in
 //! `eval.controllers` ([`ControllerSpec`]) and built here from the scenario's settings; each
 //! kind lives in its own file: the scripted [`straight_line`], the [`learned`] agents and the
-//! two-agent system, the classical [`potential_field`], and the [`shield`] that wraps any of
-//! them. Controllers read observations
+//! two-agent system, the classical [`potential_field`], the [`rrt_connect`] planner, and the
+//! [`shield`] that wraps any of them. Controllers read observations
 //! through [`ObservationLayout`], never by literal index.
 
 pub mod learned;
 pub mod potential_field;
+pub mod rrt_connect;
 pub mod shield;
 pub mod spec;
 pub mod straight_line;
@@ -33,6 +34,14 @@ pub struct BuildContext<'a> {
     pub shield: shield::ShieldConfig,
     /// The gains of `potential_field`.
     pub potential_field: potential_field::PotentialFieldConfig,
+    /// The settings of `rrt_connect`.
+    pub rrt: rrt_connect::RrtConfig,
+    /// The environment (robot, workspace, control period) a planner plans in.
+    pub env: &'a crate::config::EnvConfig,
+    /// Where the evaluation loop puts each episode before it starts (read by planners).
+    pub feed: rrt_connect::EpisodeFeed,
+    /// Seed of the controllers' own random draws.
+    pub seed: u64,
     /// The actor network of the agent with this name (checked against the layout's length).
     pub actor: &'a dyn Fn(&str) -> Result<Mlp, String>,
 }
@@ -48,6 +57,31 @@ pub fn build(spec: &ControllerSpec, ctx: &BuildContext) -> Result<Box<dyn Policy
             potential_field::PotentialField::new(ctx.potential_field, &ctx.layout, ctx.max_step_m)
                 .ok_or_else(|| format!("{spec}: needs env.observation.obstacle_vector = true"))?,
         ),
+        ControllerSpec::RrtConnect => {
+            let model = std::sync::Arc::new(
+                crate::config::load_robot(&ctx.env.robot).map_err(|e| e.to_string())?,
+            );
+            let (home, tool) =
+                crate::config::home_and_tool(ctx.env, &model).map_err(|e| e.to_string())?;
+            let setting = rrt_connect::RrtSetting {
+                model,
+                tool,
+                home,
+                ik: ctx.env.robot.ik,
+                workspace: ctx.env.episode.workspace,
+                control_dt_s: ctx.control_dt_s,
+                max_step_m: ctx.max_step_m,
+                absent_distance_m: ctx.env.absent_distance_m,
+            };
+            Box::new(rrt_connect::RrtConnect::new(
+                ctx.rrt,
+                setting,
+                &ctx.layout,
+                ctx.feed.clone(),
+                ctx.seed,
+                Default::default(),
+            ))
+        }
         ControllerSpec::Agent(name) => Box::new(ActorPolicy::new((ctx.actor)(name)?)),
         ControllerSpec::TwoAgent { avoider, reacher } => Box::new(learned::two_agent(
             ctx.decision,

@@ -18,6 +18,9 @@ pub enum ControllerSpec {
     StraightLine,
     /// `potential_field`: the classical reactive baseline ([`super::potential_field`]).
     PotentialField,
+    /// `rrt_connect`: the sampling-based planner with knowledge of the obstacles
+    /// ([`super::rrt_connect`]).
+    RrtConnect,
     /// `agent:<name>`: the actor of the agent called `name`.
     Agent(String),
     /// `two_agent:<avoider>,<reacher>`: the paper's decision block over two agents.
@@ -32,7 +35,7 @@ pub enum ControllerSpec {
 }
 
 /// What a controller name may be, for error messages.
-pub const EXPECTED: &str = "straight_line, potential_field, agent:<name> or \
+pub const EXPECTED: &str = "straight_line, potential_field, rrt_connect, agent:<name> or \
                             two_agent:<avoider>,<reacher> naming [[agents]] entries, optionally \
                             prefixed by shielded:";
 
@@ -55,6 +58,8 @@ impl std::str::FromStr for ControllerSpec {
             Ok(Self::StraightLine)
         } else if s == "potential_field" {
             Ok(Self::PotentialField)
+        } else if s == "rrt_connect" {
+            Ok(Self::RrtConnect)
         } else if let Some(n) = s.strip_prefix("agent:").filter(|n| name_ok(n)) {
             Ok(Self::Agent(n.into()))
         } else if let Some((a, b)) = s
@@ -84,6 +89,7 @@ impl std::fmt::Display for ControllerSpec {
         match self {
             Self::StraightLine => write!(f, "straight_line"),
             Self::PotentialField => write!(f, "potential_field"),
+            Self::RrtConnect => write!(f, "rrt_connect"),
             Self::Agent(n) => write!(f, "agent:{n}"),
             Self::TwoAgent { avoider, reacher } => write!(f, "two_agent:{avoider},{reacher}"),
             Self::Shielded(c) => write!(f, "{SHIELDED_PREFIX}{c}"),
@@ -101,7 +107,7 @@ impl ControllerSpec {
     /// The agents the controller uses, in order.
     pub fn agents(&self) -> Vec<&str> {
         match self {
-            Self::StraightLine | Self::PotentialField => vec![],
+            Self::StraightLine | Self::PotentialField | Self::RrtConnect => vec![],
             Self::Agent(n) => vec![n],
             Self::TwoAgent { avoider, reacher } => vec![avoider, reacher],
             Self::Shielded(c) => c.agents(),
@@ -145,6 +151,7 @@ mod tests {
             "shielded:straight_line",
             "potential_field",
             "shielded:potential_field",
+            "rrt_connect",
         ] {
             let c: ControllerSpec = s.parse().unwrap();
             assert_eq!(c.to_string(), s);

@@ -18,7 +18,7 @@ use crate::backend::{self, Backend, BackendKind};
 use crate::config::{home_and_tool, load_robot};
 use crate::control::{self, ControllerSpec, Policy};
 use crate::env::{EpisodeSpec, ReachAvoidEnv};
-use crate::eval::{evaluate_recording, EpisodeResult};
+use crate::eval::{evaluate_fed, EpisodeResult};
 use crate::results::io::{read_json, write_atomic, write_json};
 use crate::results::obstacles::{EpisodeObstacles, Footprint, ObstacleOutline, ObstaclesFile};
 use crate::results::record::{Assignment, JobRecord, JobState, Provenance};
@@ -385,6 +385,8 @@ pub fn build_controller(
     file: &Path,
     dir: &Path,
     spec: &ControllerSpec,
+    feed: &control::rrt_connect::EpisodeFeed,
+    seed: u64,
 ) -> Result<Box<dyn Policy>, String> {
     let layout = sc.env.observation.layout();
     let obs_dim = layout.len;
@@ -418,6 +420,10 @@ pub fn build_controller(
         decision: sc.decision,
         shield: sc.shield,
         potential_field: sc.potential_field,
+        rrt: sc.rrt_connect,
+        env: &sc.env,
+        feed: feed.clone(),
+        seed,
         actor: &actor,
     };
     control::build(spec, &ctx)
@@ -445,7 +451,9 @@ fn run_eval(job: &Job) -> Result<(), String> {
     let mut steps = Vec::new();
     let mut hardware: Option<Box<dyn Backend>> = None;
     for controller in &sc.eval.controllers {
-        let mut ctrl = build_controller(sc, &job.file, &job.dir, controller)?;
+        let feed = control::rrt_connect::EpisodeFeed::default();
+        let seed = derive_seed(&[&sc.name, &job.cell.id, &job.seed.to_string(), "controller"]);
+        let mut ctrl = build_controller(sc, &job.file, &job.dir, controller, &feed, seed)?;
         let controller = controller.to_string();
         for (variant, eps) in &variants {
             let mut st = Vec::new();
@@ -453,7 +461,7 @@ fn run_eval(job: &Job) -> Result<(), String> {
             let res = if sc.backend.kind == BackendKind::Sim {
                 let mut env =
                     ReachAvoidEnv::new(sc.env.clone(), job.seed).map_err(|e| e.to_string())?;
-                evaluate_recording(&mut env, eps, ctrl.as_mut(), rec)
+                evaluate_fed(&mut env, eps, ctrl.as_mut(), rec, Some(&feed))
             } else {
                 // One hardware session for the whole job (a real controller's program runs
                 // once); reseeded per pass so each pass sees the noise a fresh one would.
@@ -473,7 +481,7 @@ fn run_eval(job: &Job) -> Result<(), String> {
                 };
                 let mut env = ReachAvoidEnv::with_backend(sc.env.clone(), model, backend, job.seed)
                     .map_err(|e| e.to_string())?;
-                let r = evaluate_recording(&mut env, eps, ctrl.as_mut(), rec);
+                let r = evaluate_fed(&mut env, eps, ctrl.as_mut(), rec, Some(&feed));
                 hardware = Some(env.into_backend());
                 r
             }

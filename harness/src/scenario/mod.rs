@@ -16,6 +16,7 @@ use std::path::{Path, PathBuf};
 
 use crate::config::{ConfigError, EnvConfig};
 use crate::control::potential_field::PotentialFieldConfig;
+use crate::control::rrt_connect::RrtConfig;
 use crate::control::shield::ShieldConfig;
 use crate::control::ControllerSpec;
 use crate::env::EpisodeSpec;
@@ -209,6 +210,10 @@ pub struct Scenario {
     /// into frozen configurations while default.
     #[serde(default, skip_serializing_if = "PotentialFieldConfig::is_default")]
     pub potential_field: PotentialFieldConfig,
+    /// The settings of `rrt_connect` controllers (see [`RrtConfig`]); not written into frozen
+    /// configurations while default.
+    #[serde(default, skip_serializing_if = "RrtConfig::is_default")]
+    pub rrt_connect: RrtConfig,
     /// Regression rules.
     #[serde(default)]
     pub regress: Vec<RegressRule>,
@@ -532,6 +537,7 @@ impl Scenario {
             validate_decision(&self.decision),
             validate_shield(&self.shield),
             self.potential_field.validate(),
+            self.rrt_connect.validate(),
             validate_sweep(&self.sweep),
             validate_regress(&self.regress, &self.eval.controllers),
         ]

@@ -134,3 +134,25 @@ fn rrt_connect_plans_every_static_suite_episode_and_its_executed_paths_never_tou
         (b.plans, b.failures, b.clean_successes)
     );
 }
+
+#[test]
+fn a_json_test_set_reads_back_and_a_goal_inside_an_obstacle_is_refused_naming_the_episode() {
+    let cfg = suite_env();
+    let filter = EpisodeFilter {
+        require_avoidance: true,
+        ..Default::default()
+    };
+    let (set, _) = generate(&cfg, 3, 80, &filter).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("set.json");
+    std::fs::write(&file, harness::scenario::testset::to_json(&set)).unwrap();
+    assert_eq!(
+        harness::scenario::testset::read_set(&file, &cfg).unwrap(),
+        set
+    );
+    let mut bad = set.clone();
+    bad[2].obstacles[0].position_m = [bad[2].goal_m[0], bad[2].goal_m[1], 0.6];
+    std::fs::write(&file, harness::scenario::testset::to_json(&bad)).unwrap();
+    let e = harness::scenario::testset::read_set(&file, &cfg).unwrap_err();
+    assert_eq!(e.field, "episodes[2].goal_m", "{e}");
+}

@@ -259,7 +259,8 @@ fn run(cli: Cli) -> Result<(), Failure> {
                 EmulateError::Run(_) => run_failed(e),
             }),
         Cmd::Testset(a) => {
-            let (csv, draws) = testset::generate(&a).map_err(config)?;
+            let (set, draws) = testset::generate(&a).map_err(config)?;
+            let csv = testset::render(&set, a.out.as_deref()).map_err(config)?;
             match &a.out {
                 Some(p) => {
                     harness::results::write_atomic(p, csv).map_err(run_failed)?;

@@ -69,11 +69,16 @@ fn temp_beside(path: &Path) -> Result<tempfile::NamedTempFile, ResultsError> {
         .and_then(|e| e.to_str())
         .map(|e| format!(".{e}"))
         .unwrap_or_default();
-    tempfile::Builder::new()
-        .prefix(".tmp-")
-        .suffix(&suffix)
-        .tempfile_in(dir)
-        .map_err(|e| ResultsError::io(dir, e))
+    let mut b = tempfile::Builder::new();
+    b.prefix(".tmp-").suffix(&suffix);
+    // A temporary file is private (0600); a result file is read by others (a cluster's shared
+    // run directory, a web server for the page).
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        b.permissions(std::fs::Permissions::from_mode(0o644));
+    }
+    b.tempfile_in(dir).map_err(|e| ResultsError::io(dir, e))
 }
 
 /// [`write_atomic`] for writers that stream into the file.
@@ -368,6 +373,18 @@ mod tests {
         assert!(text.starts_with("writer "), "{text}");
         let leftovers = std::fs::read_dir(dir.path()).unwrap().count();
         assert_eq!(leftovers, 1, "temp files left behind");
+    }
+
+    /// Regression: result files written through a temporary file kept its private mode 0600.
+    #[cfg(unix)]
+    #[test]
+    fn atomically_written_files_are_readable_by_others() {
+        use std::os::unix::fs::PermissionsExt;
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("summary.json");
+        write_atomic(&path, "[]").unwrap();
+        let mode = std::fs::metadata(&path).unwrap().permissions().mode() & 0o777;
+        assert_eq!(mode & 0o044, 0o044, "mode {mode:o}");
     }
 
     #[derive(Serialize)]

@@ -68,7 +68,8 @@ impl ScenarioError {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields)]
 pub struct TestsetSpec {
-    /// CSV file (relative to the scenario file) with the columns of [`testset::COLUMNS`].
+    /// CSV file (relative to the scenario file) with the columns of [`testset::COLUMNS`], or a
+    /// JSON list of episodes (any obstacles; `harness testset --out FILE.json`).
     pub file: Option<PathBuf>,
     /// Generate with Algorithm 1 from the scenario's `env.episode` rules.
     pub generate: Option<GenerateSpec>,
@@ -615,7 +616,7 @@ impl Scenario {
     pub fn episodes(&self, file: &Path) -> Result<Vec<EpisodeSpec>, ScenarioError> {
         let ts = &self.testset;
         if let Some(f) = &ts.file {
-            return testset::read_csv(f, &self.env);
+            return testset::read_set(f, &self.env);
         }
         if let Some(g) = &ts.generate {
             let mut cfg = self.env.clone();

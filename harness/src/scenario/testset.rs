@@ -55,8 +55,75 @@ pub fn read_csv(path: &Path, env: &EnvConfig) -> Result<Vec<EpisodeSpec>, Scenar
     let text = std::fs::read_to_string(path)
         .map_err(|e| ScenarioError::new(path, "testset.file", "a readable CSV file", e))?;
     let rows = parse_rows(path, &text, env)?;
-    check_geometry(path, &rows, env)?;
-    Ok(rows.into_iter().map(|(_, e)| e).collect())
+    let located: Vec<(Row, EpisodeSpec)> =
+        rows.into_iter().map(|(l, e)| (Row::Line(l), e)).collect();
+    check_geometry(path, &located, env)?;
+    Ok(located.into_iter().map(|(_, e)| e).collect())
+}
+
+/// Reads and validates a test-set file: CSV (one obstacle per row, the scenario's shape) or
+/// JSON (a list of episodes with any obstacles, as `harness testset --out FILE.json` writes
+/// them), by extension.
+pub fn read_set(path: &Path, env: &EnvConfig) -> Result<Vec<EpisodeSpec>, ScenarioError> {
+    if path.extension().is_none_or(|e| e != "json") {
+        return read_csv(path, env);
+    }
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| ScenarioError::new(path, "testset.file", "a readable JSON file", e))?;
+    let episodes: Vec<EpisodeSpec> = serde_json::from_str(&text).map_err(|e| ScenarioError {
+        file: path.to_path_buf(),
+        line: Some((e.line(), e.column())),
+        field: "episodes".into(),
+        expected: "a list of episodes ({start_m, goal_m, obstacles})".into(),
+        found: e.to_string(),
+    })?;
+    if episodes.is_empty() {
+        return Err(ScenarioError::new(
+            path,
+            "episodes",
+            "at least one episode",
+            "none",
+        ));
+    }
+    for (i, e) in episodes.iter().enumerate() {
+        e.validate().map_err(|s| {
+            ScenarioError::new(
+                path,
+                format!("episodes[{i}].{}", s.field),
+                s.expected,
+                s.found,
+            )
+        })?;
+        for (name, p) in [("start_m", e.start_m), ("goal_m", e.goal_m)] {
+            if !env.episode.workspace.contains(p) {
+                return Err(ScenarioError::new(
+                    path,
+                    format!("episodes[{i}].{name}"),
+                    "a point inside env.episode.workspace",
+                    format!("{p:?}"),
+                ));
+            }
+        }
+    }
+    let located: Vec<(Row, EpisodeSpec)> = episodes
+        .into_iter()
+        .enumerate()
+        .map(|(i, e)| (Row::Index(i), e))
+        .collect();
+    check_geometry(path, &located, env)?;
+    Ok(located.into_iter().map(|(_, e)| e).collect())
+}
+
+/// Episodes as the JSON of [`read_set`].
+pub fn to_json(episodes: &[EpisodeSpec]) -> String {
+    serde_json::to_string_pretty(episodes).unwrap_or_default() + "\n"
+}
+
+/// Where an episode stands in its file: a CSV line (1-based) or a JSON list index.
+#[derive(Debug, Clone, Copy)]
+enum Row {
+    Line(usize),
+    Index(usize),
 }
 
 /// Refuses rows no controller can solve cleanly, as the generator would: a start or goal the
@@ -65,7 +132,7 @@ pub fn read_csv(path: &Path, env: &EnvConfig) -> Result<Vec<EpisodeSpec>, Scenar
 /// an obstacle present from step 0. The error names the file, the line and the columns.
 fn check_geometry(
     path: &Path,
-    rows: &[(usize, EpisodeSpec)],
+    rows: &[(Row, EpisodeSpec)],
     env: &EnvConfig,
 ) -> Result<(), ScenarioError> {
     use super::reference::ReferenceModel;
@@ -81,15 +148,29 @@ fn check_geometry(
             e,
         )
     })?;
-    let at = |line: usize, field: &str, expected: &str, found: String| ScenarioError {
-        file: path.to_path_buf(),
-        line: Some((line, 1)),
-        field: field.to_string(),
-        expected: expected.to_string(),
-        found,
+    // `field` names the CSV columns, `point` the JSON field of the same point.
+    let at = |row: Row, field: &str, expected: &str, found: String| {
+        let (line, field) = match row {
+            Row::Line(l) => (Some((l, 1)), field.to_string()),
+            Row::Index(i) => {
+                let point = if field.starts_with("goal") {
+                    "goal_m"
+                } else {
+                    "start_m"
+                };
+                (None, format!("episodes[{i}].{point}"))
+            }
+        };
+        ScenarioError {
+            file: path.to_path_buf(),
+            line,
+            field,
+            expected: expected.to_string(),
+            found,
+        }
     };
     let end = env.episode.max_steps;
-    for (ln, e) in rows.iter().filter(|(_, e)| !e.obstacles.is_empty()) {
+    for (row, e) in rows.iter().filter(|(_, e)| !e.obstacles.is_empty()) {
         let scene =
             crate::sim::obstacle::Scene::all_present(&e.obstacles, end, env.control.control_dt_s);
         if scene
@@ -97,7 +178,7 @@ fn check_geometry(
             .is_some_and(|d| d <= 0.0)
         {
             return Err(at(
-                *ln,
+                *row,
                 "goal_x/y/z",
                 "a goal outside every obstacle",
                 format!("{:?}, inside or on the obstacle", e.goal_m),
@@ -106,7 +187,7 @@ fn check_geometry(
         let pose = |name: &str, p: [f64; 3]| {
             reference.pose_at(p).ok_or_else(|| {
                 at(
-                    *ln,
+                    *row,
                     &format!("{name}_x/y/z"),
                     "a point the arm reaches with the fixed tool orientation",
                     format!("{p:?}"),
@@ -116,7 +197,7 @@ fn check_geometry(
         let (q_goal, q_start) = (pose("goal", e.goal_m)?, pose("start", e.start_m)?);
         if reference.clearance(&q_goal, &e.obstacles, end).contact {
             return Err(at(
-                *ln,
+                *row,
                 "goal_x/y/z",
                 "a goal whose arm pose touches no obstacle",
                 format!("{:?}: the arm posed there touches the obstacle", e.goal_m),
@@ -130,7 +211,7 @@ fn check_geometry(
             .collect();
         if !at_start.is_empty() && reference.clearance(&q_start, &at_start, 0).contact {
             return Err(at(
-                *ln,
+                *row,
                 "start_x/y/z",
                 "a start whose arm pose touches no obstacle present from step 0",
                 format!("{:?}: the arm posed there touches the obstacle", e.start_m),
@@ -315,7 +396,8 @@ pub struct TestsetArgs {
     /// Step at which the obstacle appears.
     #[arg(long, default_value_t = 0)]
     pub appear_step: u32,
-    /// Output file (written atomically); stdout when absent.
+    /// Output file (written atomically): JSON when it ends in `.json` (any obstacles), else CSV;
+    /// CSV on stdout when absent.
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Keep the starts and goals of this test set (CSV) and draw new obstacle positions
@@ -356,8 +438,25 @@ impl TestsetArgs {
     }
 }
 
-/// A generated test set as CSV text, and how it was drawn when benchmark rules applied.
-pub type Generated = (String, Option<super::benchmark::DrawReport>);
+/// A generated test set, and how it was drawn when benchmark rules applied.
+pub type Generated = (Vec<EpisodeSpec>, Option<super::benchmark::DrawReport>);
+
+/// The test set as the text of `out`'s format: JSON for `.json`, else CSV (one obstacle per
+/// row; a set with several obstacles per episode or shapes of its own needs JSON).
+pub fn render(set: &[EpisodeSpec], out: Option<&Path>) -> Result<String, ScenarioError> {
+    if out.is_some_and(|p| p.extension().is_some_and(|e| e == "json")) {
+        return Ok(to_json(set));
+    }
+    if set.iter().any(|e| e.obstacles.len() > 1) {
+        return Err(ScenarioError::new(
+            out.unwrap_or(Path::new("<stdout>")),
+            "--out",
+            "a .json file for episodes with more than one obstacle (CSV holds one per row)",
+            "CSV",
+        ));
+    }
+    Ok(to_csv(set))
+}
 
 /// The test set `a` asks for.
 pub fn generate(a: &TestsetArgs) -> Result<Generated, ScenarioError> {
@@ -406,7 +505,7 @@ pub fn generate(a: &TestsetArgs) -> Result<Generated, ScenarioError> {
         }
         (None, None) => (generate_testset(&cfg, a.n, a.seed).map_err(failed)?, None),
     };
-    Ok((to_csv(&set), report))
+    Ok((set, report))
 }
 
 /// Where the draw report of a test set written to `out` goes: `<stem>.draws.json` beside it.

@@ -8,8 +8,8 @@
 //! keeps `margin_m` from every present obstacle, and an edge is free when every point at
 //! `resolution_m` along it is. The path is shortcut, then followed at most
 //! `env.control.max_step_m` per step, like the agents' actions. It replans when an obstacle
-//! appears, every `replan_every` steps while one moves, and, after a failed plan, every step
-//! (holding still meanwhile). Seeded: the same episode gives the same path.
+//! appears, every `replan_every` steps while one moves and, after a failed plan, every
+//! `replan_every` steps (holding still meanwhile). Seeded: the same episode gives the same path.
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use rand::{Rng, SeedableRng};
@@ -145,6 +145,8 @@ pub struct RrtConnect {
     path: Vec<[f64; 3]>,
     next: usize,
     present: Vec<bool>,
+    /// The step of the last plan that found no path, while no later one did.
+    failed_at: Option<u32>,
     /// The start and goal of the current plan that are within the margin.
     tight: Vec<[f64; 3]>,
     rng: ChaCha8Rng,
@@ -184,6 +186,7 @@ impl RrtConnect {
             path: Vec::new(),
             next: 0,
             present: Vec::new(),
+            failed_at: None,
             tight: Vec::new(),
             rng: ChaCha8Rng::seed_from_u64(seed),
             stats,
@@ -362,13 +365,15 @@ impl RrtConnect {
             Some(path) => {
                 self.path = path;
                 self.next = 1;
+                self.failed_at = None;
             }
             None => {
+                self.failed_at = Some(self.t);
                 st.failures += 1;
                 if self.t == 0 {
                     st.first_plan_failures += 1;
                 }
-                // No path: hold still and try again next step.
+                // No path: hold still and try again `replan_every` steps later.
                 self.path = vec![p];
                 self.next = 1;
             }
@@ -389,6 +394,7 @@ impl Policy for RrtConnect {
         self.path.clear();
         self.next = 0;
         self.present.clear();
+        self.failed_at = None;
         self.stats.borrow_mut().episodes += 1;
     }
 
@@ -405,9 +411,15 @@ impl Policy for RrtConnect {
             .episode
             .iter()
             .flat_map(|e| e.obstacles.iter())
-            .any(|o| o.velocity_mps.iter().any(|v| *v != 0.0) && o.appear_step <= self.t);
-        let due = moving && self.cfg.replan_every > 0 && self.t % self.cfg.replan_every == 0;
-        if self.path.is_empty() || present != self.present || due || self.next >= self.path.len() {
+            .any(|o| {
+                o.velocity_mps.iter().any(|v| *v != 0.0)
+                    && o.appear_step <= self.t
+                    && o.move_steps.is_none_or(|m| self.t <= o.appear_step.max(m))
+            });
+        let every = self.cfg.replan_every.max(1);
+        let due = (moving && self.cfg.replan_every > 0 && self.t % every == 0)
+            || self.failed_at.is_some_and(|f| self.t >= f + every);
+        if self.path.is_empty() || present != self.present || due {
             self.present = present;
             self.replan(p, goal);
         }

@@ -655,17 +655,7 @@ pub fn bench_rrt(scenario: &std::path::Path) -> Result<RrtBench, BenchError> {
     let mut cfg = sc.env.clone();
     cfg.control.mode = SimMode::Kinematic;
     let mut env = ReachAvoidEnv::new(cfg.clone(), 0)?;
-    let model = std::sync::Arc::clone(env.model());
-    let setting = RrtSetting {
-        model,
-        tool: env.tool_rotation(),
-        home: env.home().to_vec(),
-        ik: cfg.robot.ik,
-        workspace: cfg.episode.workspace,
-        control_dt_s: cfg.control.control_dt_s,
-        max_step_m: cfg.control.max_step_m,
-        absent_distance_m: cfg.absent_distance_m,
-    };
+    let setting = RrtSetting::from_env(&cfg)?;
     let feed = EpisodeFeed::default();
     let stats = std::rc::Rc::new(std::cell::RefCell::new(Default::default()));
     let mut planner = RrtConnect::new(

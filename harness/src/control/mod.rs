@@ -58,21 +58,7 @@ pub fn build(spec: &ControllerSpec, ctx: &BuildContext) -> Result<Box<dyn Policy
                 .ok_or_else(|| format!("{spec}: needs env.observation.obstacle_vector = true"))?,
         ),
         ControllerSpec::RrtConnect => {
-            let model = std::sync::Arc::new(
-                crate::config::load_robot(&ctx.env.robot).map_err(|e| e.to_string())?,
-            );
-            let (home, tool) =
-                crate::config::home_and_tool(ctx.env, &model).map_err(|e| e.to_string())?;
-            let setting = rrt_connect::RrtSetting {
-                model,
-                tool,
-                home,
-                ik: ctx.env.robot.ik,
-                workspace: ctx.env.episode.workspace,
-                control_dt_s: ctx.control_dt_s,
-                max_step_m: ctx.max_step_m,
-                absent_distance_m: ctx.env.absent_distance_m,
-            };
+            let setting = rrt_connect::RrtSetting::from_env(ctx.env).map_err(|e| e.to_string())?;
             Box::new(rrt_connect::RrtConnect::new(
                 ctx.rrt,
                 setting,

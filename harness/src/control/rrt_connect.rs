@@ -124,6 +124,25 @@ pub struct RrtSetting {
     pub absent_distance_m: f64,
 }
 
+impl RrtSetting {
+    /// The setting of `env`: its robot (loaded here), home pose, tool orientation, IK,
+    /// workspace, control period and step limit.
+    pub fn from_env(env: &crate::config::EnvConfig) -> Result<Self, crate::config::BuildError> {
+        let model = Arc::new(crate::config::load_robot(&env.robot)?);
+        let (home, tool) = crate::config::home_and_tool(env, &model)?;
+        Ok(Self {
+            model,
+            tool,
+            home,
+            ik: env.robot.ik,
+            workspace: env.episode.workspace,
+            control_dt_s: env.control.control_dt_s,
+            max_step_m: env.control.max_step_m,
+            absent_distance_m: env.absent_distance_m,
+        })
+    }
+}
+
 #[derive(Debug, Clone)]
 struct Node {
     p: [f64; 3],
@@ -212,6 +231,19 @@ impl RrtConnect {
 
     /// [`Self::free`] with another margin (0: only no contact).
     fn free_by(&self, scene: &Scene, p: [f64; 3], seed_q: &[f64], margin: f64) -> Option<Vec<f64>> {
+        let q = self.pose_at(p, seed_q)?;
+        let m = crate::sim::measure_pose(
+            &self.setting.model,
+            scene,
+            &q,
+            self.setting.absent_distance_m,
+        );
+        (!m.contact && m.min_link_dist_m >= margin).then_some(q)
+    }
+
+    /// Joint angles that put the TCP at `p` (inside the workspace) with the fixed tool
+    /// orientation, solved from `seed_q`.
+    fn pose_at(&self, p: [f64; 3], seed_q: &[f64]) -> Option<Vec<f64>> {
         if !self.setting.workspace.contains(p) {
             return None;
         }
@@ -220,16 +252,7 @@ impl RrtConnect {
             .setting
             .model
             .ik(&target, seed_q, &self.setting.home, &self.setting.ik);
-        if !sol.converged {
-            return None;
-        }
-        let m = crate::sim::measure_pose(
-            &self.setting.model,
-            scene,
-            &sol.q,
-            self.setting.absent_distance_m,
-        );
-        (!m.contact && m.min_link_dist_m >= margin).then_some(sol.q)
+        sol.converged.then_some(sol.q)
     }
 
     /// The pose at `b` when the straight edge from `a` (posed at `qa`) to `b` is free. Edges
@@ -351,11 +374,7 @@ impl RrtConnect {
         let scene = self.scene_at(self.t);
         let t0 = std::time::Instant::now();
         let q0 = self
-            .free(
-                &Scene::all_present(&[], 0, 0.0),
-                p,
-                &self.setting.home.clone(),
-            )
+            .pose_at(p, &self.setting.home)
             .unwrap_or_else(|| self.setting.home.clone());
         let path = self.plan(&scene, p, &q0, goal);
         let mut st = self.stats.borrow_mut();

@@ -231,6 +231,7 @@ fn group_stats(key: GroupKey, eps: &[Ep]) -> GroupStats {
         )
     });
     let ci = bootstrap_ci(&e);
+    let collision_ci = wilson95(collisions, eps.len());
     let clear_e: Vec<f64> = eps.iter().filter(|x| !x.collision).map(|x| x.e).collect();
     let across = across_seeds(eps);
     let pick = |f: fn(&AcrossSeeds) -> (f64, f64)| across.as_ref().map(f);
@@ -253,8 +254,8 @@ fn group_stats(key: GroupKey, eps: &[Ep]) -> GroupStats {
         success_rate: eps.iter().filter(|x| x.success).count() as f64 / n,
         collisions,
         collision_rate: collisions as f64 / n,
-        collision_ci95_lo: wilson95(collisions, eps.len()).0,
-        collision_ci95_hi: wilson95(collisions, eps.len()).1,
+        collision_ci95_lo: collision_ci.0,
+        collision_ci95_hi: collision_ci.1,
         clean_success_rate: Some(
             eps.iter().filter(|x| x.success && !x.collision).count() as f64 / n,
         ),

@@ -221,19 +221,8 @@ fn check_geometry(
     Ok(())
 }
 
-/// Parses test-set CSV text (columns and values only, no geometry); `path` is used in errors.
-pub fn parse_csv(
-    path: &Path,
-    text: &str,
-    env: &EnvConfig,
-) -> Result<Vec<EpisodeSpec>, ScenarioError> {
-    Ok(parse_rows(path, text, env)?
-        .into_iter()
-        .map(|(_, e)| e)
-        .collect())
-}
-
-/// [`parse_csv`] with each episode's 1-based line number.
+/// Parses test-set CSV text (columns and values only, no geometry), with each episode's
+/// 1-based line number; `path` is used in errors.
 fn parse_rows(
     path: &Path,
     text: &str,

@@ -156,3 +156,38 @@ fn a_json_test_set_reads_back_and_a_goal_inside_an_obstacle_is_refused_naming_th
     let e = harness::scenario::testset::read_set(&file, &cfg).unwrap_err();
     assert_eq!(e.field, "episodes[2].goal_m", "{e}");
 }
+
+/// `rrt_connect` with `lookahead_steps` on the first `n` walking-person episodes (kinematic).
+fn rrt_on_walking_person(n: usize, lookahead_steps: u32) -> Vec<EpisodeResult> {
+    use harness::control::rrt_connect::{EpisodeFeed, RrtConfig, RrtConnect, RrtSetting};
+    let file = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../scenarios/benchmark/zoo-human.toml");
+    let sc = harness::scenario::load(&file, &[]).unwrap();
+    let episodes = &sc.episodes(&file).unwrap()[..n];
+    let feed = EpisodeFeed::default();
+    let cfg = RrtConfig {
+        lookahead_steps,
+        ..sc.rrt_connect
+    };
+    let mut planner = RrtConnect::new(
+        cfg,
+        RrtSetting::from_env(&sc.env).unwrap(),
+        &sc.env.observation.layout(),
+        feed.clone(),
+        0,
+        Default::default(),
+    );
+    let mut env = ReachAvoidEnv::new(sc.env.clone(), 0).unwrap();
+    harness::eval::evaluate_fed(&mut env, episodes, &mut planner, None, Some(&feed)).unwrap()
+}
+
+#[test]
+fn rrt_connect_keeps_clear_of_where_a_walking_person_will_be_and_without_look_ahead_it_does_not() {
+    let contacts = |r: &[EpisodeResult]| r.iter().filter(|e| e.contact).count();
+    let ahead = rrt_on_walking_person(10, 15);
+    assert_eq!(contacts(&ahead), 0, "{ahead:?}");
+    assert!(ahead.iter().all(|e| e.final_error_m < 0.01), "{ahead:?}");
+    // Control: planning against where the person stands now, the person walks into the arm.
+    let now_only = rrt_on_walking_person(10, 0);
+    assert!(contacts(&now_only) >= 5, "{}", contacts(&now_only));
+}

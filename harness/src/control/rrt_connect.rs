@@ -7,8 +7,9 @@
 //! there by IK (seeded from the neighbouring point, so poses along an edge stay continuous)
 //! keeps `margin_m` from every present obstacle, and an edge is free when every point at
 //! `resolution_m` along it is. The path is shortcut, then followed at most
-//! `env.control.max_step_m` per step, like the agents' actions. It replans when an obstacle
-//! appears, every `replan_every` steps while one moves and, after a failed plan, every
+//! `env.control.max_step_m` per step, like the agents' actions. A moving obstacle counts at
+//! every place it will stand within `lookahead_steps` (its known motion). It replans when an
+//! obstacle appears, every `replan_every` steps while one moves and, after a failed plan, every
 //! `replan_every` steps (holding still meanwhile). Seeded: the same episode gives the same path.
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
@@ -46,6 +47,12 @@ pub struct RrtConfig {
     /// Replan every this many steps while an obstacle moves (0: only on appearance or a
     /// blocked path).
     pub replan_every: u32,
+    /// How far ahead (steps) a plan takes a moving obstacle's known motion: the plan keeps
+    /// clear of every place it will stand within this many steps (its swept volume), so a
+    /// path stays free while the obstacle walks on. Where no such path exists (it will pass
+    /// through where the arm stands), the horizon is halved until one does; 0 plans against
+    /// where the obstacles stand now only.
+    pub lookahead_steps: u32,
 }
 
 impl Default for RrtConfig {
@@ -57,6 +64,7 @@ impl Default for RrtConfig {
             max_samples: 3000,
             shortcut_tries: 60,
             replan_every: 3,
+            lookahead_steps: 15,
         }
     }
 }
@@ -166,6 +174,8 @@ pub struct RrtConnect {
     present: Vec<bool>,
     /// The step of the last plan that found no path, while no later one did.
     failed_at: Option<u32>,
+    /// The last step whose obstacle poses the current plan keeps clear of (its look-ahead).
+    planned_through: u32,
     /// The start and goal of the current plan that are within the margin.
     tight: Vec<[f64; 3]>,
     rng: ChaCha8Rng,
@@ -206,22 +216,41 @@ impl RrtConnect {
             next: 0,
             present: Vec::new(),
             failed_at: None,
+            planned_through: 0,
             tight: Vec::new(),
             rng: ChaCha8Rng::seed_from_u64(seed),
             stats,
         }
     }
 
-    /// The obstacles present at step `t` of the current episode, where they stand then.
-    fn scene_at(&self, t: u32) -> Scene {
-        let present: Vec<_> = self
+    /// The obstacles present at step `t` of the current episode at every place they stand
+    /// in steps `t..=t + ahead` (one standing copy per step of a moving obstacle's motion).
+    fn scene_ahead(&self, t: u32, ahead: u32) -> Scene {
+        let dt = self.setting.control_dt_s;
+        let mut copies = Vec::new();
+        for o in self
             .episode
             .iter()
             .flat_map(|e| e.obstacles.iter())
             .filter(|o| o.appear_step <= t)
-            .cloned()
-            .collect();
-        Scene::all_present(&present, t, self.setting.control_dt_s)
+        {
+            let moves = o.velocity_mps.iter().any(|v| *v != 0.0);
+            let last = match o.move_steps {
+                _ if !moves => t,
+                Some(m) => (t + ahead).min(m.max(t)),
+                None => t + ahead,
+            };
+            for step in t..=last {
+                let moved = f64::from(o.move_steps.map_or(step, |m| step.min(m))) * dt;
+                copies.push(crate::sim::obstacle::ObstacleSpec {
+                    position_m: [0, 1, 2].map(|i| o.position_m[i] + o.velocity_mps[i] * moved),
+                    velocity_mps: [0.0; 3],
+                    move_steps: None,
+                    ..o.clone()
+                });
+            }
+        }
+        Scene::all_present(&copies, 0, dt)
     }
 
     /// Joint angles that put the TCP at `p` clear of `scene` by the margin, from `seed_q`.
@@ -370,13 +399,22 @@ impl RrtConnect {
         path
     }
 
-    fn replan(&mut self, p: [f64; 3], goal: [f64; 3]) {
-        let scene = self.scene_at(self.t);
+    fn replan(&mut self, p: [f64; 3], goal: [f64; 3], moving: bool) {
         let t0 = std::time::Instant::now();
         let q0 = self
             .pose_at(p, &self.setting.home)
             .unwrap_or_else(|| self.setting.home.clone());
-        let path = self.plan(&scene, p, &q0, goal);
+        // The longest look-ahead that leaves a path: the whole known motion first, then
+        // halved down to where the obstacles stand now.
+        let mut ahead = if moving { self.cfg.lookahead_steps } else { 0 };
+        let path = loop {
+            let scene = self.scene_ahead(self.t, ahead);
+            match self.plan(&scene, p, &q0, goal) {
+                Some(path) => break Some(path),
+                None if ahead == 0 => break None,
+                None => ahead /= 2,
+            }
+        };
         let mut st = self.stats.borrow_mut();
         st.plans += 1;
         st.plan_times_s.push(t0.elapsed().as_secs_f64());
@@ -385,6 +423,7 @@ impl RrtConnect {
                 self.path = path;
                 self.next = 1;
                 self.failed_at = None;
+                self.planned_through = self.t.saturating_add(ahead);
             }
             None => {
                 self.failed_at = Some(self.t);
@@ -414,6 +453,7 @@ impl Policy for RrtConnect {
         self.next = 0;
         self.present.clear();
         self.failed_at = None;
+        self.planned_through = 0;
         self.stats.borrow_mut().episodes += 1;
     }
 
@@ -426,21 +466,27 @@ impl Policy for RrtConnect {
             .flat_map(|e| e.obstacles.iter())
             .map(|o| o.appear_step <= self.t)
             .collect();
-        let moving = self
+        // The last step of the present obstacles' motion (None: none moves any more).
+        let motion_end = self
             .episode
             .iter()
             .flat_map(|e| e.obstacles.iter())
-            .any(|o| {
+            .filter(|o| {
                 o.velocity_mps.iter().any(|v| *v != 0.0)
                     && o.appear_step <= self.t
                     && o.move_steps.is_none_or(|m| self.t <= o.appear_step.max(m))
-            });
+            })
+            .map(|o| o.move_steps.unwrap_or(u32::MAX))
+            .max();
+        let moving = motion_end.is_some();
+        // A plan that kept clear of the rest of the motion stays free: no periodic replan.
+        let outrun = motion_end.is_some_and(|end| self.planned_through < end);
         let every = self.cfg.replan_every.max(1);
-        let due = (moving && self.cfg.replan_every > 0 && self.t % every == 0)
+        let due = (outrun && self.cfg.replan_every > 0 && self.t % every == 0)
             || self.failed_at.is_some_and(|f| self.t >= f + every);
         if self.path.is_empty() || present != self.present || due {
             self.present = present;
-            self.replan(p, goal);
+            self.replan(p, goal, moving);
         }
         // Walk max_step_m along the polyline from the current position.
         let mut budget = self.setting.max_step_m;

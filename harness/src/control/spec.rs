@@ -114,20 +114,45 @@ impl ControllerSpec {
         }
     }
 
+    /// The observation this controller is evaluated on, in a scenario whose agents take
+    /// `scenario`. Learned agents take exactly the observation they were trained on. The
+    /// classical controllers read their inputs by name, so one that needs the obstacle's
+    /// direction (`potential_field`, or a shield round a classical controller) gets the
+    /// obstacle vector appended where the scenario's observation lacks it — as in the
+    /// paper's 11-value observation of `paper-strict`. The vector is the same measurement
+    /// `d_obs` is the length of (no other draw, no other sensing), so the episodes and the
+    /// head's noise stay those every other controller meets.
+    pub fn observation_for(&self, scenario: &ObservationConfig) -> ObservationConfig {
+        let needs_direction = match self {
+            Self::PotentialField => true,
+            Self::Shielded(_) => self.agents().is_empty(),
+            _ => false,
+        };
+        ObservationConfig {
+            obstacle_vector: scenario.obstacle_vector || needs_direction,
+            ..*scenario
+        }
+    }
+
     /// Checks the controller against the scenario: every agent it names exists, and a shield
-    /// has the obstacle direction it needs. The error says what was expected.
+    /// round learned agents has the obstacle direction it needs. The error says what was
+    /// expected.
     pub fn validate(
         &self,
         agents: &BTreeSet<String>,
         observation: &ObservationConfig,
     ) -> Result<(), String> {
         if let Self::Shielded(_) = self {
-            if observation.layout().obstacle_vector.is_none() {
-                return Err(
-                    "shielded: controllers only with env.observation.obstacle_vector = \
-                            true (the shield needs the obstacle's direction)"
-                        .into(),
-                );
+            if self
+                .observation_for(observation)
+                .layout()
+                .obstacle_vector
+                .is_none()
+            {
+                return Err("shielded: round learned agents only with \
+                     env.observation.obstacle_vector = true (the shield needs the obstacle's \
+                     direction, and the agents' observation is the one they were trained on)"
+                    .into());
             }
         }
         match self.agents().into_iter().find(|a| !agents.contains(*a)) {
@@ -187,5 +212,36 @@ mod tests {
             ..obs
         };
         assert_eq!(sh.validate(&agents, &with_vec), Ok(()));
+        let classical: ControllerSpec = "shielded:potential_field".parse().unwrap();
+        assert_eq!(classical.validate(&agents, &obs), Ok(()));
+    }
+
+    #[test]
+    fn classical_controllers_that_need_the_obstacle_direction_get_it_and_agents_keep_theirs() {
+        let paper = ObservationConfig::default();
+        assert!(paper.layout().obstacle_vector.is_none());
+        for s in [
+            "potential_field",
+            "shielded:potential_field",
+            "shielded:straight_line",
+        ] {
+            let c: ControllerSpec = s.parse().unwrap();
+            let o = c.observation_for(&paper);
+            assert!(o.layout().obstacle_vector.is_some(), "{s}");
+            assert_eq!(
+                o.layout().tcp,
+                paper.layout().tcp,
+                "{s}: the paper's values first"
+            );
+        }
+        for s in [
+            "agent:avoid",
+            "two_agent:avoid,reach",
+            "straight_line",
+            "rrt_connect",
+        ] {
+            let c: ControllerSpec = s.parse().unwrap();
+            assert_eq!(c.observation_for(&paper), paper, "{s}");
+        }
     }
 }

@@ -15,7 +15,7 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use crate::backend::{self, Backend, BackendKind};
-use crate::config::{home_and_tool, load_robot};
+use crate::config::{home_and_tool, load_robot, EnvConfig};
 use crate::control::{self, ControllerSpec, Policy};
 use crate::env::{EpisodeSpec, ReachAvoidEnv};
 use crate::eval::{evaluate_fed, EpisodeResult};
@@ -379,7 +379,8 @@ fn run_train(job: &Job, agent: &str) -> Result<(), String> {
 
 /// The controller `spec` (an entry of `eval.controllers`) for scenario `sc` loaded from
 /// `file`; agents without a `checkpoint` are read from the train job directory `dir`. Their
-/// actors must take the observation `sc.env.observation` gives.
+/// actors must take the observation `sc.env.observation` gives; the controller reads the
+/// observation [`ControllerSpec::observation_for`] gives, which its environment must write.
 pub fn build_controller(
     sc: &scenario::Scenario,
     file: &Path,
@@ -388,7 +389,7 @@ pub fn build_controller(
     feed: &control::rrt_connect::EpisodeFeed,
     seed: u64,
 ) -> Result<Box<dyn Policy>, String> {
-    let layout = sc.env.observation.layout();
+    let layout = spec.observation_for(&sc.env.observation).layout();
     let obs_dim = layout.len;
     let actor = |name: &str| -> Result<agents::nn::Mlp, String> {
         let path = sc
@@ -454,13 +455,17 @@ fn run_eval(job: &Job) -> Result<(), String> {
         let feed = control::rrt_connect::EpisodeFeed::default();
         let seed = derive_seed(&[&sc.name, &job.cell.id, &job.seed.to_string(), "controller"]);
         let mut ctrl = build_controller(sc, &job.file, &job.dir, controller, &feed, seed)?;
+        let env_cfg = EnvConfig {
+            observation: controller.observation_for(&sc.env.observation),
+            ..sc.env.clone()
+        };
         let controller = controller.to_string();
         for (variant, eps) in &variants {
             let mut st = Vec::new();
             let rec = sc.eval.record_steps.then_some(&mut st);
             let res = if sc.backend.kind == BackendKind::Sim {
                 let mut env =
-                    ReachAvoidEnv::new(sc.env.clone(), job.seed).map_err(|e| e.to_string())?;
+                    ReachAvoidEnv::new(env_cfg.clone(), job.seed).map_err(|e| e.to_string())?;
                 evaluate_fed(&mut env, eps, ctrl.as_mut(), rec, Some(&feed))
             } else {
                 // One hardware session for the whole job (a real controller's program runs
@@ -479,8 +484,9 @@ fn run_eval(job: &Job) -> Result<(), String> {
                             .map_err(|e| e.to_string())?
                     }
                 };
-                let mut env = ReachAvoidEnv::with_backend(sc.env.clone(), model, backend, job.seed)
-                    .map_err(|e| e.to_string())?;
+                let mut env =
+                    ReachAvoidEnv::with_backend(env_cfg.clone(), model, backend, job.seed)
+                        .map_err(|e| e.to_string())?;
                 let r = evaluate_fed(&mut env, eps, ctrl.as_mut(), rec, Some(&feed));
                 hardware = Some(env.into_backend());
                 r

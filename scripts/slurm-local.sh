@@ -104,10 +104,16 @@ stop() {
         pkill -x "$d" 2>/dev/null || true
     done
     for _ in $(seq 20); do
-        pgrep -x 'slurmd|slurmctld|munged' >/dev/null || return 0
+        running=0
+        for d in slurmd slurmctld munged; do
+            pgrep -x "$d" >/dev/null && running=1
+        done
+        [ "$running" = 0 ] && return 0
         sleep 0.5
     done
-    pkill -9 -x 'slurmd|slurmctld|munged' 2>/dev/null || true
+    for d in slurmd slurmctld munged; do
+        pkill -9 -x "$d" 2>/dev/null || true
+    done
 }
 
 case "${1:-}" in

@@ -12,7 +12,8 @@ use std::process::ExitCode;
 use harness::bench::{BenchCmd, BenchError};
 use harness::emulate::serve::{EmulateCmd, EmulateError};
 use harness::report::figures::select::{plot_episode, FigureOptions};
-use harness::runner::sweep::{self, FileCheck, Phase, SweepRequest};
+use harness::runner::cluster::{self, SlurmArgs, SlurmError};
+use harness::runner::sweep::{self, FileCheck, Phase, SweepArgs};
 use harness::runner::RunError;
 use harness::scenario::testset::{self, TestsetArgs};
 
@@ -119,38 +120,19 @@ enum Cmd {
     },
     /// Generate a fixed test set with Algorithm 1 as CSV (metres).
     Testset(TestsetArgs),
-}
-
-#[derive(clap::Args, Clone)]
-struct SweepArgs {
-    /// Scenario files or folders; none = the embedded quick-start scenario.
-    paths: Vec<PathBuf>,
-    /// Overrides `key.path=value` (after `extends` and the file; before sweep cells).
-    /// `agents.NAME.key` addresses the agent called NAME.
-    #[arg(short = 's', long = "set")]
-    set: Vec<String>,
-    /// List the jobs with their resolved configuration and do nothing else.
-    #[arg(long)]
-    dry_run: bool,
-    /// Parallel jobs (each single-threaded); default = the number of cores.
-    #[arg(long)]
-    jobs: Option<usize>,
-    /// Sweep name: results go to OUT/NAME (default: the single scenario's name, else "sweep").
-    #[arg(long)]
-    name: Option<String>,
-    /// Results root.
-    #[arg(long, default_value = "runs")]
-    out: PathBuf,
-    /// Replace every scenario's test set by this CSV file (columns as `harness testset` writes).
-    #[arg(long)]
-    test_set: Option<PathBuf>,
-    /// Print the statistics as JSON on stdout (the records of summary.json, docs/results.md)
-    /// instead of the Markdown table.
-    #[arg(long)]
-    json: bool,
-    /// Skip the figures and index.html (the tables are always written).
-    #[arg(long)]
-    no_figures: bool,
+    /// Combine run directories (the shards of a sweep) into one run; list the jobs that are
+    /// missing or failed and the --array= list to resubmit (exit 101 when any are missing).
+    Merge {
+        /// Run directories to combine.
+        #[arg(required = true)]
+        run_dirs: Vec<PathBuf>,
+        /// The merged run directory.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Write a Slurm array script of a sweep's shards and a merge-and-report script
+    /// (docs/cluster.md); --submit submits them.
+    Slurm(SlurmArgs),
 }
 
 /// How a command failed, which decides the exit code.
@@ -258,6 +240,8 @@ fn run(cli: Cli) -> Result<(), Failure> {
                 EmulateError::Config(_) => config(e),
                 EmulateError::Run(_) => run_failed(e),
             }),
+        Cmd::Merge { run_dirs, out } => merge(&run_dirs, &out),
+        Cmd::Slurm(a) => slurm(a),
         Cmd::Testset(a) => {
             let (set, draws) = testset::generate(&a).map_err(config)?;
             let csv = testset::render(&set, a.out.as_deref()).map_err(config)?;
@@ -289,25 +273,11 @@ fn validate(paths: &[PathBuf], set: &[String]) -> Result<(), Failure> {
     }
     let mut bad = 0;
     for c in &checks {
-        match c {
-            FileCheck::Scenario {
-                file,
-                cells,
-                seeds,
-                agents,
-                episodes,
-            } => println!(
-                "ok   {} ({cells} cells × {seeds} seeds, {agents} agents, {episodes} test episodes)",
-                file.display()
-            ),
-            FileCheck::Fragment(f) => println!(
-                "ok   {} (fragment: used through extends, not run)",
-                f.display()
-            ),
-            FileCheck::Invalid(e) => {
-                eprintln!("error: {e}");
-                bad += 1;
-            }
+        if matches!(c, FileCheck::Invalid(_)) {
+            eprintln!("{c}");
+            bad += 1;
+        } else {
+            println!("{c}");
         }
     }
     if bad > 0 {
@@ -317,14 +287,8 @@ fn validate(paths: &[PathBuf], set: &[String]) -> Result<(), Failure> {
 }
 
 fn sweep(a: SweepArgs, phase: Phase) -> Result<(), Failure> {
-    let req = SweepRequest {
-        paths: a.paths,
-        set: a.set,
-        test_set: a.test_set,
-        name: a.name,
-        out: a.out,
-        phase,
-    };
+    let req = a.request(phase).map_err(|e| config(anyhow!(e)))?;
+    let shard = req.shard;
     let planned = sweep::prepare(&req).map_err(sweep_failure)?;
     if a.dry_run {
         print!("{}", sweep::dry_run_listing(&planned.jobs));
@@ -334,7 +298,13 @@ fn sweep(a: SweepArgs, phase: Phase) -> Result<(), Failure> {
         .jobs
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     let summary = sweep::run_planned(&planned, threads).map_err(sweep_failure)?;
-    if phase != Phase::Train {
+    if shard.is_some() {
+        // A shard's report would cover its share only: the merged run gets the report.
+        eprintln!(
+            "shard {} done: combine the shards' run directories with `harness merge DIR… --out RUN`",
+            planned.name
+        );
+    } else if phase != Phase::Train {
         let after = harness::report::after_sweep(&planned.run_dir, !a.no_figures);
         match after.page {
             Some(Ok(p)) => eprintln!(
@@ -356,6 +326,30 @@ fn sweep(a: SweepArgs, phase: Phase) -> Result<(), Failure> {
     }
     if !summary.failed.is_empty() {
         return Err(run_failed(anyhow!("{} jobs failed", summary.failed.len())));
+    }
+    Ok(())
+}
+
+fn merge(run_dirs: &[PathBuf], out: &std::path::Path) -> Result<(), Failure> {
+    let r = cluster::merge(run_dirs, out).map_err(config)?;
+    eprint!("{}", r.describe(run_dirs, out));
+    if r.missing.is_empty() {
+        return Ok(());
+    }
+    let n = (r.missing.len(), r.planned);
+    Err(run_failed(anyhow!("{} of {} jobs missing", n.0, n.1)))
+}
+
+fn slurm(a: SlurmArgs) -> Result<(), Failure> {
+    let o = cluster::slurm_command(a).map_err(|e| match e {
+        SlurmError::Plan(e) => sweep_failure(e),
+        SlurmError::Argument(_) => config(e),
+        SlurmError::Io(_) => run_failed(e),
+    })?;
+    eprint!("{}", o.describe());
+    match &o.submitted {
+        Some((array, merge)) => println!("{array} {merge}"),
+        None => println!("{}", o.scripts.array.display()),
     }
     Ok(())
 }

@@ -6,6 +6,7 @@
 //! configuration. A restarted sweep skips jobs marked done with the same hash, reruns unfinished
 //! ones, and refuses to run when a finished job's configuration changed.
 
+pub mod cluster;
 pub mod provenance;
 pub mod sweep;
 
@@ -95,6 +96,11 @@ impl Job {
             "{}/{}/seed-{} {k}",
             self.scenario.name, self.cell.id, self.seed
         )
+    }
+
+    /// The job's identity: the hash of its resolved configuration, seed and kind.
+    pub fn id(&self) -> &str {
+        &self.config_hash
     }
 
     fn status_path(&self) -> PathBuf {
@@ -289,6 +295,9 @@ pub fn plan(
             }
         }
     }
+    // Sorted by identity: every process that expands the same scenarios lists the same jobs
+    // in the same order (shards, resume, merge).
+    jobs.sort_by(|a, b| a.config_hash.cmp(&b.config_hash));
     Ok(jobs)
 }
 

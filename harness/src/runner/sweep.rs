@@ -5,8 +5,10 @@
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 
+use super::cluster::{self, Shard};
 use super::{cells, plan, run, scenario_files, Job, JobKind, RunError, SweepSummary};
 use crate::results::io::write_atomic;
+use crate::results::plan::PlanFile;
 use crate::scenario::{self, ScenarioError};
 
 /// The quick-start scenario the sweep runs without paths.
@@ -38,6 +40,70 @@ pub struct SweepRequest {
     pub out: PathBuf,
     /// Which jobs run.
     pub phase: Phase,
+    /// Run only this shard's job directories, into `OUT/NAME-shard-I-of-N`.
+    pub shard: Option<Shard>,
+}
+
+/// `harness sweep|train|eval`'s arguments.
+#[derive(clap::Args, Clone, Debug)]
+pub struct SweepArgs {
+    /// Scenario files or folders; none = the embedded quick-start scenario.
+    pub paths: Vec<PathBuf>,
+    /// Overrides `key.path=value` (after `extends` and the file; before sweep cells).
+    /// `agents.NAME.key` addresses the agent called NAME.
+    #[arg(short = 's', long = "set")]
+    pub set: Vec<String>,
+    /// List the jobs with their resolved configuration and do nothing else.
+    #[arg(long)]
+    pub dry_run: bool,
+    /// Parallel jobs (each single-threaded); default = the number of cores.
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// Sweep name: results go to OUT/NAME (default: the single scenario's name, else "sweep").
+    #[arg(long)]
+    pub name: Option<String>,
+    /// Results root.
+    #[arg(long, default_value = "runs")]
+    pub out: PathBuf,
+    /// Replace every scenario's test set by this CSV file (columns as `harness testset` writes).
+    #[arg(long)]
+    pub test_set: Option<PathBuf>,
+    /// Print the statistics as JSON on stdout (the records of summary.json, docs/results.md)
+    /// instead of the Markdown table.
+    #[arg(long)]
+    pub json: bool,
+    /// Skip the figures and index.html (the tables are always written).
+    #[arg(long)]
+    pub no_figures: bool,
+    /// Run only shard I of N (0-based) of the sweep's job directories, into
+    /// OUT/NAME-shard-I-of-N (combine the shards with `harness merge`).
+    #[arg(long, conflicts_with = "shard_from_env")]
+    pub shard: Option<Shard>,
+    /// Take the shard from the environment: SLURM_ARRAY_TASK_ID/MIN/COUNT, or
+    /// JOB_COMPLETION_INDEX (Kubernetes), with HARNESS_SHARD_COUNT fixing the count.
+    #[arg(long)]
+    pub shard_from_env: bool,
+}
+
+impl SweepArgs {
+    /// The request these arguments make for `phase` (`--shard-from-env` read from the
+    /// environment here).
+    pub fn request(&self, phase: Phase) -> Result<SweepRequest, String> {
+        let shard = if self.shard_from_env {
+            Some(Shard::from_env(&|k| std::env::var(k).ok())?)
+        } else {
+            self.shard
+        };
+        Ok(SweepRequest {
+            paths: self.paths.clone(),
+            set: self.set.clone(),
+            test_set: self.test_set.clone(),
+            name: self.name.clone(),
+            out: self.out.clone(),
+            phase,
+            shard,
+        })
+    }
 }
 
 /// A planned sweep.
@@ -47,8 +113,10 @@ pub struct PlannedSweep {
     pub name: String,
     /// Its run directory (`out/name`).
     pub run_dir: PathBuf,
-    /// The jobs of the requested phase.
+    /// The jobs of the requested phase (and shard).
     pub jobs: Vec<Job>,
+    /// Every job of the sweep (all phases and shards), for `plan.json`.
+    pub plan: PlanFile,
 }
 
 /// Resolves and plans a sweep; every configuration error surfaces here, before any work.
@@ -73,19 +141,31 @@ pub fn prepare(req: &SweepRequest) -> Result<PlannedSweep, RunError> {
             .map_or("sweep".into(), |s| s.to_string_lossy().into_owned()),
         _ => "sweep".into(),
     };
-    let run_dir = req.out.join(&name);
     if paths.is_empty() {
-        let p = run_dir.join("quickstart.toml");
+        // Beside the run (not inside a shard's), so that every shard plans the same jobs.
+        let p = req.out.join(&name).join("quickstart.toml");
         write_atomic(&p, QUICKSTART).map_err(|e| RunError::Io(e.to_string()))?;
         paths.push(p);
     }
+    let name = match req.shard {
+        Some(s) => s.run_name(&name),
+        None => name,
+    };
+    let run_dir = req.out.join(&name);
     let mut jobs = plan(&paths, &overrides, &req.out, &name)?;
+    let count = req.shard.map_or(1, |s| s.count);
+    let shards = cluster::assign(&jobs, count);
+    let plan = PlanFile::new(cluster::plan_entries(&jobs, &shards, count, &run_dir));
+    if let Some(s) = req.shard {
+        let mut mine = shards.iter().map(|&k| k == s.index);
+        jobs.retain(|_| mine.next().unwrap_or(false));
+    }
     match req.phase {
         Phase::All => {}
         Phase::Train => jobs.retain(|j| matches!(j.kind, JobKind::Train { .. })),
         Phase::Eval => jobs.retain(|j| matches!(j.kind, JobKind::Eval)),
     }
-    if jobs.is_empty() {
+    if jobs.is_empty() && req.shard.is_none() {
         return Err(RunError::Scenario(ScenarioError::new(
             paths.first().map_or(Path::new("."), |p| p.as_path()),
             "<paths>",
@@ -97,6 +177,7 @@ pub fn prepare(req: &SweepRequest) -> Result<PlannedSweep, RunError> {
         name,
         run_dir,
         jobs,
+        plan,
     })
 }
 
@@ -164,6 +245,13 @@ pub fn run_planned(sweep: &PlannedSweep, threads: usize) -> Result<SweepSummary,
             eprintln!("interrupted: ending the hardware session (Ctrl-C again to exit at once)");
         });
     }
+    // The plan goes first, so that a merge knows every job even if this process dies.
+    let plan = match PlanFile::read(&sweep.run_dir) {
+        Ok(old) => old.union(&sweep.plan),
+        Err(_) => sweep.plan.clone(),
+    };
+    plan.write(&sweep.run_dir)
+        .map_err(|e| RunError::Io(e.to_string()))?;
     let t0 = std::time::Instant::now();
     let summary = run(jobs, threads, &progress)?;
     bar.finish_and_clear();
@@ -201,6 +289,31 @@ pub enum FileCheck {
     Fragment(PathBuf),
     /// Invalid.
     Invalid(ScenarioError),
+}
+
+impl std::fmt::Display for FileCheck {
+    /// The line `harness validate` prints for the file.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            FileCheck::Scenario {
+                file,
+                cells,
+                seeds,
+                agents,
+                episodes,
+            } => write!(
+                f,
+                "ok   {} ({cells} cells × {seeds} seeds, {agents} agents, {episodes} test episodes)",
+                file.display()
+            ),
+            FileCheck::Fragment(p) => write!(
+                f,
+                "ok   {} (fragment: used through extends, not run)",
+                p.display()
+            ),
+            FileCheck::Invalid(e) => write!(f, "error: {e}"),
+        }
+    }
 }
 
 /// Checks scenario files as a sweep would plan them: the file, the overrides, and every cell

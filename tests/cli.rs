@@ -424,9 +424,7 @@ fn a_smoke_sweep_with_two_seeds_and_a_two_value_grid_writes_every_job_and_a_repo
     );
     let report = std::fs::read_to_string(run.join("report.md")).unwrap();
     assert!(
-        report.contains(
-            "| smoke | cell-1 (env.control.max_step_m=0.04) | agent:reach | as_given | 12 (2) |"
-        ),
+        report.contains("| smoke | cell-1 (max_step_m=0.04) | agent:reach | as_given | 12 (2) |"),
         "{report}"
     );
     assert!(report.contains("paper Table 1"));
@@ -628,18 +626,26 @@ fn the_embedded_default_sweep_runs_and_prints_a_table1_style_result() {
         .output()
         .unwrap();
     assert_success(&out);
+    // The terminal gets the headline table: the learned agent with the obstacle.
     let s = String::from_utf8(out.stdout).unwrap();
+    assert!(s.starts_with("| scenario | cell | system |"), "{s}");
+    assert!(s.contains("| quickstart | cell-0 | agent:reach | "), "{s}");
+    assert!(s.contains("quickstart/report.md (or --wide)"), "{s}");
+    let rows = s.lines().filter(|l| l.starts_with('|'));
+    assert!(rows.into_iter().all(|l| l.chars().count() <= 100), "{s}");
+    // report.md has every controller and variant, with the paper's tables beside them.
+    let md = std::fs::read_to_string(d.join("runs/quickstart/report.md")).unwrap();
     assert!(
-        s.contains("| quickstart | cell-0 | straight_line | with_obstacle | 100 (2) |"),
-        "{s}"
+        md.contains("| quickstart | cell-0 | straight_line | with_obstacle | 100 (2) |"),
+        "{md}"
     );
     assert!(
-        s.contains("| quickstart | cell-0 | agent:reach | without_obstacle | 100 (2) |"),
-        "{s}"
+        md.contains("| quickstart | cell-0 | agent:reach | without_obstacle | 100 (2) |"),
+        "{md}"
     );
     assert!(
-        s.contains("paper Table 1 (simulation)") && s.contains("3.84 ± 1.83"),
-        "{s}"
+        md.contains("paper Table 1 (simulation)") && md.contains("3.84 ± 1.83"),
+        "{md}"
     );
 }
 
@@ -921,4 +927,57 @@ controllers = ["agent:a"]
     assert_eq!(out.status.code(), Some(96));
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("agents[0].env.observation"), "{err}");
+}
+
+#[test]
+fn a_training_job_reports_step_reward_and_speed_while_it_runs_and_logs_progress_csv() {
+    let out = tmpdir("live-progress");
+    let run = |every: &str| {
+        let _ = std::fs::remove_dir_all(&out);
+        harness()
+            .args(["train", "../scenarios/smoke.toml", "--jobs", "1", "--out"])
+            .arg(&out)
+            .args(["-s", "sweep.seeds=[0]"])
+            .env("CI", "true")
+            .env("HARNESS_PROGRESS_S", every)
+            .output()
+            .unwrap()
+    };
+    let o = run("0.05");
+    assert_success(&o);
+    let err = String::from_utf8_lossy(&o.stderr);
+    let status: Vec<&str> = err.lines().filter(|l| l.contains(": step ")).collect();
+    assert!(status.len() >= 3, "status lines while training:\n{err}");
+    for l in &status {
+        assert!(
+            l.contains("/6000 (") && l.contains("reward") && l.contains("steps/s, ETA"),
+            "{l}"
+        );
+    }
+    assert!(
+        status
+            .iter()
+            .any(|l| l.contains("success ") && !l.contains("reward –")),
+        "a status after the first logging interval shows its reward:\n{err}"
+    );
+    let csv =
+        std::fs::read_to_string(out.join("smoke/smoke/cell-0/seed-0/progress-reach.csv")).unwrap();
+    let mut lines = csv.lines();
+    assert_eq!(
+        lines.next().unwrap(),
+        "step,episodes,episode_reward,final_distance_m,success_rate,critic_loss,actor_loss,q_mean,updates,wall_s,steps_per_s"
+    );
+    let steps: Vec<u64> = lines
+        .map(|l| l.split(',').next().unwrap().parse().unwrap())
+        .collect();
+    assert_eq!(
+        steps,
+        [1000, 2000, 3000, 4000, 5000, 6000],
+        "one row per log_every"
+    );
+    // The control: with a long interval the same job prints no status line.
+    let o = run("1000");
+    assert_success(&o);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!err.contains(": step "), "{err}");
 }

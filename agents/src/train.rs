@@ -172,6 +172,25 @@ pub fn evaluate<E: GoalEnv + ?Sized>(
     })
 }
 
+/// Steps between calls of a [`train_observed`] observer (besides the calls when a logging
+/// interval closes).
+pub const OBSERVE_EVERY: u64 = 100;
+
+/// Where a training run stands, for an observer of [`train_observed`].
+#[derive(Debug, Clone, Copy)]
+pub struct TrainProgress<'a> {
+    /// Environment steps run.
+    pub step: u64,
+    /// Environment steps the run will take.
+    pub total_steps: u64,
+    /// The latest closed logging interval, if any.
+    pub last_interval: Option<&'a IntervalMetrics>,
+    /// Final ‖achieved − desired‖ of each episode of that interval, in order.
+    pub last_finals: &'a [f64],
+    /// Whether this call is the one that closed `last_interval`.
+    pub interval_closed: bool,
+}
+
 /// Trains a fresh learner on `env`, evaluating on `eval_env`. Every random draw comes from a
 /// generator derived from `seed` and its component name ("init", "noise", "sampling", "env",
 /// "eval"), so one seed gives the same bits.
@@ -180,6 +199,18 @@ pub fn train<E: GoalEnv + ?Sized, V: GoalEnv + ?Sized>(
     eval_env: &mut V,
     cfg: &TrainConfig,
     seed: u64,
+) -> Result<TrainResult, TrainError> {
+    train_observed(env, eval_env, cfg, seed, &mut |_| {})
+}
+
+/// [`train`], calling `observe` every [`OBSERVE_EVERY`] steps and whenever a logging interval
+/// closes (for progress displays and live logs; it cannot change the run).
+pub fn train_observed<E: GoalEnv + ?Sized, V: GoalEnv + ?Sized>(
+    env: &mut E,
+    eval_env: &mut V,
+    cfg: &TrainConfig,
+    seed: u64,
+    observe: &mut dyn FnMut(&TrainProgress),
 ) -> Result<TrainResult, TrainError> {
     if cfg.batch_size == 0 {
         return Err(TrainError::Config {
@@ -214,7 +245,9 @@ pub fn train<E: GoalEnv + ?Sized, V: GoalEnv + ?Sized>(
     let mut ep_reward = 0.0;
     let mut intervals = Vec::new();
     let mut evals = Vec::new();
-    let (mut iv_eps, mut iv_rew, mut iv_fin) = (0usize, 0.0f64, 0.0f64);
+    let (mut iv_eps, mut iv_rew) = (0usize, 0.0f64);
+    let mut iv_finals: Vec<f64> = Vec::new();
+    let mut last_finals: Vec<f64> = Vec::new();
     let mut iv_stats = (0.0f64, 0.0f64, 0.0f64, 0u64);
     for step in 1..=cfg.total_steps {
         // Lines 15–17: act with the current policy plus exploration noise.
@@ -242,7 +275,7 @@ pub fn train<E: GoalEnv + ?Sized, V: GoalEnv + ?Sized>(
             buffer.end_episode();
             iv_eps += 1;
             iv_rew += ep_reward;
-            iv_fin += dist(&res.obs.achieved_goal, &res.obs.desired_goal);
+            iv_finals.push(dist(&res.obs.achieved_goal, &res.obs.desired_goal));
             ep_reward = 0.0;
             noise.reset();
             obs = env.reset(None)?;
@@ -264,21 +297,36 @@ pub fn train<E: GoalEnv + ?Sized, V: GoalEnv + ?Sized>(
                 iv_stats.3 += 1;
             }
         }
-        if cfg.log_every > 0 && (step % cfg.log_every == 0 || step == cfg.total_steps) {
+        let closed = cfg.log_every > 0 && (step % cfg.log_every == 0 || step == cfg.total_steps);
+        if closed {
             let u = iv_stats.3.max(1) as f64;
             let e = iv_eps.max(1) as f64;
             intervals.push(IntervalMetrics {
                 step,
                 episodes: iv_eps,
                 episode_reward: if iv_eps > 0 { iv_rew / e } else { f64::NAN },
-                final_distance: if iv_eps > 0 { iv_fin / e } else { f64::NAN },
+                final_distance: if iv_eps > 0 {
+                    iv_finals.iter().sum::<f64>() / e
+                } else {
+                    f64::NAN
+                },
                 critic_loss: iv_stats.0 / u,
                 actor_loss: iv_stats.1 / u,
                 q_mean: iv_stats.2 / u,
                 updates: iv_stats.3,
             });
-            (iv_eps, iv_rew, iv_fin) = (0, 0.0, 0.0);
+            (iv_eps, iv_rew) = (0, 0.0);
+            last_finals = std::mem::take(&mut iv_finals);
             iv_stats = (0.0, 0.0, 0.0, 0);
+        }
+        if closed || step % OBSERVE_EVERY == 0 {
+            observe(&TrainProgress {
+                step,
+                total_steps: cfg.total_steps,
+                last_interval: intervals.last(),
+                last_finals: &last_finals,
+                interval_closed: closed,
+            });
         }
         if cfg.eval_every > 0 && step % cfg.eval_every == 0 && step != cfg.total_steps {
             evals.push(evaluate(

@@ -76,8 +76,21 @@ pub fn evaluate_fed<B: Backend>(
     env: &mut ReachAvoidEnv<B>,
     episodes: &[EpisodeSpec],
     ctrl: &mut dyn Policy,
+    steps_out: Option<&mut Vec<StepRow>>,
+    feed: Option<&EpisodeFeed>,
+) -> Result<Vec<EpisodeResult>, EnvError> {
+    evaluate_observed(env, episodes, ctrl, steps_out, feed, &mut |_| {})
+}
+
+/// [`evaluate_fed`], calling `finished` with the number of episodes done after each one (for
+/// progress displays).
+pub fn evaluate_observed<B: Backend>(
+    env: &mut ReachAvoidEnv<B>,
+    episodes: &[EpisodeSpec],
+    ctrl: &mut dyn Policy,
     mut steps_out: Option<&mut Vec<StepRow>>,
     feed: Option<&EpisodeFeed>,
+    finished: &mut dyn FnMut(usize),
 ) -> Result<Vec<EpisodeResult>, EnvError> {
     let mut out = Vec::with_capacity(episodes.len());
     for (id, ep) in episodes.iter().enumerate() {
@@ -88,6 +101,7 @@ pub fn evaluate_fed<B: Backend>(
         let mut min_l = f64::INFINITY;
         let mut path = 0.0;
         let mut prev = env.record().tcp_m;
+        let dt_s = env.config().control.control_dt_s;
         let mut steps = 0;
         let mut diverged = false;
         let mut agent_steps = [0u32; 2];
@@ -126,6 +140,7 @@ pub fn evaluate_fed<B: Backend>(
                 .map(|i| (r.tcp_m[i] - prev[i]).powi(2))
                 .sum::<f64>()
                 .sqrt();
+            let before = prev;
             prev = r.tcp_m;
             let f = |v: [f64; 3]| v.map(|x| x as f32);
             d_tr_sum += f64::from(crate::env::reward::d_tr(
@@ -148,7 +163,10 @@ pub fn evaluate_fed<B: Backend>(
                 rows.push(StepRow {
                     episode: id,
                     t: r.t,
+                    time_s: f64::from(r.t) * dt_s,
                     action: a,
+                    command_m: [0, 1, 2].map(|i| r.target_m[i] - before[i]),
+                    q_rad: r.q.clone(),
                     tcp_m: r.tcp_m,
                     d_obs_m: r.meas.d_obs_m,
                     d_obs_truth_m: r.d_obs_truth_m,
@@ -194,6 +212,7 @@ pub fn evaluate_fed<B: Backend>(
             never_appeared: ep.obstacles.len().saturating_sub(appeared_steps.len()) as u32,
             appeared_steps,
         });
+        finished(out.len());
     }
     Ok(out)
 }

@@ -4,7 +4,9 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use harness::results::io::{files_named, read_frame};
+mod common;
+use common::episodes;
+use harness::results::io::files_named;
 
 fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
@@ -27,21 +29,6 @@ fn harness(args: &[&str]) -> (i32, String) {
 fn ok(args: &[&str]) {
     let (code, err) = harness(args);
     assert_eq!(code, 0, "harness {args:?}: {err}");
-}
-
-/// Every eval directory's episodes without the wall-time column, by path relative to `run`.
-fn episodes(run: &Path) -> Vec<(PathBuf, polars::prelude::DataFrame)> {
-    files_named(run, "episodes.csv")
-        .unwrap()
-        .into_iter()
-        .map(|f| {
-            let df = read_frame(&f).unwrap();
-            (
-                f.strip_prefix(run).unwrap().to_path_buf(),
-                df.drop("wall_s").unwrap(),
-            )
-        })
-        .collect()
 }
 
 fn assert_same_episodes(a: &Path, b: &Path) {

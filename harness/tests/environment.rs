@@ -807,3 +807,48 @@ fn an_obstacle_due_around_the_arm_waits_until_the_arm_is_clear() {
     assert!(gated[first].2 >= 0.05 - 1e-6, "{:?}", gated[first]);
     assert!(gated[first..].iter().all(|m| m.0 == 1 && !m.1), "{gated:?}");
 }
+
+#[test]
+fn step_rows_carry_the_time_the_commanded_displacement_in_metres_and_joint_angles_that_reach_the_tcp(
+) {
+    use harness::control::straight_line::StraightLine;
+    let mut e = env(SimMode::Kinematic);
+    let cfg = e.config().clone();
+    let mut ctrl = StraightLine {
+        max_step_m: cfg.control.max_step_m as f32,
+        layout: cfg.observation.layout(),
+    };
+    let mut rows = Vec::new();
+    let res =
+        harness::eval::evaluate_recording(&mut e, &[free_episode()], &mut ctrl, Some(&mut rows))
+            .unwrap();
+    assert_eq!(rows.len() as u32, res[0].steps);
+    let model = e.model().clone();
+    let mut before = free_episode().start_m;
+    for r in &rows {
+        assert_eq!(r.time_s, f64::from(r.t) * cfg.control.control_dt_s);
+        assert_eq!(r.q_rad.len(), 6, "six joint angles");
+        let fk = model.fk(&r.q_rad).translation.vector;
+        let err = (0..3)
+            .map(|i| (fk[i] - r.tcp_m[i]).abs())
+            .fold(0.0, f64::max);
+        assert!(err < 1e-9, "step {}: FK(q) is {err} m from the TCP", r.t);
+        for (i, b) in before.iter().enumerate() {
+            let want = f64::from(r.action[i].clamp(-1.0, 1.0)) * cfg.control.max_step_m;
+            assert!(
+                (r.command_m[i] - want).abs() < 1e-12,
+                "step {} axis {i}: command {} m, action × max_step {want} m",
+                r.t,
+                r.command_m[i]
+            );
+            // Kinematic mode in free space reaches the commanded target (IK to 0.1 mm).
+            assert!((r.tcp_m[i] - b - r.command_m[i]).abs() < 1e-4);
+        }
+        before = r.tcp_m;
+    }
+    assert!(
+        rows.iter()
+            .any(|r| r.command_m.iter().any(|c| c.abs() > 0.01)),
+        "the straight line moves"
+    );
+}

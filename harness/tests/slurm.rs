@@ -9,7 +9,9 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-use harness::results::io::{files_named, read_frame};
+mod common;
+use common::episodes;
+use harness::results::io::files_named;
 
 const SCENARIO: &str = "scenarios/cluster/demo.toml";
 
@@ -71,20 +73,6 @@ fn wait_for(jobs: &[String]) {
         );
         std::thread::sleep(Duration::from_millis(500));
     }
-}
-
-fn episodes(run: &Path) -> Vec<(PathBuf, polars::prelude::DataFrame)> {
-    files_named(run, "episodes.csv")
-        .unwrap()
-        .into_iter()
-        .map(|f| {
-            let df = read_frame(&f).unwrap();
-            (
-                f.strip_prefix(run).unwrap().to_path_buf(),
-                df.drop("wall_s").unwrap(),
-            )
-        })
-        .collect()
 }
 
 fn assert_same_episodes(a: &Path, b: &Path) {

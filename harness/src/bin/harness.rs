@@ -12,6 +12,7 @@ use std::process::ExitCode;
 use harness::bench::{BenchCmd, BenchError};
 use harness::emulate::serve::{EmulateCmd, EmulateError};
 use harness::report::figures::select::{plot_episode, FigureOptions};
+use harness::report::tables;
 use harness::runner::cluster::{self, SlurmArgs, SlurmError};
 use harness::runner::sweep::{self, FileCheck, Phase, SweepArgs};
 use harness::runner::RunError;
@@ -316,7 +317,10 @@ fn sweep(a: SweepArgs, phase: Phase) -> Result<(), Failure> {
             None => {}
         }
         match after.report {
-            Ok((_, md)) if !a.json => print!("{md}"),
+            Ok((stats, md)) if !a.json => {
+                let report_md = planned.run_dir.join("report.md");
+                print!("{}", tables::terminal(&stats, &md, a.wide, &report_md));
+            }
             Ok((stats, _)) => println!(
                 "{}",
                 serde_json::to_string_pretty(&stats).map_err(run_failed)?

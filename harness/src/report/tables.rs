@@ -25,21 +25,252 @@ pub const PAPER: [PaperRow; 2] = [
     ),
 ];
 
-/// Markdown report, Table 1 layout, with the paper's Table 1 beside every row.
+/// The assignments of a cell label `path=value,…`, split at the commas between assignments
+/// (not those inside quoted strings or arrays).
+fn assignments(label: &str) -> Vec<(&str, &str)> {
+    let (mut parts, mut start, mut depth, mut quoted) = (Vec::new(), 0, 0i32, false);
+    for (i, c) in label.char_indices() {
+        match c {
+            '"' => quoted = !quoted,
+            '[' | '{' if !quoted => depth += 1,
+            ']' | '}' if !quoted => depth -= 1,
+            ',' if !quoted && depth == 0 => {
+                parts.push(&label[start..i]);
+                start = i + 1;
+            }
+            _ => {}
+        }
+    }
+    if start < label.len() {
+        parts.push(&label[start..]);
+    }
+    parts
+        .into_iter()
+        .filter_map(|p| p.split_once('='))
+        .collect()
+}
+
+/// A value as a short label: a quoted file path becomes its file stem, other strings lose
+/// their quotes.
+fn short_value(v: &str) -> String {
+    let unquoted = v.trim_matches('"');
+    if unquoted.contains('/') || unquoted.contains('.') && v.starts_with('"') {
+        if let Some(stem) = std::path::Path::new(unquoted).file_stem() {
+            return stem.to_string_lossy().into_owned();
+        }
+    }
+    unquoted.to_string()
+}
+
+/// Short labels of a scenario's cells: only the assignments whose values differ between its
+/// cells, each as `last-path-part=value` (file paths as their stem); of assignments that vary
+/// together (a zip), the first that is not a file path stands for all. Empty for a single cell.
+pub fn short_labels(stats: &[GroupStats]) -> std::collections::BTreeMap<(String, String), String> {
+    use std::collections::{BTreeMap, BTreeSet};
+    let mut by_scenario: BTreeMap<&str, BTreeMap<&str, &str>> = BTreeMap::new();
+    for g in stats {
+        by_scenario
+            .entry(&g.key.scenario)
+            .or_default()
+            .insert(&g.key.cell, &g.key.cell_label);
+    }
+    let mut out = BTreeMap::new();
+    for (scenario, cells) in by_scenario {
+        let parsed: Vec<(&str, Vec<(&str, &str)>)> =
+            cells.iter().map(|(c, l)| (*c, assignments(l))).collect();
+        let paths: BTreeSet<&str> = parsed
+            .iter()
+            .flat_map(|(_, a)| a.iter().map(|(k, _)| *k))
+            .collect();
+        let column = |path: &str| -> Vec<Option<&str>> {
+            parsed
+                .iter()
+                .map(|(_, a)| a.iter().find(|(k, _)| *k == path).map(|(_, v)| *v))
+                .collect()
+        };
+        let varying: Vec<&str> = paths
+            .into_iter()
+            .filter(|p| column(p).windows(2).any(|w| w[0] != w[1]))
+            .collect();
+        // Of paths whose values partition the cells alike, keep one (a non-path value first).
+        let mut kept: Vec<&str> = Vec::new();
+        let mut ordered = varying.clone();
+        ordered.sort_by_key(|p| column(p).iter().any(|v| v.is_some_and(|v| v.contains('/'))));
+        for p in ordered {
+            let col = column(p);
+            let same_partition = |q: &&str| {
+                let other = column(q);
+                (0..col.len())
+                    .all(|i| (0..col.len()).all(|j| (col[i] == col[j]) == (other[i] == other[j])))
+            };
+            if !kept.iter().any(same_partition) {
+                kept.push(p);
+            }
+        }
+        kept.sort_by_key(|p| varying.iter().position(|q| q == p));
+        for (cell, a) in &parsed {
+            let label: Vec<String> = kept
+                .iter()
+                .filter_map(|p| a.iter().find(|(k, _)| k == p))
+                .map(|(k, v)| format!("{}={}", k.rsplit('.').next().unwrap_or(k), short_value(v)))
+                .collect();
+            out.insert((scenario.to_string(), cell.to_string()), label.join(","));
+        }
+    }
+    out
+}
+
+/// `cell-i (short label)`, or the cell id alone for a scenario with one cell.
+fn cell_name(
+    labels: &std::collections::BTreeMap<(String, String), String>,
+    g: &GroupStats,
+) -> String {
+    match labels.get(&(g.key.scenario.clone(), g.key.cell.clone())) {
+        Some(l) if !l.is_empty() => format!("{} ({l})", g.key.cell),
+        _ => g.key.cell.clone(),
+    }
+}
+
+/// The paper's row for a group, when the paper reports one for it: the two-agent system with
+/// the obstacle, on the Table 1 or Table 2 protocol (scenarios `table1`, `table2`).
+pub fn paper_row(g: &GroupStats) -> Option<PaperRow> {
+    let k = &g.key;
+    if !k.controller.starts_with("two_agent:") || k.variant == "without_obstacle" {
+        return None;
+    }
+    match k.scenario.as_str() {
+        "table1" => Some(PAPER[0]),
+        "table2" => Some(PAPER[1]),
+        _ => None,
+    }
+}
+
+/// The group a scenario cell's headline shows: the two-agent system with the obstacle, else
+/// the shielded one, else the first single learned agent.
+fn headline_group<'a>(groups: &[&'a GroupStats]) -> Option<&'a GroupStats> {
+    let with = |g: &&&GroupStats| g.key.variant != "without_obstacle";
+    let pick = |prefix: &str| {
+        groups
+            .iter()
+            .filter(with)
+            .find(|g| g.key.controller.starts_with(prefix))
+            .copied()
+    };
+    pick("two_agent:")
+        .or_else(|| pick("shielded:two_agent:"))
+        .or_else(|| pick("agent:"))
+}
+
+/// The compact table a run's report starts with: per scenario and cell, the learned system
+/// with the obstacle (mean e ± σ, max e, collisions of episodes, success = e < 10 mm without
+/// contact), and below a
+/// scenario of the paper's protocol the paper's row. Under 100 characters a row for the
+/// paper's scenarios.
+pub fn headline(stats: &[GroupStats]) -> String {
+    let labels = short_labels(stats);
+    let mut cells: Vec<(&str, &str)> = stats
+        .iter()
+        .map(|g| (g.key.scenario.as_str(), g.key.cell.as_str()))
+        .collect();
+    cells.dedup();
+    let mut rows = String::new();
+    let mut papers: Vec<PaperRow> = Vec::new();
+    let flush = |papers: &mut Vec<PaperRow>, rows: &mut String| {
+        for (label, m, sd, mx, _) in papers.drain(..) {
+            rows.push_str(&format!(
+                "| paper {label} | | two agents | {m:.2} ± {sd:.2} | {mx:.2} | 0/50 | |\n"
+            ));
+        }
+    };
+    for (i, (scenario, cell)) in cells.iter().enumerate() {
+        let groups: Vec<&GroupStats> = stats
+            .iter()
+            .filter(|g| g.key.scenario == *scenario && g.key.cell == *cell)
+            .collect();
+        if let Some(g) = headline_group(&groups) {
+            // One assignment: its value names the cell.
+            let label = match labels.get(&(scenario.to_string(), cell.to_string())) {
+                Some(l) if !l.is_empty() && !l.contains(',') => {
+                    l.split_once('=').map_or(l.clone(), |(_, v)| v.to_string())
+                }
+                Some(l) if !l.is_empty() => l.clone(),
+                _ => cell.to_string(),
+            };
+            rows.push_str(&format!(
+                "| {scenario} | {label} | {} | {:.2} ± {:.2} | {:.2} | {}/{} | {:.0} % |\n",
+                g.key.controller,
+                g.e_mean_mm,
+                g.e_std_mm,
+                g.e_max_mm,
+                g.collisions,
+                g.episodes,
+                g.clean_success_rate.unwrap_or(g.success_rate) * 100.0,
+            ));
+            if let Some(p) = paper_row(g) {
+                if !papers.iter().any(|q| q.0 == p.0) {
+                    papers.push(p);
+                }
+            }
+        }
+        if cells.get(i + 1).is_none_or(|n| n.0 != *scenario) {
+            flush(&mut papers, &mut rows);
+        }
+    }
+    if rows.is_empty() {
+        return String::new();
+    }
+    format!(
+        "| scenario | cell | system | e mean ± σ | max e | collisions | success |\n\
+         |---|---|---|---|---|---|---|\n{rows}"
+    )
+}
+
+/// What a sweep prints on the terminal: with `wide` the whole report, else the headline table
+/// and where the rest is (the whole report when there is no headline).
+pub fn terminal(
+    stats: &[GroupStats],
+    report: &str,
+    wide: bool,
+    report_md: &std::path::Path,
+) -> String {
+    let head = headline(stats);
+    if wide || head.is_empty() {
+        return report.to_string();
+    }
+    format!(
+        "{head}\nEvery controller and variant, seeds and leaderboards: {} (or --wide).\n",
+        report_md.display()
+    )
+}
+
+/// Markdown report: the headline table, then every group in the Table 1 layout (with the
+/// difference to the paper's table where the paper has the row), seeds and leaderboards.
 pub fn markdown(stats: &[GroupStats]) -> String {
-    let p = PAPER[0];
     let mut s = String::new();
-    s.push_str("Statistics over the final step of each episode, pooled across seeds: e = ‖p_T − g‖; mean ± sample σ; max; |ex|, |ey|, |ez| mean ± σ; 95 % CI of mean e by percentile bootstrap (2,000 resamples); success = e < 10 mm; collisions = episodes with any link–obstacle contact; min clearance = smallest link–obstacle distance in obstacle episodes; d_tr = mean distance of the TCP from the start–goal line; path = TCP path length; to goal = first step within 10 mm of the goal (mean over episodes that got there); A#1 = share of steps taken by Agent#1. Lengths in mm. Δ = ours − paper Table 1 (3.84 ± 1.83, max 8.39).\n\n");
+    let head = headline(stats);
+    if !head.is_empty() {
+        s.push_str("The learned system with the obstacle, per scenario and cell (e = final TCP error, mean ± σ and max, mm; collisions = episodes with contact of all episodes; success = e < 10 mm and no contact), with the paper's table below a scenario of its protocol:\n\n");
+        s.push_str(&head);
+        s.push_str("\nEvery controller and variant:\n\n");
+    }
+    s.push_str("Statistics over the final step of each episode, pooled across seeds: e = ‖p_T − g‖; mean ± sample σ; max; |ex|, |ey|, |ez| mean ± σ; 95 % CI of mean e by percentile bootstrap (2,000 resamples); success = e < 10 mm; collisions = episodes with any link–obstacle contact; min clearance = smallest link–obstacle distance in obstacle episodes; d_tr = mean distance of the TCP from the start–goal line; path = TCP path length; to goal = first step within 10 mm of the goal (mean over episodes that got there); A#1 = share of steps taken by Agent#1. Lengths in mm. Δ = ours − the paper's table of the same protocol (Table 1: 3.84 ± 1.83, max 8.39; Table 2: 3.91 ± 2.51, max 8.74), on the two-agent rows with the obstacle of `table1` and `table2` only.\n\n");
     s.push_str("| scenario | cell | controller | variant | n (seeds) | e mean ± σ | 95 % CI | max e | \\|ex\\| | \\|ey\\| | \\|ez\\| | success | collisions | min clearance | d_tr | path | to goal | A#1 | Δ mean e | Δ max e |\n");
     s.push_str(
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
+    let labels = short_labels(stats);
     for g in stats {
         let k = &g.key;
+        let delta = paper_row(g).map_or(("–".to_string(), "–".to_string()), |p| {
+            (
+                format!("{:+.2}", g.e_mean_mm - p.1),
+                format!("{:+.2}", g.e_max_mm - p.3),
+            )
+        });
         s.push_str(&format!(
-            "| {} | {} | {} | {} | {} ({}) | {:.2} ± {:.2} | {:.2}–{:.2} | {:.2} | {:.2} ± {:.2} | {:.2} ± {:.2} | {:.2} ± {:.2} | {:.0} % | {} | {} | {:.1} | {:.0} | {} | {:.0} % | {:+.2} | {:+.2} |\n",
+            "| {} | {} | {} | {} | {} ({}) | {:.2} ± {:.2} | {:.2}–{:.2} | {:.2} | {:.2} ± {:.2} | {:.2} ± {:.2} | {:.2} ± {:.2} | {:.0} % | {} | {} | {:.1} | {:.0} | {} | {:.0} % | {} | {} |\n",
             k.scenario,
-            if k.cell_label.is_empty() { k.cell.clone() } else { format!("{} ({})", k.cell, k.cell_label) },
+            cell_name(&labels, g),
             k.controller,
             k.variant,
             g.episodes,
@@ -62,8 +293,8 @@ pub fn markdown(stats: &[GroupStats]) -> String {
             g.path_length_mm,
             g.steps_to_goal.map_or("–".to_string(), |v| format!("{v:.1}")),
             g.agent1_share * 100.0,
-            g.e_mean_mm - p.1,
-            g.e_max_mm - p.3,
+            delta.0,
+            delta.1,
         ));
     }
     for (label, m, sd, mx, ax) in PAPER {
@@ -120,14 +351,14 @@ pub fn markdown(stats: &[GroupStats]) -> String {
 /// controller's episodes with the obstacle, best benchmark success first. Empty otherwise.
 pub fn leaderboard(stats: &[GroupStats]) -> String {
     let mut s = String::new();
+    let labels = short_labels(stats);
     let mut cells: Vec<(&str, &str, &str)> = stats
         .iter()
         .map(|g| {
-            (
-                g.key.scenario.as_str(),
-                g.key.cell.as_str(),
-                g.key.cell_label.as_str(),
-            )
+            let label = labels
+                .get(&(g.key.scenario.clone(), g.key.cell.clone()))
+                .map_or("", |l| l.as_str());
+            (g.key.scenario.as_str(), g.key.cell.as_str(), label)
         })
         .collect();
     cells.dedup();

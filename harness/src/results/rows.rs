@@ -166,8 +166,15 @@ pub struct StepRow {
     pub episode: usize,
     /// Step index after the action (1-based).
     pub t: u32,
-    /// Action applied (normalised to [-1, 1]; × `env.control.max_step_m` gives metres).
+    /// Time at the end of the step (s): `t × env.control.control_dt_s`.
+    pub time_s: f64,
+    /// Action the controller gave (normalised, [-1, 1] per axis before clamping).
     pub action: [f32; 3],
+    /// TCP displacement commanded by the action (m): the clamped action × `max_step_m`,
+    /// after the workspace clip (the target minus the TCP before the step).
+    pub command_m: [f64; 3],
+    /// Joint angles after the step (rad), joint 1 first.
+    pub q_rad: Vec<f64>,
     /// TCP position after the step (m).
     pub tcp_m: [f64; 3],
     /// `d_obs` the controller saw (m), from `observation.d_obs_source`.
@@ -215,9 +222,13 @@ pub fn steps_frame(job: &JobKey, steps: &[TaggedStep]) -> Result<DataFrame, Stri
         col!(steps, "seed", |_| job.seed),
         col!(steps, "episode", |s| s.2.episode as u64),
         col!(steps, "t", |s| s.2.t),
+        col!(steps, "time_s", |s| s.2.time_s),
         col!(steps, "action_x", |s| s.2.action[0]),
         col!(steps, "action_y", |s| s.2.action[1]),
         col!(steps, "action_z", |s| s.2.action[2]),
+        col!(steps, "command_x_m", |s| s.2.command_m[0]),
+        col!(steps, "command_y_m", |s| s.2.command_m[1]),
+        col!(steps, "command_z_m", |s| s.2.command_m[2]),
         col!(steps, "tcp_x", |s| s.2.tcp_m[0]),
         col!(steps, "tcp_y", |s| s.2.tcp_m[1]),
         col!(steps, "tcp_z", |s| s.2.tcp_m[2]),
@@ -229,6 +240,15 @@ pub fn steps_frame(job: &JobKey, steps: &[TaggedStep]) -> Result<DataFrame, Stri
         col!(steps, "acting", |s| u32::from(s.2.acting)),
         col!(steps, "obstacles_present", |s| s.2.obstacles_present),
     ];
+    let n_q = steps.iter().map(|s| s.2.q_rad.len()).max().unwrap_or(0);
+    for j in 0..n_q {
+        cols.push(col!(steps, format!("q{}_rad", j + 1), |s| s
+            .2
+            .q_rad
+            .get(j)
+            .copied()
+            .unwrap_or(f64::NAN)));
+    }
     let none = HeadReading {
         range_m: f64::NAN,
         status: 255,
@@ -263,4 +283,39 @@ pub fn write_steps(dir: &Path, job: &JobKey, steps: &[TaggedStep]) -> Result<(),
     let mut df = steps_frame(job, steps).map_err(|e| ResultsError::format(&path, e))?;
     write_frame(&path, &mut df)?;
     write_frame(&dir.join("steps.csv"), &mut df)
+}
+
+/// One row of `progress-<agent>.csv`: a training job's logging interval
+/// (`agents.NAME.train.log_every` steps), written while the job runs.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ProgressRow {
+    /// Environment steps at the end of the interval.
+    pub step: u64,
+    /// Episodes finished in the interval.
+    pub episodes: u64,
+    /// Mean undiscounted return of those episodes (NaN when none finished).
+    pub episode_reward: f64,
+    /// Mean final distance of those episodes to their goal (m).
+    pub final_distance_m: f64,
+    /// Share of those episodes that ended within [`super::SUCCESS_M`] of the goal.
+    pub success_rate: f64,
+    /// Mean critic loss of the interval's updates.
+    pub critic_loss: f64,
+    /// Mean actor loss (−Q of the actor's actions).
+    pub actor_loss: f64,
+    /// Mean Q(s, a) over the sampled batches.
+    pub q_mean: f64,
+    /// Gradient updates in the interval.
+    pub updates: u64,
+    /// Wall time since the job started (s).
+    pub wall_s: f64,
+    /// Environment steps per second over the interval (steps/s, updates included).
+    pub steps_per_s: f64,
+}
+
+/// Writes `progress-<agent>.csv` (the rows so far) into `dir`, atomically.
+pub fn write_progress(dir: &Path, agent: &str, rows: &[ProgressRow]) -> Result<(), ResultsError> {
+    let path = dir.join(format!("progress-{agent}.csv"));
+    let mut df = super::io::records_frame(rows).map_err(|e| ResultsError::format(&path, e))?;
+    write_frame(&path, &mut df)
 }

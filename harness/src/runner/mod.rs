@@ -19,11 +19,13 @@ use crate::backend::{self, Backend, BackendKind};
 use crate::config::{home_and_tool, load_robot, EnvConfig};
 use crate::control::{self, ControllerSpec, Policy};
 use crate::env::{EpisodeSpec, ReachAvoidEnv};
-use crate::eval::{evaluate_fed, EpisodeResult};
+use crate::eval::{evaluate_observed, EpisodeResult};
 use crate::results::io::{read_json, write_atomic, write_json};
 use crate::results::obstacles::{EpisodeObstacles, Footprint, ObstacleOutline, ObstaclesFile};
 use crate::results::record::{Assignment, JobRecord, JobState, Provenance};
-use crate::results::rows::{write_episodes, write_steps, EpisodeRow, JobKey};
+use crate::results::rows::{
+    write_episodes, write_progress, write_steps, EpisodeRow, JobKey, ProgressRow,
+};
 use crate::results::SUCCESS_M;
 use crate::scenario::{self, Scenario, ScenarioError};
 use agents::seed::derive_seed;
@@ -337,7 +339,48 @@ fn checkpoint_path(dir: &Path, agent: &str) -> PathBuf {
     dir.join(format!("agent-{agent}.safetensors"))
 }
 
-fn run_train(job: &Job, agent: &str) -> Result<(), String> {
+/// Where a sweep tells what it is doing.
+pub trait Progress: Sync {
+    /// After each job: (jobs finished, jobs in all, the job's name, its outcome).
+    fn job_done(&self, finished: usize, total: usize, job: &str, what: &str);
+    /// While a job runs, at most once per [`Progress::status_every`]: where it stands.
+    fn job_status(&self, job: &str, status: &str);
+    /// How often a running job reports.
+    fn status_every(&self) -> std::time::Duration;
+}
+
+/// The status line of a training job: step, share, the last interval's mean episode reward and
+/// success, environment steps per second and the time left at that rate.
+fn train_status(p: &agents::train::TrainProgress, wall_s: f64) -> String {
+    let rate = p.step as f64 / wall_s.max(1e-9);
+    let left = p.total_steps.saturating_sub(p.step) as f64 / rate.max(1e-9);
+    let mut s = format!(
+        "step {}/{} ({:.0} %)",
+        p.step,
+        p.total_steps,
+        100.0 * p.step as f64 / p.total_steps.max(1) as f64
+    );
+    match p.last_interval {
+        Some(iv) if iv.episodes > 0 => s.push_str(&format!(
+            ", reward {:.2}, success {:.0} %",
+            iv.episode_reward,
+            100.0 * success_share(p.last_finals)
+        )),
+        _ => s.push_str(", reward –, success –"),
+    }
+    s.push_str(&format!(", {rate:.0} steps/s, ETA {left:.0} s"));
+    s
+}
+
+/// Share of final distances (m) under the success threshold; NaN for none.
+fn success_share(finals: &[f64]) -> f64 {
+    if finals.is_empty() {
+        return f64::NAN;
+    }
+    finals.iter().filter(|d| **d < SUCCESS_M).count() as f64 / finals.len() as f64
+}
+
+fn run_train(job: &Job, agent: &str, progress: &dyn Progress) -> Result<(), String> {
     let spec = job
         .scenario
         .agents
@@ -356,8 +399,53 @@ fn run_train(job: &Job, agent: &str) -> Result<(), String> {
     )
     .map_err(|e| e.to_string())?;
     let train_seed = derive_seed(&[&job.scenario.name, &job.cell.id, &s, agent, "train"]);
-    let r = agents::train::train(&mut env, &mut eval_env, &spec.train, train_seed)
-        .map_err(|e| e.to_string())?;
+    // progress-<agent>.csv grows while the job runs, one row per logging interval; the status
+    // line goes to the sweep's display at most once per status_every.
+    let t0 = std::time::Instant::now();
+    let every = progress.status_every();
+    let mut last_status = t0;
+    let mut last_row = (0u64, 0.0f64);
+    let mut rows: Vec<ProgressRow> = Vec::new();
+    let mut write_error = None;
+    let name = job.name();
+    let mut observe = |p: &agents::train::TrainProgress| {
+        let wall_s = t0.elapsed().as_secs_f64();
+        if let (true, Some(iv)) = (p.interval_closed, p.last_interval) {
+            let steps_per_s = (iv.step - last_row.0) as f64 / (wall_s - last_row.1).max(1e-9);
+            last_row = (iv.step, wall_s);
+            rows.push(ProgressRow {
+                step: iv.step,
+                episodes: iv.episodes as u64,
+                episode_reward: iv.episode_reward,
+                final_distance_m: iv.final_distance,
+                success_rate: success_share(p.last_finals),
+                critic_loss: iv.critic_loss,
+                actor_loss: iv.actor_loss,
+                q_mean: iv.q_mean,
+                updates: iv.updates,
+                wall_s,
+                steps_per_s,
+            });
+            if write_error.is_none() {
+                write_error = write_progress(&job.dir, agent, &rows).err();
+            }
+        }
+        if last_status.elapsed() >= every {
+            last_status = std::time::Instant::now();
+            progress.job_status(&name, &train_status(p, wall_s));
+        }
+    };
+    let r = agents::train::train_observed(
+        &mut env,
+        &mut eval_env,
+        &spec.train,
+        train_seed,
+        &mut observe,
+    )
+    .map_err(|e| e.to_string())?;
+    if let Some(e) = write_error {
+        return Err(e.to_string());
+    }
     let metrics = serde_json::json!({ "intervals": r.intervals, "evals": r.evals });
     let manifest = agents::checkpoint::Manifest {
         format_version: agents::checkpoint::FORMAT_VERSION,
@@ -439,8 +527,12 @@ pub fn build_controller(
     control::build(spec, &ctx)
 }
 
-fn run_eval(job: &Job) -> Result<(), String> {
+fn run_eval(job: &Job, progress: &dyn Progress) -> Result<(), String> {
     let sc = &job.scenario;
+    let every = progress.status_every();
+    let mut last_status = std::time::Instant::now();
+    let name = job.name();
+    let n_controllers = sc.eval.controllers.len();
     let episodes = sc.episodes(&job.file).map_err(|e| e.to_string())?;
     let variants: Vec<(&str, Vec<EpisodeSpec>)> = if sc.eval.without_obstacle {
         let free = episodes
@@ -460,7 +552,7 @@ fn run_eval(job: &Job) -> Result<(), String> {
     let mut rows = Vec::new();
     let mut steps = Vec::new();
     let mut hardware: Option<Box<dyn Backend>> = None;
-    for controller in &sc.eval.controllers {
+    for (k, controller) in sc.eval.controllers.iter().enumerate() {
         let feed = control::rrt_connect::EpisodeFeed::default();
         let seed = derive_seed(&[&sc.name, &job.cell.id, &job.seed.to_string(), "controller"]);
         let mut ctrl = build_controller(sc, &job.file, &job.dir, controller, &feed, seed)?;
@@ -472,10 +564,28 @@ fn run_eval(job: &Job) -> Result<(), String> {
         for (variant, eps) in &variants {
             let mut st = Vec::new();
             let rec = sc.eval.record_steps.then_some(&mut st);
+            let mut finished = |n: usize| {
+                if last_status.elapsed() >= every {
+                    last_status = std::time::Instant::now();
+                    let status = format!(
+                        "controller {}/{n_controllers} {controller}, {variant}: episode {n}/{}",
+                        k + 1,
+                        eps.len()
+                    );
+                    progress.job_status(&name, &status);
+                }
+            };
             let res = if sc.backend.kind == BackendKind::Sim {
                 let mut env =
                     ReachAvoidEnv::new(env_cfg.clone(), job.seed).map_err(|e| e.to_string())?;
-                evaluate_fed(&mut env, eps, ctrl.as_mut(), rec, Some(&feed))
+                evaluate_observed(
+                    &mut env,
+                    eps,
+                    ctrl.as_mut(),
+                    rec,
+                    Some(&feed),
+                    &mut finished,
+                )
             } else {
                 // One hardware session for the whole job (a real controller's program runs
                 // once); reseeded per pass so each pass sees the noise a fresh one would.
@@ -496,7 +606,14 @@ fn run_eval(job: &Job) -> Result<(), String> {
                 let mut env =
                     ReachAvoidEnv::with_backend(env_cfg.clone(), model, backend, job.seed)
                         .map_err(|e| e.to_string())?;
-                let r = evaluate_fed(&mut env, eps, ctrl.as_mut(), rec, Some(&feed));
+                let r = evaluate_observed(
+                    &mut env,
+                    eps,
+                    ctrl.as_mut(),
+                    rec,
+                    Some(&feed),
+                    &mut finished,
+                );
                 hardware = Some(env.into_backend());
                 r
             }
@@ -620,7 +737,11 @@ fn obstacles_file(episodes: &[EpisodeSpec], dt_s: f64, max_steps: u32) -> Obstac
     }
 }
 
-fn run_job(job: &Job, provenance: &Provenance) -> Result<Outcome, RunError> {
+fn run_job(
+    job: &Job,
+    provenance: &Provenance,
+    progress: &dyn Progress,
+) -> Result<Outcome, RunError> {
     if already_done(job)? {
         return Ok(Outcome::Skipped);
     }
@@ -650,8 +771,8 @@ fn run_job(job: &Job, provenance: &Provenance) -> Result<Outcome, RunError> {
     write_json(&job.status_path(), &record).map_err(io)?;
     let t0 = std::time::Instant::now();
     let r = match &job.kind {
-        JobKind::Train { agent } => run_train(job, agent),
-        JobKind::Eval => run_eval(job),
+        JobKind::Train { agent } => run_train(job, agent, progress),
+        JobKind::Eval => run_eval(job, progress),
     };
     record.wall_s = t0.elapsed().as_secs_f64();
     match r {
@@ -684,11 +805,11 @@ pub struct SweepSummary {
 }
 
 /// Runs the jobs: train jobs first, then eval jobs, each phase in parallel on `threads`.
-/// `progress` is called after each job with (finished, total, job name, outcome text).
+/// `progress` hears of each finished job and, while one trains, of where it stands.
 pub fn run(
     jobs: &[Job],
     threads: usize,
-    progress: &(dyn Fn(usize, usize, &str, &str) + Sync),
+    progress: &dyn Progress,
 ) -> Result<SweepSummary, RunError> {
     // Refuse a changed configuration before doing any work.
     for j in jobs {
@@ -708,14 +829,14 @@ pub fn run(
             .filter(|j| matches!(j.kind, JobKind::Train { .. }) == phase)
             .collect();
         let one = |j: &Job| {
-            let r = run_job(j, &provenance);
+            let r = run_job(j, &provenance, progress);
             let n = finished.fetch_add(1, Ordering::SeqCst) + 1;
             let what = match &r {
                 Ok(Outcome::Done) => "done".to_string(),
                 Ok(Outcome::Skipped) => "skipped (already done)".to_string(),
                 Err(e) => format!("FAILED: {e}"),
             };
-            progress(n, total, &j.name(), &what);
+            progress.job_done(n, total, &j.name(), &what);
             r
         };
         // Jobs on hardware backends run one after another (one robot), and none starts after

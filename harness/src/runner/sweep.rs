@@ -75,6 +75,10 @@ pub struct SweepArgs {
     /// Skip the figures and index.html (the tables are always written).
     #[arg(long)]
     pub no_figures: bool,
+    /// Print every table (all controllers and variants, seeds, leaderboards), not only the
+    /// headline table; report.md always has them all.
+    #[arg(long)]
+    pub wide: bool,
     /// Run only shard I of N (0-based) of the sweep's job directories, into
     /// OUT/NAME-shard-I-of-N (combine the shards with `harness merge`).
     #[arg(long, conflicts_with = "shard_from_env")]
@@ -203,8 +207,56 @@ pub fn dry_run_listing(jobs: &[Job]) -> String {
     s
 }
 
+/// Seconds between a running job's status lines when not set by [`PROGRESS_ENV`]: plain lines
+/// (CI, pipes) and a terminal's bar message.
+pub const STATUS_EVERY_S: [f64; 2] = [5.0, 0.25];
+
+/// Environment variable that sets the seconds between a running job's status lines.
+pub const PROGRESS_ENV: &str = "HARNESS_PROGRESS_S";
+
+fn status_every(plain: bool) -> std::time::Duration {
+    let default = STATUS_EVERY_S[usize::from(!plain)];
+    let s = std::env::var(PROGRESS_ENV)
+        .ok()
+        .and_then(|v| v.parse::<f64>().ok())
+        .filter(|s| s.is_finite() && *s >= 0.0)
+        .unwrap_or(default);
+    std::time::Duration::from_secs_f64(s)
+}
+
+/// The sweep's display: a bar that ticks on a terminal, plain lines under CI or into a pipe.
+struct Display {
+    bar: indicatif::ProgressBar,
+    plain: bool,
+    every: std::time::Duration,
+}
+
+impl super::Progress for Display {
+    fn job_done(&self, n: usize, total: usize, job: &str, what: &str) {
+        if self.plain {
+            eprintln!("[{n}/{total}] {job}: {what}");
+        } else {
+            self.bar.set_position(n as u64);
+            self.bar.set_message(format!("{job}: {what}"));
+        }
+    }
+
+    fn job_status(&self, job: &str, status: &str) {
+        if self.plain {
+            eprintln!("  {job}: {status}");
+        } else {
+            self.bar.set_message(format!("{job}: {status}"));
+        }
+    }
+
+    fn status_every(&self) -> std::time::Duration {
+        self.every
+    }
+}
+
 /// Runs the planned jobs on `threads` threads with a progress bar on a terminal (one line per
-/// finished job under CI or into a pipe). A sweep with hardware jobs installs a Ctrl-C handler
+/// finished job under CI or into a pipe, and every few seconds a line per training job:
+/// step, reward, success, steps/s, ETA). A sweep with hardware jobs installs a Ctrl-C handler
 /// that ends the hardware session with END (a second Ctrl-C exits at once, code 130).
 pub fn run_planned(sweep: &PlannedSweep, threads: usize) -> Result<SweepSummary, RunError> {
     let jobs = &sweep.jobs;
@@ -219,6 +271,7 @@ pub fn run_planned(sweep: &PlannedSweep, threads: usize) -> Result<SweepSummary,
             )
             .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
         );
+        b.enable_steady_tick(std::time::Duration::from_millis(200));
         b
     };
     eprintln!(
@@ -227,13 +280,10 @@ pub fn run_planned(sweep: &PlannedSweep, threads: usize) -> Result<SweepSummary,
         jobs.len(),
         sweep.run_dir.display()
     );
-    let progress = |n: usize, total: usize, job: &str, what: &str| {
-        if plain {
-            eprintln!("[{n}/{total}] {job}: {what}");
-        } else {
-            bar.set_position(n as u64);
-            bar.set_message(format!("{job}: {what}"));
-        }
+    let progress = Display {
+        bar: bar.clone(),
+        plain,
+        every: status_every(plain),
     };
     if jobs.iter().any(|j| j.scenario.backend.exclusive()) {
         use crate::backend::melfa::INTERRUPTED;

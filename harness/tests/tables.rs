@@ -1,0 +1,88 @@
+//! The report's compact tables, on the committed statistics of the paper's tables and the
+//! benchmark suites: short cell labels, a headline under 100 characters a row, the paper's
+//! values only where the paper has that row.
+
+use harness::report::tables::{headline, markdown, paper_row, short_labels};
+use harness::results::summary::GroupStats;
+
+fn committed(dir: &str) -> Vec<GroupStats> {
+    let path = format!(
+        "{}/../reports/baseline/{dir}/summary.json",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap()
+}
+
+#[test]
+fn cells_are_labelled_by_what_varies_with_file_paths_as_their_stem_and_one_name_per_zip() {
+    let stats = committed("tables");
+    let labels = short_labels(&stats);
+    let get = |s: &str, c: &str| labels[&(s.to_string(), c.to_string())].clone();
+    assert_eq!(get("table1", "cell-0"), "");
+    // table2 zips the checkpoint with the d_obs source: the source names both cells.
+    assert_eq!(get("table2", "cell-0"), "d_obs_source=ground_truth");
+    assert_eq!(get("table2", "cell-1"), "d_obs_source=sensor_head");
+}
+
+#[test]
+fn the_headline_shows_the_two_agent_system_per_cell_under_100_characters_with_the_papers_values() {
+    let stats = committed("tables");
+    let h = headline(&stats);
+    let rows: Vec<&str> = h.lines().skip(2).collect();
+    assert_eq!(
+        rows.len(),
+        5,
+        "table1, its paper row, table2's two cells, its paper row:\n{h}"
+    );
+    for r in h.lines() {
+        assert!(
+            r.chars().count() <= 100,
+            "{} characters: {r}",
+            r.chars().count()
+        );
+    }
+    for i in [0, 2, 3] {
+        assert!(rows[i].contains("| two_agent:avoid,reach |"), "{h}");
+    }
+    assert!(rows[0].starts_with("| table1 | cell-0 |") && rows[0].ends_with("| 0/50 | 100 % |"));
+    assert!(
+        rows[1].starts_with("| paper Table 1 (simulation) |")
+            && rows[1].contains("| 3.84 ± 1.83 | 8.39 |")
+    );
+    assert!(
+        rows[2].starts_with("| table2 | ground_truth |")
+            && rows[3].starts_with("| table2 | sensor_head |")
+    );
+    assert!(
+        rows[4].starts_with("| paper Table 2 (real robot) |")
+            && rows[4].contains("| 3.91 ± 2.51 | 8.74 |")
+    );
+}
+
+#[test]
+fn the_difference_to_the_paper_is_given_only_on_rows_the_paper_reports() {
+    let stats = committed("tables");
+    let with_paper: Vec<_> = stats.iter().filter(|g| paper_row(g).is_some()).collect();
+    assert_eq!(
+        with_paper.len(),
+        3,
+        "two-agent with the obstacle, three cells"
+    );
+    let md = markdown(&stats);
+    let line = |controller: &str, variant: &str| {
+        md.lines()
+            .find(|l| {
+                l.starts_with("| table1 |") && l.contains(&format!("| {controller} | {variant} |"))
+            })
+            .unwrap()
+            .to_string()
+    };
+    assert!(line("straight_line", "with_obstacle").ends_with("| – | – |"));
+    assert!(line("two_agent:avoid,reach", "without_obstacle").ends_with("| – | – |"));
+    assert!(line("two_agent:avoid,reach", "with_obstacle").ends_with("| -2.29 | -4.62 |"));
+    // The benchmark suites are not the paper's protocol: no paper row anywhere.
+    let bench = committed("benchmark");
+    assert!(bench.iter().all(|g| paper_row(g).is_none()));
+    let h = headline(&bench);
+    assert!(!h.is_empty() && !h.contains("| paper "), "{h}");
+}

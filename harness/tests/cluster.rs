@@ -1,33 +1,14 @@
 //! Shards of a sweep run as separate processes and merged give the one-process results; a
 //! merge refuses a job that differs and names what is missing (`docs/cluster.md`).
 
-use std::path::{Path, PathBuf};
-use std::process::Command;
+use std::path::Path;
 
 mod common;
-use common::episodes;
+use common::{episodes, harness};
 use harness::results::io::files_named;
 
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
-}
-
-/// Runs the harness binary in the repository root; (exit code, stderr).
-fn harness(args: &[&str]) -> (i32, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_harness"))
-        .current_dir(root())
-        .env("CI", "true")
-        .args(args)
-        .output()
-        .unwrap();
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
-
 fn ok(args: &[&str]) {
-    let (code, err) = harness(args);
+    let (code, _, err) = harness(args);
     assert_eq!(code, 0, "harness {args:?}: {err}");
 }
 
@@ -132,14 +113,14 @@ fn merge_refuses_a_job_that_differs_and_names_the_missing_jobs_with_their_resubm
     let a0 = format!("{out}/a-shard-0-of-2");
     let a1 = format!("{out}/a-shard-1-of-2");
     // Shard 1 alone: the jobs of shard 0 are missing, with the --array list to resubmit.
-    let (code, err) = harness(&["merge", &a1, "--out", &format!("{out}/m1")]);
+    let (code, _, err) = harness(&["merge", &a1, "--out", &format!("{out}/m1")]);
     assert_eq!(code, 101, "{err}");
     assert!(err.contains("missing: cluster-demo/"), "{err}");
     assert!(err.contains("--array=0"), "{err}");
     // The same sweep with another training budget: its jobs have other ids.
     shard("b", 1, "1200");
     let b1 = format!("{out}/b-shard-1-of-2");
-    let (code, err) = harness(&["merge", &a0, &a1, &b1, "--out", &format!("{out}/m2")]);
+    let (code, _, err) = harness(&["merge", &a0, &a1, &b1, "--out", &format!("{out}/m2")]);
     assert_eq!(code, 96, "{err}");
     assert!(
         err.contains("different configuration") && err.contains("job cluster-demo/cell-"),
@@ -157,7 +138,7 @@ fn merge_refuses_a_job_that_differs_and_names_the_missing_jobs_with_their_resubm
     let mut lines: Vec<String> = text.lines().map(String::from).collect();
     lines[1] = lines[1].replacen(",0.", ",1.", 1);
     std::fs::write(&csv, lines.join("\n") + "\n").unwrap();
-    let (code, err) = harness(&[
+    let (code, _, err) = harness(&[
         "merge",
         &a1,
         copy.to_str().unwrap(),
@@ -170,7 +151,7 @@ fn merge_refuses_a_job_that_differs_and_names_the_missing_jobs_with_their_resubm
         "{err}"
     );
     // Both shards: complete.
-    let (code, err) = harness(&["merge", &a0, &a1, "--out", &format!("{out}/m4")]);
+    let (code, _, err) = harness(&["merge", &a0, &a1, "--out", &format!("{out}/m4")]);
     assert_eq!(code, 0, "{err}");
     assert!(err.contains("merged 8 of 8 jobs"), "{err}");
 }

@@ -5,33 +5,15 @@
 //! Needs a running Slurm (`scripts/slurm-local.sh start`, as `.ci/run` does). Without one the
 //! test says so and passes, unless `HARNESS_REQUIRE_SLURM=1` (set by `.ci/run`) makes it fail.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 use std::time::{Duration, Instant};
 
 mod common;
-use common::episodes;
+use common::{episodes, harness};
 use harness::results::io::files_named;
 
 const SCENARIO: &str = "scenarios/cluster/demo.toml";
-
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
-}
-
-fn harness(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_harness"))
-        .current_dir(root())
-        .env("CI", "true")
-        .args(args)
-        .output()
-        .unwrap();
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
 
 fn sh(cmd: &str, args: &[&str]) -> String {
     let out = Command::new(cmd).args(args).output().unwrap();

@@ -225,13 +225,13 @@ fn status_every(plain: bool) -> std::time::Duration {
 }
 
 /// The sweep's display: a bar that ticks on a terminal, plain lines under CI or into a pipe.
-struct Display {
+struct SweepDisplay {
     bar: indicatif::ProgressBar,
     plain: bool,
     every: std::time::Duration,
 }
 
-impl super::Progress for Display {
+impl super::Progress for SweepDisplay {
     fn job_done(&self, n: usize, total: usize, job: &str, what: &str) {
         if self.plain {
             eprintln!("[{n}/{total}] {job}: {what}");
@@ -280,7 +280,7 @@ pub fn run_planned(sweep: &PlannedSweep, threads: usize) -> Result<SweepSummary,
         jobs.len(),
         sweep.run_dir.display()
     );
-    let progress = Display {
+    let progress = SweepDisplay {
         bar: bar.clone(),
         plain,
         every: status_every(plain),

@@ -1,6 +1,7 @@
 //! Helpers the cluster tests share.
 
 use std::path::{Path, PathBuf};
+use std::process::Command;
 
 use harness::results::io::{files_named, read_frame};
 
@@ -17,4 +18,24 @@ pub fn episodes(run: &Path) -> Vec<(PathBuf, polars::prelude::DataFrame)> {
             )
         })
         .collect()
+}
+
+/// The repository root, where the tests run the binary.
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+/// Runs the harness binary in the repository root under `CI=true`: (exit code, stdout, stderr).
+pub fn harness(args: &[&str]) -> (i32, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_harness"))
+        .current_dir(root())
+        .env("CI", "true")
+        .args(args)
+        .output()
+        .unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
 }

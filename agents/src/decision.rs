@@ -144,6 +144,10 @@ impl<A: Policy, B: Policy> Policy for DecisionBlock<A, B> {
             Choice::Second => 2,
         })
     }
+
+    fn fault(&self) -> Option<String> {
+        self.first.fault().or_else(|| self.second.fault())
+    }
 }
 
 #[cfg(test)]

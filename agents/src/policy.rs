@@ -17,6 +17,13 @@ pub trait Policy {
     fn acting(&self) -> Option<u8> {
         None
     }
+
+    /// Why the policy cannot act any more (an external process that exited, timed out or
+    /// answered garbage), once it happened; `None` while it works. The action it wrote then is
+    /// zero, and whoever runs it must stop rather than go on with made-up actions.
+    fn fault(&self) -> Option<String> {
+        None
+    }
 }
 
 impl<P: Policy + ?Sized> Policy for Box<P> {
@@ -28,6 +35,9 @@ impl<P: Policy + ?Sized> Policy for Box<P> {
     }
     fn acting(&self) -> Option<u8> {
         (**self).acting()
+    }
+    fn fault(&self) -> Option<String> {
+        (**self).fault()
     }
 }
 

@@ -118,6 +118,10 @@ pub fn evaluate_observed<B: Backend>(
         loop {
             let mut a = [0.0f32; 3];
             ctrl.act(&obs.observation, &mut a);
+            if let Some(why) = ctrl.fault() {
+                // An external policy that failed ends the run: its zero action is no result.
+                return Err(EnvError::Fault(format!("controller: {why}")));
+            }
             let acting = ctrl.acting().unwrap_or(0);
             if (1..=2).contains(&acting) {
                 agent_steps[acting as usize - 1] += 1;

@@ -168,3 +168,38 @@ fn copy_dir(from: &Path, to: &Path) {
         }
     }
 }
+
+/// The ids of `table2.toml`'s jobs as planned from `file`.
+fn ids(file: &Path) -> Vec<String> {
+    harness::runner::plan(&[file.to_path_buf()], &[], Path::new("/tmp"), "ids")
+        .unwrap()
+        .into_iter()
+        .map(|j| j.config_hash)
+        .collect()
+}
+
+#[test]
+fn job_ids_do_not_depend_on_where_the_checkout_lies_but_on_the_test_set_s_content() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let here = ids(&root.join("scenarios/paper/table2.toml"));
+    assert_eq!(here.len(), 2);
+    assert_eq!(
+        ids(&root.join("scenarios/base/../paper/table2.toml")),
+        here,
+        "another spelling of the same file"
+    );
+    // Shards planned in another checkout (another node's mount) list the same jobs.
+    let tmp = tempfile::tempdir().unwrap();
+    for d in ["scenarios/base", "scenarios/paper", "agents/pretrained"] {
+        copy_dir(&root.join(d), &tmp.path().join(d));
+    }
+    let copy = tmp.path().join("scenarios/paper/table2.toml");
+    assert_eq!(ids(&copy), here, "a copy of the checkout elsewhere");
+    // A changed test set is another job, wherever it lies.
+    let csv = tmp.path().join("scenarios/paper/testsets/table2.csv");
+    let text = std::fs::read_to_string(&csv).unwrap();
+    std::fs::write(&csv, text.replacen("0.913255", "0.913256", 1)).unwrap();
+    let changed = ids(&copy);
+    assert_eq!(changed.len(), 2);
+    assert!(changed.iter().all(|id| !here.contains(id)), "{changed:?}");
+}

@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 use harness::backend::melfa::{Limits, MelfaBackend, MelfaConfig};
 use harness::backend::process::{ProcessBackend, ProcessConfig};
 use harness::backend::{Backend, BackendConfig, BackendKind, EpisodeStart};
-use harness::config::{home_and_tool, load_robot};
+use harness::config::{home_and_tool, load_robot, DObsSource};
 use harness::control::learned::{two_agent as decision_block, TwoAgent};
 use harness::control::Policy;
 use harness::emulate::melfa::{Emulator, EmulatorConfig, EmulatorLog, Faults};
@@ -32,6 +32,15 @@ fn table2_jobs() -> Vec<Job> {
         .into_iter()
         .filter(|j| matches!(j.kind, harness::runner::JobKind::Eval))
         .collect()
+}
+
+/// The eval job of the Table 2 cell whose `d_obs` comes from `source`. Chosen by what it is,
+/// not by its place in the plan: the plan is sorted by job id.
+fn table2_job(source: DObsSource) -> Job {
+    table2_jobs()
+        .into_iter()
+        .find(|j| j.scenario.env.observation.d_obs_source == source)
+        .unwrap()
 }
 
 fn two_agent(job: &Job) -> TwoAgent {
@@ -257,7 +266,7 @@ fn an_episode_through_the_melfa_client_and_emulator_ends_within_1_mm_of_pure_sim
 
 #[test]
 fn with_the_mxt_filter_lag_the_episode_still_ends_within_1_mm_of_simulation() {
-    let job = &table2_jobs()[0];
+    let job = &table2_job(DObsSource::GroundTruth);
     let eps = episodes(job, &[0, 3]);
     let sim = run_sim(job, &eps);
     let emu = emulator(job, Faults::default(), 0.010);
@@ -275,7 +284,7 @@ fn with_the_mxt_filter_lag_the_episode_still_ends_within_1_mm_of_simulation() {
 
 #[test]
 fn occasional_lost_and_duplicated_replies_are_absorbed_by_resending_the_same_target() {
-    let job = &table2_jobs()[0];
+    let job = &table2_job(DObsSource::GroundTruth);
     let eps = episodes(job, &[0]);
     let sim = run_sim(job, &eps);
     let emu = emulator(
@@ -313,7 +322,7 @@ fn occasional_lost_and_duplicated_replies_are_absorbed_by_resending_the_same_tar
 /// Runs two episodes against an emulator with `faults`; returns the error text, the time from
 /// the start to the error, and the emulator's log.
 fn faulted_run(faults: Faults, melfa: MelfaConfig) -> (String, Duration, EmulatorLog) {
-    let job = &table2_jobs()[0];
+    let job = &table2_job(DObsSource::GroundTruth);
     let eps = episodes(job, &[0, 1]);
     let emu = emulator(job, faults, 0.0);
     let mut cfg = melfa_cfg(&emu);
@@ -392,7 +401,7 @@ fn a_corrupt_reply_stops_the_run_and_names_it() {
 
 #[test]
 fn a_target_outside_the_safety_box_is_never_sent() {
-    let job = &table2_jobs()[0];
+    let job = &table2_job(DObsSource::GroundTruth);
     let env = &job.scenario.env;
     let emu = emulator(job, Faults::default(), 0.0);
     let cfg = melfa_cfg(&emu);
@@ -445,7 +454,7 @@ fn a_target_outside_the_safety_box_is_never_sent() {
 
 #[test]
 fn the_client_clamps_a_large_joint_step_to_the_per_cycle_limit_keeping_its_direction() {
-    let job = &table2_jobs()[0];
+    let job = &table2_job(DObsSource::GroundTruth);
     let env = &job.scenario.env;
     let model = load_robot(&env.robot).unwrap();
     let limits = Limits::new(&model, env, &MelfaConfig::default());
@@ -509,7 +518,7 @@ fn the_process_plugin_runs_the_same_episodes_as_pure_simulation() {
 
 #[test]
 fn a_driver_that_exits_or_hangs_stops_the_run_with_a_fault_naming_it() {
-    let job = &table2_jobs()[0];
+    let job = &table2_job(DObsSource::GroundTruth);
     let eps = episodes(job, &[0]);
     let env = &job.scenario.env;
     for (command, want, timeout_s) in [
@@ -554,7 +563,6 @@ mod head {
     use super::*;
     use harness::backend::head_link::{HeadLink, HeadLinkConfig, HeadLinkKind};
     use harness::backend::ObstacleSource;
-    use harness::config::DObsSource;
     use harness::emulate::head::HeadStream;
     use harness::sim::obstacle::{ObstacleSpec, Scene, ShapeSpec};
     use harness::sim::tof::SensorHead;
@@ -620,11 +628,7 @@ mod head {
         port: &str,
         emu: &Emulator,
     ) -> (Result<Vec<EpisodeResult>, agents::EnvError>, Duration) {
-        let job = &table2_jobs()[1];
-        assert_eq!(
-            job.scenario.env.observation.d_obs_source,
-            DObsSource::SensorHead
-        );
+        let job = &table2_job(DObsSource::SensorHead);
         let mut cfg = melfa_cfg(emu);
         cfg.obstacles = ObstacleSource::Real;
         cfg.head = HeadLinkConfig {
@@ -639,7 +643,7 @@ mod head {
     }
 
     fn realtime_emulator() -> Emulator {
-        let job = &table2_jobs()[1];
+        let job = &table2_job(DObsSource::SensorHead);
         let env = &job.scenario.env;
         let model = Arc::new(load_robot(&env.robot).unwrap());
         let (home, _) = home_and_tool(env, &model).unwrap();
@@ -664,7 +668,7 @@ mod head {
 
     #[test]
     fn a_sensor_head_that_goes_silent_stops_the_run_as_stale_with_end() {
-        let job = &table2_jobs()[1];
+        let job = &table2_job(DObsSource::SensorHead);
         let start = episodes(job, &[0])[0].start_m;
         let (port, stop) = stream(&job.scenario.env, start, None, 5, 0);
         let emu = realtime_emulator();
@@ -686,7 +690,7 @@ mod head {
 
     #[test]
     fn a_reading_below_the_hard_clearance_is_an_emergency_stop_with_end() {
-        let job = &table2_jobs()[1];
+        let job = &table2_job(DObsSource::SensorHead);
         let start = episodes(job, &[0])[0].start_m;
         // The wall 0.085 m ahead of the TCP: the +x sensor (0.045 m off the axis) reads ~40 mm.
         let (port, stop) = stream(&job.scenario.env, start, Some(0.085), 0, 0);
@@ -713,7 +717,7 @@ mod head {
 
     #[test]
     fn the_head_link_resynchronises_after_garbage_on_a_pseudo_terminal() {
-        let job = &table2_jobs()[1];
+        let job = &table2_job(DObsSource::SensorHead);
         let env = &job.scenario.env;
         let (mut master, slave) = serialport::TTYPort::pair().unwrap();
         let path = serialport::SerialPort::name(&slave).unwrap();

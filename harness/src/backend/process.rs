@@ -6,14 +6,12 @@
 
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
 use serde::{Deserialize, Serialize};
-use std::io::{BufRead, BufReader, Write};
-use std::process::{Child, ChildStdin, Command, Stdio};
-use std::sync::mpsc::{Receiver, RecvTimeoutError};
 use std::sync::Arc;
 use std::time::Duration;
 
 use super::{Backend, BackendConfig, BackendError, BackendState, EpisodeStart, Health};
 use crate::config::{ConfigError, EnvConfig};
+use crate::protocol::pipe::{LineProcess, PipeError};
 use crate::protocol::plugin::{Reply, Request, WireState, VERSION};
 use crate::sim::obstacle::Measurement;
 use crate::sim::robot::RobotModel;
@@ -67,7 +65,7 @@ pub struct ProcessBackend {
     env: EnvConfig,
     cfg: ProcessConfig,
     dof: usize,
-    child: Option<(Child, ChildStdin, Receiver<std::io::Result<String>>)>,
+    child: Option<LineProcess>,
     seed: Option<u64>,
     last_tcp: [f64; 3],
     fault: Option<String>,
@@ -95,36 +93,8 @@ impl ProcessBackend {
     }
 
     fn spawn(&mut self) -> Result<(), BackendError> {
-        let mut argv = self.cfg.command.iter();
-        let prog = argv.next().map(String::as_str).unwrap_or_default();
-        let prog = if prog == "harness" {
-            std::env::current_exe()
-                .map_err(|e| BackendError::fault(NAME, format!("locating harness: {e}")))?
-        } else {
-            prog.into()
-        };
-        let mut child = Command::new(&prog)
-            .args(argv)
-            .stdin(Stdio::piped())
-            .stdout(Stdio::piped())
-            .stderr(Stdio::inherit())
-            .spawn()
-            .map_err(|e| {
-                BackendError::fault(NAME, format!("cannot start {:?}: {e}", self.cfg.command))
-            })?;
-        let (Some(stdin), Some(stdout)) = (child.stdin.take(), child.stdout.take()) else {
-            return Err(BackendError::fault(NAME, "driver without pipes"));
-        };
-        let (tx, rx) = std::sync::mpsc::channel();
-        std::thread::spawn(move || {
-            for line in BufReader::new(stdout).lines() {
-                let end = line.is_err();
-                if tx.send(line).is_err() || end {
-                    break;
-                }
-            }
-        });
-        self.child = Some((child, stdin, rx));
+        self.child =
+            Some(LineProcess::spawn(&self.cfg.command).map_err(|e| BackendError::fault(NAME, e))?);
         self.stopped = false;
         let env = serde_json::to_value(&self.env)
             .map_err(|e| BackendError::fault(NAME, format!("env as JSON: {e}")))?;
@@ -153,47 +123,19 @@ impl ProcessBackend {
             .ok()
             .and_then(|v| v.get("op").and_then(|o| o.as_str().map(String::from)))
             .unwrap_or_default();
-        let Some((child, stdin, rx)) = &mut self.child else {
+        let Some(child) = &mut self.child else {
             return Err(BackendError::fault(NAME, "driver not running"));
         };
-        let mut line = serde_json::to_string(req)
+        let line = serde_json::to_string(req)
             .map_err(|e| BackendError::fault(NAME, format!("encoding {op}: {e}")))?;
-        line.push('\n');
-        if let Err(e) = stdin
-            .write_all(line.as_bytes())
-            .and_then(|()| stdin.flush())
-        {
-            let status = child.try_wait().ok().flatten();
-            return Err(BackendError::fault(
-                NAME,
-                format!("driver not accepting `{op}` ({e}); exit status {status:?}"),
-            ));
-        }
-        let text = match rx.recv_timeout(Duration::from_secs_f64(self.cfg.timeout_s)) {
-            Ok(Ok(t)) => t,
-            Ok(Err(e)) => {
-                return Err(BackendError::fault(
-                    NAME,
-                    format!("reading the driver: {e}"),
-                ))
-            }
-            Err(RecvTimeoutError::Timeout) => {
-                return Err(BackendError::fault(
-                    NAME,
-                    format!(
-                        "driver did not answer `{op}` within {} s (backend.process.timeout_s)",
-                        self.cfg.timeout_s
-                    ),
-                ))
-            }
-            Err(RecvTimeoutError::Disconnected) => {
-                let status = child.wait().ok();
-                return Err(BackendError::fault(
-                    NAME,
-                    format!("driver exited before answering `{op}` (status {status:?})"),
-                ));
-            }
-        };
+        let timeout = Duration::from_secs_f64(self.cfg.timeout_s);
+        let text = child.call(&op, &line, timeout).map_err(|e| {
+            let hint = match e {
+                PipeError::Timeout { .. } => " (backend.process.timeout_s)",
+                _ => "",
+            };
+            BackendError::fault(NAME, format!("driver {e}{hint}"))
+        })?;
         let reply: Reply = serde_json::from_str(&text).map_err(|e| {
             BackendError::fault(NAME, format!("malformed reply to `{op}`: {e}: {text:.200}"))
         })?;
@@ -274,17 +216,8 @@ impl ProcessBackend {
     }
 
     fn kill(&mut self) {
-        if let Some((mut child, stdin, _)) = self.child.take() {
-            drop(stdin);
-            // A driver gets a moment to exit on its own before it is killed.
-            for _ in 0..50 {
-                if matches!(child.try_wait(), Ok(Some(_))) {
-                    return;
-                }
-                std::thread::sleep(Duration::from_millis(10));
-            }
-            let _ = child.kill();
-            let _ = child.wait();
+        if let Some(child) = self.child.take() {
+            child.close();
         }
     }
 }

@@ -10,7 +10,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use harness::bench::{BenchCmd, BenchError};
-use harness::emulate::serve::{EmulateCmd, EmulateError};
+use harness::emulate::serve::EmulateCmd;
 use harness::report::figures::select::{plot_episode, FigureOptions};
 use harness::report::tables;
 use harness::runner::cluster::{self, SlurmArgs, SlurmError};
@@ -134,6 +134,9 @@ enum Cmd {
     /// Write a Slurm array script of a sweep's shards and a merge-and-report script
     /// (docs/cluster.md); --submit submits them.
     Slurm(SlurmArgs),
+    /// JSON-lines servers on stdin/stdout: the environment (for Python) or an agent's policy.
+    #[command(subcommand)]
+    Serve(harness::serve::ServeCmd),
 }
 
 /// How a command failed, which decides the exit code.
@@ -151,12 +154,14 @@ fn run_failed(e: impl Into<anyhow::Error>) -> Failure {
     Failure::Run(e.into())
 }
 
+fn failure(is_config: bool, e: impl Into<anyhow::Error>) -> Failure {
+    [run_failed, config][usize::from(is_config)](e.into())
+}
+
 /// Planning errors are the user's; a job that breaks while running is not.
 fn sweep_failure(e: RunError) -> Failure {
-    match e {
-        RunError::Changed { .. } | RunError::Scenario(_) => config(e),
-        other => run_failed(other),
-    }
+    let is_config = matches!(e, RunError::Changed { .. } | RunError::Scenario(_));
+    failure(is_config, e)
 }
 
 fn run(cli: Cli) -> Result<(), Failure> {
@@ -237,12 +242,10 @@ fn run(cli: Cli) -> Result<(), Failure> {
             Ok(())
         }
         Cmd::Emulate { what } => harness::emulate::serve::run(&what, &mut std::io::stdout())
-            .map_err(|e| match e {
-                EmulateError::Config(_) => config(e),
-                EmulateError::Run(_) => run_failed(e),
-            }),
+            .map_err(|e| failure(e.is_config(), e)),
         Cmd::Merge { run_dirs, out } => merge(&run_dirs, &out),
         Cmd::Slurm(a) => slurm(a),
+        Cmd::Serve(c) => harness::serve::run(&c).map_err(|e| failure(e.is_config(), e)),
         Cmd::Testset(a) => {
             let (set, draws) = testset::generate(&a).map_err(config)?;
             let csv = testset::render(&set, a.out.as_deref()).map_err(config)?;

@@ -4,6 +4,7 @@
 
 use agents::decision::{ActorPolicy, DecisionBlock, DecisionConfig, Release};
 use agents::nn::Mlp;
+use agents::policy::Policy;
 
 use crate::config::ObservationLayout;
 
@@ -11,20 +12,30 @@ use crate::config::ObservationLayout;
 /// Agent#2 otherwise, and Agent#2 whenever the goal is nearer than `release_below`.
 pub type TwoAgent = DecisionBlock<ActorPolicy, ActorPolicy>;
 
-/// Combines the avoider and the reacher for observations of `layout`.
+/// Combines the avoider and the reacher actors for observations of `layout`.
 pub fn two_agent(
     cfg: DecisionConfig,
     layout: &ObservationLayout,
     avoider: Mlp,
     reacher: Mlp,
 ) -> TwoAgent {
-    DecisionBlock::new(
+    decision_block(
         cfg,
-        layout.d_obs,
+        layout,
         ActorPolicy::new(avoider),
         ActorPolicy::new(reacher),
     )
-    .with_release(Release {
+}
+
+/// The decision block over any two policies (actors, external processes) for observations of
+/// `layout`.
+pub fn decision_block<A: Policy, B: Policy>(
+    cfg: DecisionConfig,
+    layout: &ObservationLayout,
+    avoider: A,
+    reacher: B,
+) -> DecisionBlock<A, B> {
+    DecisionBlock::new(cfg, layout.d_obs, avoider, reacher).with_release(Release {
         a: layout.goal.start,
         b: layout.tcp.start,
         len: 3,

@@ -2,12 +2,13 @@
 //! interface ([`Policy`], from the learning crate). A controller is named in
 //! `eval.controllers` ([`ControllerSpec`]) and built here from the scenario's settings; each
 //! kind lives in its own file: the scripted [`straight_line`], the [`learned`] agents and the
-//! two-agent system, the classical [`potential_field`], the [`rrt_connect`] planner, and the
-//! [`shield`] that wraps any of them. Controllers read observations
+//! two-agent system, external policies in another [`process`], the classical
+//! [`potential_field`], the [`rrt_connect`] planner, and the [`shield`] that wraps any of them. Controllers read observations
 //! through [`ObservationLayout`], never by literal index.
 
 pub mod learned;
 pub mod potential_field;
+pub mod process;
 pub mod rrt_connect;
 pub mod shield;
 pub mod spec;
@@ -17,8 +18,10 @@ pub use agents::policy::Policy;
 pub use spec::{ControllerSpec, SHIELDED_PREFIX};
 
 use crate::config::ObservationLayout;
-use agents::decision::{ActorPolicy, DecisionConfig};
-use agents::nn::Mlp;
+use agents::decision::DecisionConfig;
+
+/// Builds the policy of the `[[agents]]` entry with the given name, or says why it cannot.
+pub type AgentSource<'a> = dyn Fn(&str) -> Result<Box<dyn Policy>, String> + 'a;
 
 /// What building a controller needs from the scenario.
 pub struct BuildContext<'a> {
@@ -42,8 +45,13 @@ pub struct BuildContext<'a> {
     pub feed: rrt_connect::EpisodeFeed,
     /// Seed of the controllers' own random draws.
     pub seed: u64,
-    /// The actor network of the agent with this name (checked against the layout's length).
-    pub actor: &'a dyn Fn(&str) -> Result<Mlp, String>,
+    /// The policy of the agent with this name: its actor network (checked against the
+    /// layout's length) or its external process.
+    pub agent: &'a AgentSource<'a>,
+    /// How long external policies may take to answer.
+    pub process: process::ProcessPolicyConfig,
+    /// The folder external policies start in (the scenario file's).
+    pub cwd: &'a std::path::Path,
 }
 
 /// Builds the controller `spec` names.
@@ -68,13 +76,21 @@ pub fn build(spec: &ControllerSpec, ctx: &BuildContext) -> Result<Box<dyn Policy
                 Default::default(),
             ))
         }
-        ControllerSpec::Agent(name) => Box::new(ActorPolicy::new((ctx.actor)(name)?)),
-        ControllerSpec::TwoAgent { avoider, reacher } => Box::new(learned::two_agent(
+        ControllerSpec::Agent(name) => (ctx.agent)(name)?,
+        ControllerSpec::TwoAgent { avoider, reacher } => Box::new(learned::decision_block(
             ctx.decision,
             &ctx.layout,
-            (ctx.actor)(avoider)?,
-            (ctx.actor)(reacher)?,
+            (ctx.agent)(avoider)?,
+            (ctx.agent)(reacher)?,
         )),
+        ControllerSpec::Process(argv) => Box::new(process::ProcessPolicy::start(
+            argv,
+            ctx.cwd,
+            &ctx.layout,
+            3,
+            ctx.max_step_m,
+            ctx.process,
+        )?),
         ControllerSpec::Shielded(inner) => Box::new(
             shield::Shielded::new(
                 build(inner, ctx)?,

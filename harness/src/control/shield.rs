@@ -104,6 +104,10 @@ impl Policy for Shielded {
     fn acting(&self) -> Option<u8> {
         self.inner.acting()
     }
+
+    fn fault(&self) -> Option<String> {
+        self.inner.fault()
+    }
 }
 
 impl Shielded {

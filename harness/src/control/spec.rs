@@ -30,14 +30,17 @@ pub enum ControllerSpec {
         /// Agent#2.
         reacher: String,
     },
+    /// `process:<command…>`: an external policy, the command split at spaces
+    /// ([`super::process`]).
+    Process(Vec<String>),
     /// `shielded:<controller>`: any other controller inside the approach limit.
     Shielded(Box<ControllerSpec>),
 }
 
 /// What a controller name may be, for error messages.
 pub const EXPECTED: &str = "straight_line, potential_field, rrt_connect, agent:<name> or \
-                            two_agent:<avoider>,<reacher> naming [[agents]] entries, optionally \
-                            prefixed by shielded:";
+                            two_agent:<avoider>,<reacher> naming [[agents]] entries, or \
+                            process:<command>, optionally prefixed by shielded:";
 
 impl std::str::FromStr for ControllerSpec {
     type Err = String;
@@ -60,6 +63,14 @@ impl std::str::FromStr for ControllerSpec {
             Ok(Self::PotentialField)
         } else if s == "rrt_connect" {
             Ok(Self::RrtConnect)
+        } else if let Some(cmd) = s.strip_prefix("process:") {
+            let argv: Vec<String> = cmd.split_whitespace().map(String::from).collect();
+            if argv.is_empty() {
+                return Err(format!(
+                    "{s:?}: process: needs a command, e.g. process:python3 policy.py"
+                ));
+            }
+            Ok(Self::Process(argv))
         } else if let Some(n) = s.strip_prefix("agent:").filter(|n| name_ok(n)) {
             Ok(Self::Agent(n.into()))
         } else if let Some((a, b)) = s
@@ -92,6 +103,7 @@ impl std::fmt::Display for ControllerSpec {
             Self::RrtConnect => write!(f, "rrt_connect"),
             Self::Agent(n) => write!(f, "agent:{n}"),
             Self::TwoAgent { avoider, reacher } => write!(f, "two_agent:{avoider},{reacher}"),
+            Self::Process(argv) => write!(f, "process:{}", argv.join(" ")),
             Self::Shielded(c) => write!(f, "{SHIELDED_PREFIX}{c}"),
         }
     }
@@ -107,7 +119,9 @@ impl ControllerSpec {
     /// The agents the controller uses, in order.
     pub fn agents(&self) -> Vec<&str> {
         match self {
-            Self::StraightLine | Self::PotentialField | Self::RrtConnect => vec![],
+            Self::StraightLine | Self::PotentialField | Self::RrtConnect | Self::Process(_) => {
+                vec![]
+            }
             Self::Agent(n) => vec![n],
             Self::TwoAgent { avoider, reacher } => vec![avoider, reacher],
             Self::Shielded(c) => c.agents(),
@@ -115,7 +129,8 @@ impl ControllerSpec {
     }
 
     /// The observation this controller is evaluated on, in a scenario whose agents take
-    /// `scenario`. Learned agents take exactly the observation they were trained on. The
+    /// `scenario`. Learned agents and external policies take exactly the scenario's
+    /// observation (the one they were trained on). The
     /// classical controllers read their inputs by name, so one that needs the obstacle's
     /// direction (`potential_field`, or a shield round a classical controller) gets the
     /// obstacle vector appended where the scenario's observation lacks it — as in the
@@ -125,7 +140,10 @@ impl ControllerSpec {
     pub fn observation_for(&self, scenario: &ObservationConfig) -> ObservationConfig {
         let needs_direction = match self {
             Self::PotentialField => true,
-            Self::Shielded(_) => self.agents().is_empty(),
+            Self::Shielded(inner) => matches!(
+                **inner,
+                Self::StraightLine | Self::PotentialField | Self::RrtConnect
+            ),
             _ => false,
         };
         ObservationConfig {
@@ -149,10 +167,12 @@ impl ControllerSpec {
                 .obstacle_vector
                 .is_none()
             {
-                return Err("shielded: round learned agents only with \
+                return Err(
+                    "shielded: round learned agents or external policies only with \
                      env.observation.obstacle_vector = true (the shield needs the obstacle's \
                      direction, and the agents' observation is the one they were trained on)"
-                    .into());
+                        .into(),
+                );
             }
         }
         match self.agents().into_iter().find(|a| !agents.contains(*a)) {
@@ -177,6 +197,8 @@ mod tests {
             "potential_field",
             "shielded:potential_field",
             "rrt_connect",
+            "process:python3 serve.py --net actor",
+            "shielded:process:harness serve-policy a.safetensors",
         ] {
             let c: ControllerSpec = s.parse().unwrap();
             assert_eq!(c.to_string(), s);
@@ -188,6 +210,8 @@ mod tests {
             "two_agent:a,",
             "shielded:shielded:agent:a",
             "walk",
+            "process:",
+            "process:   ",
         ] {
             assert!(bad.parse::<ControllerSpec>().is_err(), "{bad:?} parsed");
         }
@@ -239,6 +263,8 @@ mod tests {
             "two_agent:avoid,reach",
             "straight_line",
             "rrt_connect",
+            "process:python3 p.py",
+            "shielded:process:python3 p.py",
         ] {
             let c: ControllerSpec = s.parse().unwrap();
             assert_eq!(c.observation_for(&paper), paper, "{s}");

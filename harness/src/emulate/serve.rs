@@ -21,6 +21,13 @@ pub enum EmulateError {
     Run(String),
 }
 
+impl EmulateError {
+    /// Whether the user's input is at fault (exit 96), not the run (exit 101).
+    pub fn is_config(&self) -> bool {
+        matches!(self, Self::Config(_))
+    }
+}
+
 fn config(e: impl std::fmt::Display) -> EmulateError {
     EmulateError::Config(e.to_string())
 }

@@ -235,6 +235,18 @@ fn hash_hex(parts: &[&str]) -> String {
     format!("{:016x}", derive_seed(parts))
 }
 
+/// The text an eval job's id is the hash of: the resolved scenario with a test-set file
+/// replaced by the episodes it holds. A file's path depends on where the checkout lies and how
+/// the scenario was named on the command line (`scenarios/x.toml`, `./scenarios/x.toml`, an
+/// absolute path); its content does not, and a changed file must not pass for the old one.
+fn identity(sc: &scenario::Scenario, episodes: Vec<EpisodeSpec>) -> Result<String, RunError> {
+    let mut sc = sc.clone();
+    if sc.testset.file.take().is_some() {
+        sc.testset.episodes = Some(episodes);
+    }
+    toml::to_string(&sc).map_err(|e| RunError::Io(e.to_string()))
+}
+
 /// Plans every job of the sweep.
 pub fn plan(
     paths: &[PathBuf],
@@ -255,15 +267,15 @@ pub fn plan(
             all.extend(cell.assignments.iter().cloned());
             let sc = scenario::load(&file, &all)?;
             // The test set is checked (read or generated) before any work starts.
-            sc.episodes(&file)?;
-            let frozen = toml::to_string(&sc).map_err(|e| RunError::Io(e.to_string()))?;
+            let episodes = sc.episodes(&file)?;
+            let frozen = identity(&sc, episodes)?;
             for &seed in &sc.sweep.seeds {
                 let dir = out_root
                     .join(sweep_name)
                     .join(&sc.name)
                     .join(&cell.id)
                     .join(format!("seed-{seed}"));
-                for a in sc.agents.iter().filter(|a| a.checkpoint.is_none()) {
+                for a in sc.agents.iter().filter(|a| a.is_trained()) {
                     // A train job depends on its agent only: changing the test set or the
                     // evaluation does not invalidate (or redo) training.
                     let agent = toml::to_string(a).map_err(|e| RunError::Io(e.to_string()))?;
@@ -306,8 +318,8 @@ pub fn plan(
 /// What happened to a job in this invocation.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum Outcome {
-    /// Ran and finished.
-    Done,
+    /// Ran and finished; an eval job says its headline result in one line.
+    Done(Option<String>),
     /// Already finished with the same configuration.
     Skipped,
 }
@@ -488,19 +500,27 @@ pub fn build_controller(
 ) -> Result<Box<dyn Policy>, String> {
     let layout = spec.observation_for(&sc.env.observation).layout();
     let obs_dim = layout.len;
-    let actor = |name: &str| -> Result<agents::nn::Mlp, String> {
-        let path = sc
-            .agents
-            .iter()
-            .find(|a| a.name == name)
+    let cwd = match file.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
+    let agent = |name: &str| -> Result<Box<dyn Policy>, String> {
+        let spec = sc.agents.iter().find(|a| a.name == name);
+        if let Some(argv) = spec.and_then(|a| a.process.as_ref()) {
+            let p = control::process::ProcessPolicy::start(
+                argv,
+                cwd,
+                &layout,
+                3,
+                sc.env.control.max_step_m,
+                sc.process_policy,
+            )?;
+            return Ok(Box::new(p));
+        }
+        let path = spec
             .and_then(|a| a.checkpoint_file(file))
             .unwrap_or_else(|| checkpoint_path(dir, name));
-        let (_, nets) = agents::checkpoint::load(&path).map_err(|e| e.to_string())?;
-        let actor = nets
-            .into_iter()
-            .find(|(n, _)| n == "actor")
-            .ok_or_else(|| format!("{}: checkpoint has no actor", path.display()))?
-            .1;
+        let actor = control::process::load_actor(&path)?;
         if actor.input_dim() != obs_dim {
             return Err(format!(
                 "{}: the actor takes {} inputs but env.observation gives {obs_dim}; \
@@ -509,10 +529,10 @@ pub fn build_controller(
                 actor.input_dim()
             ));
         }
-        Ok(actor)
+        Ok(Box::new(agents::policy::ActorPolicy::new(actor)))
     };
     let ctx = control::BuildContext {
-        layout,
+        layout: layout.clone(),
         max_step_m: sc.env.control.max_step_m,
         control_dt_s: sc.env.control.control_dt_s,
         decision: sc.decision,
@@ -522,12 +542,45 @@ pub fn build_controller(
         env: &sc.env,
         feed: feed.clone(),
         seed,
-        actor: &actor,
+        agent: &agent,
+        process: sc.process_policy,
+        cwd,
     };
     control::build(spec, &ctx)
 }
 
-fn run_eval(job: &Job, progress: &dyn Progress) -> Result<(), String> {
+/// One line on the learned system with the obstacle (two-agent, else shielded, else an agent,
+/// else the first controller): what a user waiting on a sweep wants to see first.
+fn headline_note(rows: &[EpisodeRow]) -> Option<String> {
+    let pick = |p: &str| {
+        rows.iter()
+            .find(|r| r.controller.starts_with(p) && r.variant != "without_obstacle")
+    };
+    let c = pick("two_agent:")
+        .or_else(|| pick("shielded:two_agent:"))
+        .or_else(|| pick("agent:"))
+        .or_else(|| rows.first())?;
+    let e: Vec<f64> = rows
+        .iter()
+        .filter(|r| r.controller == c.controller && r.variant == c.variant)
+        .map(|r| r.e_m * 1e3)
+        .collect();
+    let n = e.len() as f64;
+    let mean = e.iter().sum::<f64>() / n;
+    let sd = (e.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0).max(1.0)).sqrt();
+    let max = e.iter().copied().fold(0.0, f64::max);
+    let hits = rows
+        .iter()
+        .filter(|r| r.controller == c.controller && r.variant == c.variant && r.collision)
+        .count();
+    Some(format!(
+        "{}: e {mean:.2} ± {sd:.2} mm, max {max:.2} mm, {hits}/{} with contact",
+        c.controller,
+        e.len()
+    ))
+}
+
+fn run_eval(job: &Job, progress: &dyn Progress) -> Result<Option<String>, String> {
     let sc = &job.scenario;
     let every = progress.status_every();
     let mut last_status = std::time::Instant::now();
@@ -645,7 +698,7 @@ fn run_eval(job: &Job, progress: &dyn Progress) -> Result<(), String> {
         };
         write_steps(&job.dir, &key, &steps).map_err(err)?;
     }
-    Ok(())
+    Ok(headline_note(&rows))
 }
 
 /// The result row of one evaluated episode.
@@ -771,15 +824,15 @@ fn run_job(
     write_json(&job.status_path(), &record).map_err(io)?;
     let t0 = std::time::Instant::now();
     let r = match &job.kind {
-        JobKind::Train { agent } => run_train(job, agent, progress),
+        JobKind::Train { agent } => run_train(job, agent, progress).map(|()| None),
         JobKind::Eval => run_eval(job, progress),
     };
     record.wall_s = t0.elapsed().as_secs_f64();
     match r {
-        Ok(()) => {
+        Ok(note) => {
             record.status = JobState::Done;
             write_json(&job.status_path(), &record).map_err(io)?;
-            Ok(Outcome::Done)
+            Ok(Outcome::Done(note))
         }
         Err(why) => {
             record.status = JobState::Failed;
@@ -804,7 +857,9 @@ pub struct SweepSummary {
     pub failed: Vec<String>,
 }
 
-/// Runs the jobs: train jobs first, then eval jobs, each phase in parallel on `threads`.
+/// Runs the jobs in three phases, each in parallel on `threads`: eval jobs that need no
+/// training of this sweep (committed agents, classical controllers: results within seconds),
+/// then train jobs, then the eval jobs of what was trained.
 /// `progress` hears of each finished job and, while one trains, of where it stands.
 pub fn run(
     jobs: &[Job],
@@ -823,16 +878,24 @@ pub fn run(
     let total = jobs.len();
     let finished = AtomicUsize::new(0);
     let mut summary = SweepSummary::default();
-    for phase in [true, false] {
-        let phase_jobs: Vec<&Job> = jobs
-            .iter()
-            .filter(|j| matches!(j.kind, JobKind::Train { .. }) == phase)
-            .collect();
+    let trained: std::collections::HashSet<&Path> = jobs
+        .iter()
+        .filter(|j| matches!(j.kind, JobKind::Train { .. }))
+        .map(|j| j.dir.as_path())
+        .collect();
+    let phase_of = |j: &Job| match j.kind {
+        JobKind::Eval if !trained.contains(j.dir.as_path()) => 0,
+        JobKind::Train { .. } => 1,
+        JobKind::Eval => 2,
+    };
+    for phase in 0..3 {
+        let phase_jobs: Vec<&Job> = jobs.iter().filter(|j| phase_of(j) == phase).collect();
         let one = |j: &Job| {
             let r = run_job(j, &provenance, progress);
             let n = finished.fetch_add(1, Ordering::SeqCst) + 1;
             let what = match &r {
-                Ok(Outcome::Done) => "done".to_string(),
+                Ok(Outcome::Done(None)) => "done".to_string(),
+                Ok(Outcome::Done(Some(note))) => format!("done: {note}"),
                 Ok(Outcome::Skipped) => "skipped (already done)".to_string(),
                 Err(e) => format!("FAILED: {e}"),
             };
@@ -861,7 +924,7 @@ pub fn run(
         }
         for o in outcomes {
             match o {
-                Ok(Outcome::Done) => summary.done += 1,
+                Ok(Outcome::Done(_)) => summary.done += 1,
                 Ok(Outcome::Skipped) => summary.skipped += 1,
                 Err(RunError::Changed { .. }) => return o.map(|_| summary),
                 Err(e) => summary.failed.push(e.to_string()),

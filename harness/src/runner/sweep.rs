@@ -11,8 +11,44 @@ use crate::results::io::write_atomic;
 use crate::results::plan::PlanFile;
 use crate::scenario::{self, ScenarioError};
 
-/// The quick-start scenario the sweep runs without paths.
-pub const QUICKSTART: &str = include_str!("../../../scenarios/quickstart.toml");
+/// What the sweep runs without paths: the committed agents on the paper's Table 1 points
+/// (seconds), then the quick-start training sweep. The files keep their places in the
+/// checkout, so their relative paths (fragments, test set, checkpoints) hold unchanged where
+/// they are written: `OUT/quickstart/embedded/`.
+pub const QUICKSTART: &[(&str, &[u8])] = &[
+    (
+        "scenarios/paper/table1.toml",
+        include_bytes!("../../../scenarios/paper/table1.toml"),
+    ),
+    (
+        "scenarios/quickstart.toml",
+        include_bytes!("../../../scenarios/quickstart.toml"),
+    ),
+    (
+        "scenarios/base/ours.toml",
+        include_bytes!("../../../scenarios/base/ours.toml"),
+    ),
+    (
+        "scenarios/base/paper-env.toml",
+        include_bytes!("../../../scenarios/base/paper-env.toml"),
+    ),
+    (
+        "scenarios/paper/testsets/table1.csv",
+        include_bytes!("../../../scenarios/paper/testsets/table1.csv"),
+    ),
+    (
+        "agents/pretrained/avoid.safetensors",
+        include_bytes!("../../../agents/pretrained/avoid.safetensors"),
+    ),
+    (
+        "agents/pretrained/reach.safetensors",
+        include_bytes!("../../../agents/pretrained/reach.safetensors"),
+    ),
+];
+
+/// The scenario files of [`QUICKSTART`], in the order they are listed.
+const QUICKSTART_SCENARIOS: [&str; 2] =
+    ["scenarios/paper/table1.toml", "scenarios/quickstart.toml"];
 
 /// Which jobs of the plan run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -147,9 +183,11 @@ pub fn prepare(req: &SweepRequest) -> Result<PlannedSweep, RunError> {
     };
     if paths.is_empty() {
         // Beside the run (not inside a shard's), so that every shard plans the same jobs.
-        let p = req.out.join(&name).join("quickstart.toml");
-        write_atomic(&p, QUICKSTART).map_err(|e| RunError::Io(e.to_string()))?;
-        paths.push(p);
+        let root = req.out.join(&name).join("embedded");
+        for (rel, bytes) in QUICKSTART {
+            write_atomic(&root.join(rel), bytes).map_err(|e| RunError::Io(e.to_string()))?;
+        }
+        paths.extend(QUICKSTART_SCENARIOS.iter().map(|rel| root.join(rel)));
     }
     let name = match req.shard {
         Some(s) => s.run_name(&name),

@@ -16,6 +16,7 @@ use std::path::{Path, PathBuf};
 
 use crate::config::{ConfigError, EnvConfig};
 use crate::control::potential_field::PotentialFieldConfig;
+use crate::control::process::ProcessPolicyConfig;
 use crate::control::rrt_connect::RrtConfig;
 use crate::control::shield::ShieldConfig;
 use crate::control::ControllerSpec;
@@ -107,9 +108,19 @@ pub struct AgentSpec {
     /// `harness train` (path relative to the scenario file). No train job is planned for it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub checkpoint: Option<PathBuf>,
+    /// An external policy to evaluate instead of training one: program and arguments of a
+    /// process speaking the policy protocol (`docs/plugins.md`), started in the scenario
+    /// file's folder; `harness` means this executable. No train job is planned for it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub process: Option<Vec<String>>,
 }
 
 impl AgentSpec {
+    /// Whether a train job makes this agent (it names neither a checkpoint nor a process).
+    pub fn is_trained(&self) -> bool {
+        self.checkpoint.is_none() && self.process.is_none()
+    }
+
     /// The checkpoint file named by `checkpoint`, resolved against the scenario file `file`.
     pub fn checkpoint_file(&self, file: &Path) -> Option<PathBuf> {
         self.checkpoint.as_ref().map(|c| {
@@ -215,6 +226,11 @@ pub struct Scenario {
     /// configurations while default.
     #[serde(default, skip_serializing_if = "RrtConfig::is_default")]
     pub rrt_connect: RrtConfig,
+    /// How long external policies (`process:` controllers, `[[agents]] process`) may take to
+    /// answer (see [`ProcessPolicyConfig`]); not written into frozen configurations while
+    /// default.
+    #[serde(default, skip_serializing_if = "ProcessPolicyConfig::is_default")]
+    pub process_policy: ProcessPolicyConfig,
     /// Regression rules.
     #[serde(default)]
     pub regress: Vec<RegressRule>,
@@ -539,6 +555,7 @@ impl Scenario {
             validate_shield(&self.shield),
             self.potential_field.validate(),
             self.rrt_connect.validate(),
+            self.process_policy.validate(),
             validate_sweep(&self.sweep),
             validate_regress(&self.regress, &self.eval.controllers),
         ]
@@ -571,6 +588,23 @@ impl Scenario {
             a.env
                 .validate()
                 .map_err(|e| ScenarioError::from_config(file, &format!("agents[{i}].env."), e))?;
+            match &a.process {
+                Some(_) if a.checkpoint.is_some() => {
+                    return err(
+                        format!("agents[{i}]"),
+                        "either checkpoint or process, not both",
+                        &"both",
+                    )
+                }
+                Some(p) if p.is_empty() => {
+                    return err(
+                        format!("agents[{i}].process"),
+                        "the policy's program and arguments, e.g. [\"python3\", \"policy.py\"]",
+                        &"[]",
+                    )
+                }
+                _ => {}
+            }
             if let Some(c) = a.checkpoint_file(file) {
                 if !c.is_file() {
                     return err(

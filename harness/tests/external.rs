@@ -283,3 +283,26 @@ fn agents_served_by_python_reproduce_the_table1_results_within_1e4_mm() {
         }
     }
 }
+
+#[test]
+fn an_agent_with_both_a_checkpoint_and_a_process_is_refused_before_anything_runs() {
+    let (code, _, err) = harness(&[
+        "validate",
+        "scenarios/paper/table1.toml",
+        "-s",
+        r#"agents.avoid.process=["python3", "p.py"]"#,
+    ]);
+    assert_eq!(code, 96, "{err}");
+    assert!(
+        err.contains("agents[0]") && err.contains("either checkpoint or process"),
+        "{err}"
+    );
+    let (code, _, err) = harness(&[
+        "validate",
+        "scenarios/paper/table1.toml",
+        "-s",
+        "process_policy.timeout_s=0",
+    ]);
+    assert_eq!(code, 96, "{err}");
+    assert!(err.contains("process_policy.timeout_s"), "{err}");
+}

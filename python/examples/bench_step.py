@@ -5,7 +5,8 @@
 
 Runs `harness bench env` (kinematic, ground-truth d_obs) on SCENARIO's env, then the same loop
 through `ReachAvoidEnv` (random actions, a new Algorithm-1 episode whenever one ends), and prints
-JSON: the median microseconds per step of each, and the difference (the pipe, JSON and Python).
+JSON: the median microseconds per step of each (resets timed apart, as the harness' bench
+does), and the difference (the pipe, JSON and Python).
 """
 
 import argparse
@@ -43,16 +44,23 @@ def main() -> None:
 
     env = ReachAvoidEnv(a.scenario, overrides=["env.observation.d_obs_source=\"ground_truth\""])
     rng = np.random.default_rng(7)
-    per_repeat = []
+    per_repeat, per_reset = [], []
     env.reset(seed=7)
     for _ in range(a.repeats):
         actions = rng.uniform(-1, 1, size=(a.steps, 3)).astype(np.float32)
-        t0 = time.perf_counter()
+        stepping = resetting = 0.0
+        resets = 0
         for act in actions:
+            t0 = time.perf_counter()
             _, _, term, trunc, _ = env.step(act)
+            t1 = time.perf_counter()
+            stepping += t1 - t0
             if term or trunc:
                 env.reset()
-        per_repeat.append((time.perf_counter() - t0) / a.steps * 1e6)
+                resetting += time.perf_counter() - t1
+                resets += 1
+        per_repeat.append(stepping / a.steps * 1e6)
+        per_reset.append(resetting / max(resets, 1) * 1e6)
     env.close()
     py_us = statistics.median(per_repeat)
     print(
@@ -65,6 +73,10 @@ def main() -> None:
                 "harness_us_per_step": rust_us,
                 "python_us_per_step": py_us,
                 "python_repeats_us_per_step": per_repeat,
+                "harness_us_per_reset": next(
+                    r["us_per_reset"] for r in rust["results"] if r["d_obs_source"] == "ground_truth"
+                ),
+                "python_us_per_reset": statistics.median(per_reset),
                 "overhead_us_per_step": py_us - rust_us,
                 "python": sys.version.split()[0],
                 "numpy": np.__version__,

@@ -6,7 +6,9 @@ Units are the harness': positions in metres in the robot base frame, the action 
 
 from __future__ import annotations
 
+import io
 import json
+import math
 import os
 import shutil
 import subprocess
@@ -67,10 +69,11 @@ class ReachAvoidEnv(gym.Env):
             cmd += ["--agent", agent]
         for o in overrides:
             cmd += ["-s", o]
-        self._proc = subprocess.Popen(
-            cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, bufsize=1
-        )
-        hello = self._call({"op": "hello"})
+        # Bytes, not text: one write system call per request, no codec on the hot path.
+        self._proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, bufsize=0)
+        self._stdout = io.BufferedReader(self._proc.stdout)
+        # Vectors as hex of little-endian f32: exact, and cheaper to read than number lists.
+        hello = self._call({"op": "hello", "encoding": "hex_f32"})
         if hello.get("version") != 1:
             raise HarnessError(f"harness speaks env protocol {hello.get('version')}, this package 1")
         self.spec_info = hello
@@ -78,6 +81,8 @@ class ReachAvoidEnv(gym.Env):
         self.max_step_m: float = float(hello["max_step_m"])
         self.success_m: float = float(hello["success_m"])
         self.n_episodes: int = int(hello["episodes"])
+        self._tcp = slice(*hello["layout"]["tcp"])
+        self._goal = slice(*hello["layout"]["goal"])
         goal = spaces.Box(-np.inf, np.inf, shape=(hello["goal_dim"],), dtype=np.float32)
         self.observation_space = spaces.Dict(
             {
@@ -93,24 +98,37 @@ class ReachAvoidEnv(gym.Env):
 
     # -- the pipe ---------------------------------------------------------------------------
     def _call(self, req: dict) -> dict:
-        if self._proc is None or self._proc.stdin is None or self._proc.stdout is None:
+        return self._call_line(json.dumps(req), req["op"])
+
+    def _call_line(self, line: str, op: str) -> dict:
+        if self._proc is None or self._proc.stdin is None:
             raise HarnessError("the environment is closed")
         try:
-            self._proc.stdin.write(json.dumps(req) + "\n")
-            self._proc.stdin.flush()
-            line = self._proc.stdout.readline()
+            self._proc.stdin.write(line.encode() + b"\n")
+            reply = self._stdout.readline()
         except (BrokenPipeError, OSError) as e:
             raise HarnessError(f"harness serve env went away: {e}") from e
-        if not line:
+        if not reply:
             raise HarnessError(f"harness serve env exited (status {self._proc.poll()})")
-        rep = json.loads(line)
+        rep = json.loads(reply)
         if not rep.get("ok"):
-            raise HarnessError(f"harness refused `{req['op']}`: {rep.get('error')}")
+            raise HarnessError(f"harness refused `{op}`: {rep.get('error')}")
         return rep
 
     @staticmethod
-    def _obs(o: dict) -> dict[str, np.ndarray]:
-        return {k: np.asarray(o[k], dtype=np.float32) for k in ("observation", "achieved_goal", "desired_goal")}
+    def _vec(hex_f32: str) -> np.ndarray:
+        # A bytearray, so that the array is writable without a copy.
+        return np.frombuffer(bytearray.fromhex(hex_f32), dtype="<f4")
+
+    def _obs(self, o: dict) -> dict[str, np.ndarray]:
+        # The goals travel only where they are not the observation's tcp and goal entries.
+        v = self._vec(o["observation"])
+        a, d = o.get("achieved_goal"), o.get("desired_goal")
+        return {
+            "observation": v,
+            "achieved_goal": self._vec(a) if a is not None else v[self._tcp].copy(),
+            "desired_goal": self._vec(d) if d is not None else v[self._goal].copy(),
+        }
 
     # -- Gymnasium --------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -125,12 +143,14 @@ class ReachAvoidEnv(gym.Env):
         return self._obs(rep["obs"]), {"episode": self.episode}
 
     def step(self, action):
-        a = np.asarray(action, dtype=np.float32).reshape(-1)
-        rep = self._call({"op": "step", "action": [float(x) for x in a]})
+        a = np.asarray(action, dtype=np.float32).ravel().tolist()
+        # Written by hand, not by json.dumps: this is the hot path (docs/python.md, overhead).
+        line = '{"op":"step","action":[%s]}' % ",".join(map(repr, a))
+        rep = self._call_line(line, "step")
         obs = self._obs(rep["obs"])
-        info = dict(rep["info"])
-        dist = float(np.linalg.norm(obs["achieved_goal"] - obs["desired_goal"]))
-        info["is_success"] = float(dist < self.success_m)
+        info = dict(zip(self.info_names, self._vec(rep["info"]).tolist()))
+        g, d = obs["achieved_goal"].tolist(), obs["desired_goal"].tolist()
+        info["is_success"] = float(math.dist(g, d) < self.success_m)
         return obs, float(rep["reward"]), bool(rep["terminated"]), bool(rep["truncated"]), info
 
     def close(self):

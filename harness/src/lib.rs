@@ -19,3 +19,4 @@ pub mod runner;
 pub mod scenario;
 pub mod serve;
 pub mod sim;
+pub mod tune;

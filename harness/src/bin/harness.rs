@@ -4,7 +4,7 @@
 //! Exit codes: 0 ok; 96 configuration error (bad file, field or value); 100 regression found by
 //! `check`; 101 a job failed while running; 2 bad command line (clap); 1 anything else.
 
-use anyhow::{anyhow, Context};
+use anyhow::anyhow;
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -137,6 +137,8 @@ enum Cmd {
     /// JSON-lines servers on stdin/stdout: the environment (for Python) or an agent's policy.
     #[command(subcommand)]
     Serve(harness::serve::ServeCmd),
+    /// Hyperparameter search over the scenario's [tune] table (TPE or random; an Optuna journal).
+    Tune(harness::tune::TuneArgs),
 }
 
 /// How a command failed, which decides the exit code.
@@ -246,6 +248,9 @@ fn run(cli: Cli) -> Result<(), Failure> {
         Cmd::Merge { run_dirs, out } => merge(&run_dirs, &out),
         Cmd::Slurm(a) => slurm(a),
         Cmd::Serve(c) => harness::serve::run(&c).map_err(|e| failure(e.is_config(), e)),
+        Cmd::Tune(a) => harness::tune::run(&a, &|line| eprintln!("{line}"))
+            .map(|o| print!("{}", harness::tune::report(&o)))
+            .map_err(|e| failure(e.is_config(), e)),
         Cmd::Testset(a) => {
             let (set, draws) = testset::generate(&a).map_err(config)?;
             let csv = testset::render(&set, a.out.as_deref()).map_err(config)?;
@@ -343,8 +348,11 @@ fn merge(run_dirs: &[PathBuf], out: &std::path::Path) -> Result<(), Failure> {
     if r.missing.is_empty() {
         return Ok(());
     }
-    let n = (r.missing.len(), r.planned);
-    Err(run_failed(anyhow!("{} of {} jobs missing", n.0, n.1)))
+    Err(run_failed(anyhow!(
+        "{} of {} jobs missing",
+        r.missing.len(),
+        r.planned
+    )))
 }
 
 fn slurm(a: SlurmArgs) -> Result<(), Failure> {
@@ -362,16 +370,7 @@ fn slurm(a: SlurmArgs) -> Result<(), Failure> {
 }
 
 fn check(run_dir: &std::path::Path, baseline: &std::path::Path) -> Result<(), Failure> {
-    let rules = harness::results::record::rules_of_run(run_dir)
-        .with_context(|| format!("reading the job records of {}", run_dir.display()))
-        .map_err(Failure::Config)?;
-    if rules.is_empty() {
-        return Err(config(anyhow!(
-            "{}: no [[regress]] rules in the run's job records",
-            run_dir.display()
-        )));
-    }
-    let v = harness::report::check(run_dir, baseline, &rules).map_err(config)?;
+    let v = harness::report::check_run(run_dir, baseline).map_err(|e| config(anyhow!(e)))?;
     print!("{}", harness::report::verdict_table(&v));
     let bad = v.iter().filter(|x| !x.ok).count();
     if bad > 0 {

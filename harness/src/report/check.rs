@@ -44,6 +44,20 @@ pub fn value(g: &GroupStats, metric: &str, stat: &str) -> Option<f64> {
     })
 }
 
+/// Compares a run with a baseline under the `[[regress]]` rules its job records hold; a run
+/// without rules is an error (nothing would be checked).
+pub fn check_run(run_dir: &Path, baseline_dir: &Path) -> Result<Vec<Verdict>, String> {
+    let rules = crate::results::record::rules_of_run(run_dir)
+        .map_err(|e| format!("reading the job records of {}: {e}", run_dir.display()))?;
+    if rules.is_empty() {
+        return Err(format!(
+            "{}: no [[regress]] rules in the run's job records",
+            run_dir.display()
+        ));
+    }
+    check(run_dir, baseline_dir, &rules).map_err(|e| e.to_string())
+}
+
 /// Compares a run with a baseline under the given rules (each rule applies to every group of
 /// its controller). Groups missing from the baseline fail.
 pub fn check(

@@ -16,7 +16,7 @@ use std::path::{Path, PathBuf};
 use crate::results::io::{write_atomic, ResultsError};
 use crate::results::summary::{write_summary, GroupStats};
 
-pub use check::{check, Verdict};
+pub use check::{check, check_run, Verdict};
 pub use page::{write_page, PageOutput};
 pub use stats::summarize;
 pub use tables::{markdown, verdict_table};

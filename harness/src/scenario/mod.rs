@@ -234,6 +234,16 @@ pub struct Scenario {
     /// Regression rules.
     #[serde(default)]
     pub regress: Vec<RegressRule>,
+    /// `[tune]`: the search `harness tune` runs over this scenario (typed and checked by
+    /// `crate::tune`). Not part of a job's configuration: changing the search does not
+    /// change, or refuse, the trials already run.
+    #[serde(default, skip_serializing)]
+    pub tune: Option<toml::Value>,
+    /// `[overrides]`: field path → value, applied after `extends` and the file as `-s` would
+    /// (`"agents.avoid.train.ddpg.gamma" = 0.97`), before the command line's `-s`; how
+    /// `harness tune` writes its best configuration. Consumed while loading.
+    #[serde(default, skip_serializing)]
+    pub overrides: Option<toml::Table>,
     /// What moves the arm during evaluation (training always uses the simulator). Default: the
     /// simulator; not written into frozen configurations while it is the default.
     #[serde(
@@ -503,7 +513,20 @@ pub fn resolve(file: &Path, mut value: toml::Value) -> Result<Scenario, Scenario
 /// Loads, overrides and validates one scenario file.
 pub fn load(path: &Path, overrides: &[(String, toml::Value)]) -> Result<Scenario, ScenarioError> {
     let mut v = load_value(path)?;
-    for (k, val) in overrides {
+    // The file's own `[overrides]` first (as if given with -s), then the command line's.
+    let own = match v.as_table_mut().and_then(|t| t.remove("overrides")) {
+        Some(toml::Value::Table(t)) => t.into_iter().collect(),
+        Some(other) => {
+            return Err(ScenarioError::new(
+                path,
+                "overrides",
+                "a table of field path = value",
+                other,
+            ))
+        }
+        None => Vec::new(),
+    };
+    for (k, val) in own.iter().chain(overrides) {
         set_path(&mut v, k, val.clone())
             .map_err(|e| ScenarioError::new(path, k.clone(), "an existing field path", e))?;
     }

@@ -1,4 +1,6 @@
-//! Helpers the cluster tests share.
+//! Helpers the integration tests share (each test file compiles this module on its own and
+//! uses a part of it, hence the allowance).
+#![allow(dead_code)]
 
 use std::path::{Path, PathBuf};
 use std::process::Command;

@@ -234,9 +234,9 @@ pub struct Scenario {
     /// Regression rules.
     #[serde(default)]
     pub regress: Vec<RegressRule>,
-    /// `[tune]`: the search `harness tune` runs over this scenario (typed and checked by
-    /// `crate::tune`). Not part of a job's configuration: changing the search does not
-    /// change, or refuse, the trials already run.
+    /// `[tune]`: the search `harness tune` runs over this scenario, kept untyped here (the
+    /// tune module types and checks it, and depends on this one). Not part of a job's
+    /// configuration: changing the search does not change, or refuse, the trials already run.
     #[serde(default, skip_serializing)]
     pub tune: Option<toml::Value>,
     /// `[overrides]`: field path → value, applied after `extends` and the file as `-s` would

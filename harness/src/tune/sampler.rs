@@ -150,16 +150,25 @@ fn tpe(
 /// A one-dimensional Parzen estimator: a weighted mixture of truncated normals (numerical
 /// parameters) or of smoothed one-hot kernels (choices), one per observation plus the prior.
 enum Parzen {
-    Numerical {
-        lo: f64,
-        hi: f64,
-        mus: Vec<f64>,
-        sigmas: Vec<f64>,
-        weights: Vec<f64>,
-    },
-    Categorical {
-        probs: Vec<f64>,
-    },
+    Numerical(Mixture),
+    Categorical { probs: Vec<f64> },
+}
+
+/// Weighted truncated normals on `[lo, hi]`.
+struct Mixture {
+    lo: f64,
+    hi: f64,
+    mus: Vec<f64>,
+    sigmas: Vec<f64>,
+    weights: Vec<f64>,
+}
+
+impl Mixture {
+    /// Probability mass of component `i` inside the bounds.
+    fn mass(&self, i: usize) -> (f64, f64) {
+        let (m, s) = (self.mus[i], self.sigmas[i]);
+        (phi_cdf((self.lo - m) / s), phi_cdf((self.hi - m) / s))
+    }
 }
 
 fn phi_cdf(z: f64) -> f64 {
@@ -215,13 +224,13 @@ impl Parzen {
         }
         sigmas[n - 1] = range;
         let total: f64 = weights.iter().sum();
-        Self::Numerical {
+        Self::Numerical(Mixture {
             lo,
             hi,
             mus,
             sigmas,
             weights: weights.into_iter().map(|w| w / total).collect(),
-        }
+        })
     }
 
     fn sample(&self, rng: &mut ChaCha8Rng) -> f64 {
@@ -238,22 +247,13 @@ impl Parzen {
         };
         match self {
             Self::Categorical { probs } => pick(probs, rng) as f64,
-            Self::Numerical {
-                lo,
-                hi,
-                mus,
-                sigmas,
-                weights,
-            } => {
-                let i = pick(weights, rng);
+            Self::Numerical(m) => {
+                let i = pick(&m.weights, rng);
                 // A normal truncated to [lo, hi], by its inverse CDF on the allowed interval.
-                let (a, b) = (
-                    phi_cdf((lo - mus[i]) / sigmas[i]),
-                    phi_cdf((hi - mus[i]) / sigmas[i]),
-                );
+                let (a, b) = m.mass(i);
                 let u = a + (b - a) * rng.random::<f64>();
                 let z = inverse_phi(u.clamp(1e-12, 1.0 - 1e-12));
-                (mus[i] + sigmas[i] * z).clamp(*lo, *hi)
+                (m.mus[i] + m.sigmas[i] * z).clamp(m.lo, m.hi)
             }
         }
     }
@@ -261,22 +261,13 @@ impl Parzen {
     fn log_pdf(&self, x: f64) -> f64 {
         match self {
             Self::Categorical { probs } => probs[(x.max(0.0) as usize).min(probs.len() - 1)].ln(),
-            Self::Numerical {
-                lo,
-                hi,
-                mus,
-                sigmas,
-                weights,
-            } => {
-                let p: f64 = mus
-                    .iter()
-                    .zip(sigmas)
-                    .zip(weights)
-                    .map(|((m, s), w)| {
-                        let z = (x - m) / s;
-                        let mass = phi_cdf((hi - m) / s) - phi_cdf((lo - m) / s);
-                        w * (-0.5 * z * z).exp()
-                            / (s * (2.0 * std::f64::consts::PI).sqrt() * mass.max(1e-300))
+            Self::Numerical(m) => {
+                let p: f64 = (0..m.mus.len())
+                    .map(|i| {
+                        let (s, (a, b)) = (m.sigmas[i], m.mass(i));
+                        let z = (x - m.mus[i]) / s;
+                        m.weights[i] * (-0.5 * z * z).exp()
+                            / (s * (2.0 * std::f64::consts::PI).sqrt() * (b - a).max(1e-300))
                     })
                     .sum();
                 p.max(1e-300).ln()

@@ -102,8 +102,11 @@ pub struct TrainResult {
     pub intervals: Vec<IntervalMetrics>,
     /// Evaluations.
     pub evals: Vec<EvalMetrics>,
-    /// Environment steps run.
+    /// Environment steps run (fewer than `total_steps` when the observer stopped the run).
     pub steps: u64,
+    /// Whether the observer stopped the run before `total_steps` (a pruned trial); such a run
+    /// has no final evaluation.
+    pub stopped: bool,
 }
 
 /// Why training stopped.
@@ -189,6 +192,19 @@ pub struct TrainProgress<'a> {
     pub last_finals: &'a [f64],
     /// Whether this call is the one that closed `last_interval`.
     pub interval_closed: bool,
+    /// The deterministic evaluation run at this step (every `eval_every` steps), if any: what
+    /// a pruner reads as the run's intermediate value.
+    pub eval: Option<&'a EvalMetrics>,
+}
+
+/// What a [`train_observed`] observer wants next.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Flow {
+    /// Go on training.
+    Continue,
+    /// End the run now (e.g. a pruner judged it hopeless): no further steps, no final
+    /// evaluation.
+    Stop,
 }
 
 /// Trains a fresh learner on `env`, evaluating on `eval_env`. Every random draw comes from a
@@ -200,17 +216,18 @@ pub fn train<E: GoalEnv + ?Sized, V: GoalEnv + ?Sized>(
     cfg: &TrainConfig,
     seed: u64,
 ) -> Result<TrainResult, TrainError> {
-    train_observed(env, eval_env, cfg, seed, &mut |_| {})
+    train_observed(env, eval_env, cfg, seed, &mut |_| Flow::Continue)
 }
 
-/// [`train`], calling `observe` every [`OBSERVE_EVERY`] steps and whenever a logging interval
-/// closes (for progress displays and live logs; it cannot change the run).
+/// [`train`], calling `observe` every [`OBSERVE_EVERY`] steps, whenever a logging interval
+/// closes and after every periodic evaluation (for progress displays, live logs and pruners).
+/// The observer cannot change the run's draws, only end it early with [`Flow::Stop`].
 pub fn train_observed<E: GoalEnv + ?Sized, V: GoalEnv + ?Sized>(
     env: &mut E,
     eval_env: &mut V,
     cfg: &TrainConfig,
     seed: u64,
-    observe: &mut dyn FnMut(&TrainProgress),
+    observe: &mut dyn FnMut(&TrainProgress) -> Flow,
 ) -> Result<TrainResult, TrainError> {
     if cfg.batch_size == 0 {
         return Err(TrainError::Config {
@@ -319,16 +336,10 @@ pub fn train_observed<E: GoalEnv + ?Sized, V: GoalEnv + ?Sized>(
             last_finals = std::mem::take(&mut iv_finals);
             iv_stats = (0.0, 0.0, 0.0, 0);
         }
-        if closed || step % OBSERVE_EVERY == 0 {
-            observe(&TrainProgress {
-                step,
-                total_steps: cfg.total_steps,
-                last_interval: intervals.last(),
-                last_finals: &last_finals,
-                interval_closed: closed,
-            });
-        }
-        if cfg.eval_every > 0 && step % cfg.eval_every == 0 && step != cfg.total_steps {
+        // The periodic evaluation runs before the observer hears of the step, so that a
+        // pruner judges the evaluation of this very step.
+        let evaluated = cfg.eval_every > 0 && step % cfg.eval_every == 0 && step != cfg.total_steps;
+        if evaluated {
             evals.push(evaluate(
                 &mut ddpg,
                 eval_env,
@@ -336,6 +347,25 @@ pub fn train_observed<E: GoalEnv + ?Sized, V: GoalEnv + ?Sized>(
                 seed,
                 step,
             )?);
+        }
+        if closed || evaluated || step % OBSERVE_EVERY == 0 {
+            let flow = observe(&TrainProgress {
+                step,
+                total_steps: cfg.total_steps,
+                last_interval: intervals.last(),
+                last_finals: &last_finals,
+                interval_closed: closed,
+                eval: evals.last().filter(|_| evaluated),
+            });
+            if flow == Flow::Stop && step < cfg.total_steps {
+                return Ok(TrainResult {
+                    ddpg,
+                    intervals,
+                    evals,
+                    steps: step,
+                    stopped: true,
+                });
+            }
         }
     }
     if cfg.eval_episodes > 0 {
@@ -352,5 +382,6 @@ pub fn train_observed<E: GoalEnv + ?Sized, V: GoalEnv + ?Sized>(
         intervals,
         evals,
         steps: cfg.total_steps,
+        stopped: false,
     })
 }

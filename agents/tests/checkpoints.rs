@@ -145,3 +145,49 @@ fn training_with_one_seed_gives_the_same_bits_and_another_seed_differs() {
     assert_eq!(a.1.len(), 3, "one record per 200 steps");
     assert_eq!(a.2.len(), 2, "evaluation at 300 and at the end");
 }
+
+#[test]
+fn an_observer_that_stops_at_an_evaluation_ends_the_run_there_with_the_same_bits_so_far() {
+    use agents::train::{train_observed, Flow};
+    let cfg = small();
+    let mut heard = Vec::new();
+    let stopped = train_observed(
+        &mut PointEnv::new(1),
+        &mut PointEnv::new(2),
+        &cfg,
+        11,
+        &mut |p| {
+            if let Some(e) = p.eval {
+                heard.push(e.step);
+                return Flow::Stop;
+            }
+            Flow::Continue
+        },
+    )
+    .unwrap();
+    assert_eq!(
+        heard,
+        [300],
+        "the observer hears the evaluation of its step"
+    );
+    assert!(stopped.stopped);
+    assert_eq!(stopped.steps, 300);
+    assert_eq!(stopped.evals.len(), 1, "no final evaluation after a stop");
+    assert_eq!(stopped.intervals.last().map(|i| i.step), Some(200));
+    // Up to the stop, the run is the one an unobserved run makes.
+    let full = train(&mut PointEnv::new(1), &mut PointEnv::new(2), &cfg, 11).unwrap();
+    assert!(!full.stopped);
+    assert_eq!(full.steps, 600);
+    assert_eq!(stopped.evals[0], full.evals[0]);
+    // The control: an observer that never stops changes nothing.
+    let observed = train_observed(
+        &mut PointEnv::new(1),
+        &mut PointEnv::new(2),
+        &cfg,
+        11,
+        &mut |_| Flow::Continue,
+    )
+    .unwrap();
+    assert_eq!(observed.evals, full.evals);
+    assert_eq!(observed.steps, 600);
+}

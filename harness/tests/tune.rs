@@ -116,3 +116,165 @@ direction = "maximize"
     );
     assert!(!tmp.path().join("bad").exists(), "nothing ran");
 }
+
+/// A study over a short Agent#2 training (600 steps, evaluated every 200) with the median
+/// pruner, after a complete trial 0 whose intermediate values at every step are `prior` (put in
+/// the journal by hand, so that the verdict does not hang on what 600 steps learn).
+fn pruned_study(tmp: &Path, prior: f64) -> (journal::Trial, std::path::PathBuf) {
+    let file = tmp.join("prune.toml");
+    std::fs::write(
+        &file,
+        r#"schema = 1
+name = "prune"
+[testset]
+generate = { n = 2, seed = 11 }
+[[agents]]
+name = "reach"
+env = { reward = { kind = "dtr" }, episode = { p_obs = 0.0 } }
+train = { total_steps = 600, batch_size = 32, eval_every = 200, eval_episodes = 2, log_every = 100, ddpg = { actor_hidden = [32, 32], critic_hidden = [32, 32] } }
+[eval]
+controllers = ["agent:reach"]
+without_obstacle = false
+[tune]
+n_trials = 2
+objective = { metric = "success_rate", controller = "agent:reach" }
+direction = "maximize"
+pruner = { kind = "median", n_startup_trials = 1, metric = "episode_reward" }
+[tune.space]
+"agents.reach.train.ddpg.gamma" = { float = [0.9, 0.99] }
+"#,
+    )
+    .unwrap();
+    let log = tmp.join("prune").join("study.log");
+    let mut t0 = journal::Trial {
+        number: 0,
+        state: TrialState::Complete,
+        value: Some(1.0),
+        params: Default::default(),
+        intermediate: [(200, prior), (400, prior)].into_iter().collect(),
+        user_attrs: Default::default(),
+        datetime_start: None,
+        datetime_complete: None,
+    };
+    t0.user_attrs
+        .insert("note".into(), "put here by the test".into());
+    let j = journal::Journal::new(&log);
+    j.append(&[journal::create_study("prune", Direction::Maximize)])
+        .unwrap();
+    j.append(&[journal::create_trial(0, &t0)]).unwrap();
+    let out = tmp.to_str().unwrap();
+    let (code, _, err) = harness(&["tune", file.to_str().unwrap(), "--out", out]);
+    assert_eq!(code, 0, "{err}");
+    let (studies, _) = journal::read(&log).unwrap();
+    assert_eq!(studies[0].trials.len(), 2);
+    (
+        studies[0].trials[1].clone(),
+        tmp.join("prune").join("trial-001"),
+    )
+}
+
+fn train_steps(run: &Path) -> (Vec<u64>, serde_json::Value) {
+    let mut dirs: Vec<_> = std::fs::read_dir(run.join("prune"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.is_dir())
+        .collect();
+    dirs.sort();
+    let job = dirs[0].join("seed-0");
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(job.join("train-reach.json")).unwrap())
+            .unwrap();
+    let steps = m["intervals"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|i| i["step"].as_u64().unwrap())
+        .collect();
+    (steps, m)
+}
+
+#[test]
+fn a_trial_worse_than_the_median_at_a_training_evaluation_is_pruned_and_trains_no_further() {
+    // No return can exceed 10⁹: the first evaluation (step 200) is below the median.
+    let tmp = tempfile::tempdir().unwrap();
+    let (t, run) = pruned_study(tmp.path(), 1e9);
+    assert_eq!(t.state, TrialState::Pruned);
+    assert_eq!(t.intermediate.keys().copied().collect::<Vec<_>>(), [200]);
+    assert_eq!(t.value, t.intermediate.get(&200).copied(), "Optuna's rule");
+    let (steps, m) = train_steps(&run);
+    assert_eq!(steps, [100, 200], "training stopped at the pruning step");
+    assert_eq!(m["pruned_at_step"], 200);
+    let job = std::fs::read_dir(run.join("prune"))
+        .unwrap()
+        .map(|e| e.unwrap().path().join("seed-0"))
+        .find(|p| p.exists())
+        .unwrap();
+    assert!(
+        !job.join("agent-reach.safetensors").exists(),
+        "no checkpoint"
+    );
+    assert!(
+        !job.join("job-eval.json").exists(),
+        "its evaluation did not run"
+    );
+    let rec: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(job.join("job-train-reach.json")).unwrap())
+            .unwrap();
+    assert_eq!(rec["status"], "pruned");
+}
+
+#[test]
+fn a_trial_better_than_the_median_trains_its_full_budget_and_completes() {
+    // The control: no return is below −10⁹, so the same trial is never pruned.
+    let tmp = tempfile::tempdir().unwrap();
+    let (t, run) = pruned_study(tmp.path(), -1e9);
+    assert_eq!(t.state, TrialState::Complete);
+    assert_eq!(
+        t.intermediate.keys().copied().collect::<Vec<_>>(),
+        [200, 400],
+        "an intermediate value at every evaluation before the last step"
+    );
+    let (steps, m) = train_steps(&run);
+    assert_eq!(steps, [100, 200, 300, 400, 500, 600]);
+    assert!(m.get("pruned_at_step").is_none());
+}
+
+#[test]
+fn shard_journals_merge_into_one_study_that_a_later_tune_continues() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (a, b) = (tmp.path().join("a"), tmp.path().join("b"));
+    tune(&a, &["--trials", "2"]);
+    tune(&b, &["--trials", "3", "-s", "tune.seed=1"]);
+    let merged = tmp.path().join("m");
+    let shard = |d: &Path| d.join(STUDY).join("study.log").display().to_string();
+    let out = tune(&merged, &["--merge", &shard(&a), &shard(&b)]);
+    assert!(out.contains("| 4 "), "{out}");
+    let log = merged.join(STUDY).join("study.log");
+    let (studies, _) = journal::read(&log).unwrap();
+    let values = |d: &Path| -> Vec<Option<f64>> {
+        journal::read(&d.join(STUDY).join("study.log")).unwrap().0[0]
+            .trials
+            .iter()
+            .map(|t| t.value)
+            .collect()
+    };
+    let want: Vec<Option<f64>> = [values(&a), values(&b)].concat();
+    let got: Vec<Option<f64>> = studies[0].trials.iter().map(|t| t.value).collect();
+    assert_eq!(got, want, "every shard's trials, in order");
+    // Merging again over an existing study is refused: it would count trials twice.
+    let (code, _, err) = harness(&[
+        "tune",
+        "scenarios/tune/potential-field.toml",
+        "--out",
+        merged.to_str().unwrap(),
+        "--merge",
+        &shard(&a),
+    ]);
+    assert_eq!(code, 96, "{err}");
+    assert!(err.contains("--merge"), "{err}");
+    // The merged study continues its numbering.
+    tune(&merged, &["--trials", "6"]);
+    let (studies, _) = journal::read(&log).unwrap();
+    assert_eq!(studies[0].trials.len(), 6);
+    assert_eq!(studies[0].trials[5].number, 5);
+}

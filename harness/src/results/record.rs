@@ -18,6 +18,10 @@ pub enum JobState {
     Done,
     /// Ended with an error (in `error`).
     Failed,
+    /// A training job ended early by a tuner's pruner (`harness tune`): its progress and
+    /// metrics files stop at the pruning step, it has no checkpoint, and its run's eval jobs
+    /// were not run.
+    Pruned,
 }
 
 /// One assignment of a sweep cell: a dotted scenario path and the TOML literal set there.

@@ -322,6 +322,9 @@ pub enum Outcome {
     Done(Option<String>),
     /// Already finished with the same configuration.
     Skipped,
+    /// Ended early by the pruner of `harness tune` (a train job), or not run because its
+    /// training was (an eval job).
+    Pruned,
 }
 
 /// Whether the job is already done with the same configuration; an error when done with
@@ -359,6 +362,11 @@ pub trait Progress: Sync {
     fn job_status(&self, job: &str, status: &str);
     /// How often a running job reports.
     fn status_every(&self) -> std::time::Duration;
+    /// After each periodic evaluation of a training job (`train.eval_every`): whether to end
+    /// the job now. `harness tune`'s pruner answers; a sweep never prunes.
+    fn prune(&self, _job: &Job, _agent: &str, _eval: &agents::train::EvalMetrics) -> bool {
+        false
+    }
 }
 
 /// The status line of a training job: step, share, the last interval's mean episode reward and
@@ -392,7 +400,15 @@ fn success_share(finals: &[f64]) -> f64 {
     finals.iter().filter(|d| **d < SUCCESS_M).count() as f64 / finals.len() as f64
 }
 
-fn run_train(job: &Job, agent: &str, progress: &dyn Progress) -> Result<(), String> {
+/// How a training job ended.
+enum Trained {
+    /// The full budget; the checkpoint is written.
+    Done,
+    /// Stopped by the pruner at this step; no checkpoint.
+    Pruned,
+}
+
+fn run_train(job: &Job, agent: &str, progress: &dyn Progress) -> Result<Trained, String> {
     let spec = job
         .scenario
         .agents
@@ -422,6 +438,10 @@ fn run_train(job: &Job, agent: &str, progress: &dyn Progress) -> Result<(), Stri
     let name = job.name();
     let mut observe = |p: &agents::train::TrainProgress| {
         let wall_s = t0.elapsed().as_secs_f64();
+        let flow = match p.eval {
+            Some(e) if progress.prune(job, agent, e) => agents::train::Flow::Stop,
+            _ => agents::train::Flow::Continue,
+        };
         if let (true, Some(iv)) = (p.interval_closed, p.last_interval) {
             let steps_per_s = (iv.step - last_row.0) as f64 / (wall_s - last_row.1).max(1e-9);
             last_row = (iv.step, wall_s);
@@ -446,6 +466,7 @@ fn run_train(job: &Job, agent: &str, progress: &dyn Progress) -> Result<(), Stri
             last_status = std::time::Instant::now();
             progress.job_status(&name, &train_status(p, wall_s));
         }
+        flow
     };
     let r = agents::train::train_observed(
         &mut env,
@@ -457,6 +478,14 @@ fn run_train(job: &Job, agent: &str, progress: &dyn Progress) -> Result<(), Stri
     .map_err(|e| e.to_string())?;
     if let Some(e) = write_error {
         return Err(e.to_string());
+    }
+    if r.stopped {
+        let metrics = serde_json::json!({
+            "intervals": r.intervals, "evals": r.evals, "pruned_at_step": r.steps,
+        });
+        write_json(&job.dir.join(format!("train-{agent}.json")), &metrics)
+            .map_err(|e| e.to_string())?;
+        return Ok(Trained::Pruned);
     }
     let metrics = serde_json::json!({ "intervals": r.intervals, "evals": r.evals });
     let manifest = agents::checkpoint::Manifest {
@@ -483,7 +512,9 @@ fn run_train(job: &Job, agent: &str, progress: &dyn Progress) -> Result<(), Stri
         &manifest,
     )
     .map_err(|e| e.to_string())?;
-    write_json(&job.dir.join(format!("train-{agent}.json")), &metrics).map_err(|e| e.to_string())
+    write_json(&job.dir.join(format!("train-{agent}.json")), &metrics)
+        .map_err(|e| e.to_string())?;
+    Ok(Trained::Done)
 }
 
 /// The controller `spec` (an entry of `eval.controllers`) for scenario `sc` loaded from
@@ -824,7 +855,16 @@ fn run_job(
     write_json(&job.status_path(), &record).map_err(io)?;
     let t0 = std::time::Instant::now();
     let r = match &job.kind {
-        JobKind::Train { agent } => run_train(job, agent, progress).map(|()| None),
+        JobKind::Train { agent } => match run_train(job, agent, progress) {
+            Ok(Trained::Done) => Ok(None),
+            Ok(Trained::Pruned) => {
+                record.wall_s = t0.elapsed().as_secs_f64();
+                record.status = JobState::Pruned;
+                write_json(&job.status_path(), &record).map_err(io)?;
+                return Ok(Outcome::Pruned);
+            }
+            Err(e) => Err(e),
+        },
         JobKind::Eval => run_eval(job, progress),
     };
     record.wall_s = t0.elapsed().as_secs_f64();
@@ -855,6 +895,8 @@ pub struct SweepSummary {
     pub skipped: usize,
     /// Jobs that failed (their errors).
     pub failed: Vec<String>,
+    /// Jobs pruned by `harness tune` (train jobs stopped early and the eval jobs they fed).
+    pub pruned: usize,
 }
 
 /// Runs the jobs in three phases, each in parallel on `threads`: eval jobs that need no
@@ -888,15 +930,26 @@ pub fn run(
         JobKind::Train { .. } => 1,
         JobKind::Eval => 2,
     };
+    // Run directories of train jobs the pruner stopped: their eval jobs do not run.
+    let pruned_dirs = std::sync::Mutex::new(std::collections::HashSet::<PathBuf>::new());
+    let was_pruned = |j: &Job| pruned_dirs.lock().is_ok_and(|s| s.contains(&j.dir));
     for phase in 0..3 {
         let phase_jobs: Vec<&Job> = jobs.iter().filter(|j| phase_of(j) == phase).collect();
         let one = |j: &Job| {
-            let r = run_job(j, &provenance, progress);
+            let r = if matches!(j.kind, JobKind::Eval) && was_pruned(j) {
+                Ok(Outcome::Pruned)
+            } else {
+                run_job(j, &provenance, progress)
+            };
+            if let (Ok(Outcome::Pruned), Ok(mut s)) = (&r, pruned_dirs.lock()) {
+                s.insert(j.dir.clone());
+            }
             let n = finished.fetch_add(1, Ordering::SeqCst) + 1;
             let what = match &r {
                 Ok(Outcome::Done(None)) => "done".to_string(),
                 Ok(Outcome::Done(Some(note))) => format!("done: {note}"),
                 Ok(Outcome::Skipped) => "skipped (already done)".to_string(),
+                Ok(Outcome::Pruned) => "pruned".to_string(),
                 Err(e) => format!("FAILED: {e}"),
             };
             progress.job_done(n, total, &j.name(), &what);
@@ -926,6 +979,7 @@ pub fn run(
             match o {
                 Ok(Outcome::Done(_)) => summary.done += 1,
                 Ok(Outcome::Skipped) => summary.skipped += 1,
+                Ok(Outcome::Pruned) => summary.pruned += 1,
                 Err(RunError::Changed { .. }) => return o.map(|_| summary),
                 Err(e) => summary.failed.push(e.to_string()),
             }

@@ -262,14 +262,19 @@ fn status_every(plain: bool) -> std::time::Duration {
     std::time::Duration::from_secs_f64(s)
 }
 
+/// A pruner's verdict on a training job's periodic evaluation: true ends the job
+/// ([`super::Progress::prune`]).
+pub type Pruner<'a> = &'a (dyn Fn(&super::Job, &str, &agents::train::EvalMetrics) -> bool + Sync);
+
 /// The sweep's display: a bar that ticks on a terminal, plain lines under CI or into a pipe.
-struct SweepDisplay {
+struct SweepDisplay<'a> {
     bar: indicatif::ProgressBar,
     plain: bool,
     every: std::time::Duration,
+    pruner: Option<Pruner<'a>>,
 }
 
-impl super::Progress for SweepDisplay {
+impl super::Progress for SweepDisplay<'_> {
     fn job_done(&self, n: usize, total: usize, job: &str, what: &str) {
         if self.plain {
             eprintln!("[{n}/{total}] {job}: {what}");
@@ -290,6 +295,10 @@ impl super::Progress for SweepDisplay {
     fn status_every(&self) -> std::time::Duration {
         self.every
     }
+
+    fn prune(&self, job: &super::Job, agent: &str, eval: &agents::train::EvalMetrics) -> bool {
+        self.pruner.is_some_and(|p| p(job, agent, eval))
+    }
 }
 
 /// Runs the planned jobs on `threads` threads with a progress bar on a terminal (one line per
@@ -297,6 +306,16 @@ impl super::Progress for SweepDisplay {
 /// step, reward, success, steps/s, ETA). A sweep with hardware jobs installs a Ctrl-C handler
 /// that ends the hardware session with END (a second Ctrl-C exits at once, code 130).
 pub fn run_planned(sweep: &PlannedSweep, threads: usize) -> Result<SweepSummary, RunError> {
+    run_planned_pruned(sweep, threads, None)
+}
+
+/// [`run_planned`] with a pruner that may end training jobs at their periodic evaluations
+/// (`harness tune`).
+pub fn run_planned_pruned(
+    sweep: &PlannedSweep,
+    threads: usize,
+    pruner: Option<Pruner>,
+) -> Result<SweepSummary, RunError> {
     let jobs = &sweep.jobs;
     let plain = std::env::var("CI").is_ok_and(|v| v == "true") || !std::io::stderr().is_terminal();
     let bar = if plain {
@@ -322,6 +341,7 @@ pub fn run_planned(sweep: &PlannedSweep, threads: usize) -> Result<SweepSummary,
         bar: bar.clone(),
         plain,
         every: status_every(plain),
+        pruner,
     };
     if jobs.iter().any(|j| j.scenario.backend.exclusive()) {
         use crate::backend::melfa::INTERRUPTED;
@@ -343,8 +363,13 @@ pub fn run_planned(sweep: &PlannedSweep, threads: usize) -> Result<SweepSummary,
     let t0 = std::time::Instant::now();
     let summary = run(jobs, threads, &progress)?;
     bar.finish_and_clear();
+    let pruned = if summary.pruned > 0 {
+        format!(", {} pruned", summary.pruned)
+    } else {
+        String::new()
+    };
     eprintln!(
-        "sweep {}: {} run, {} skipped (already done), {} failed in {:.1} s",
+        "sweep {}: {} run, {} skipped (already done){pruned}, {} failed in {:.1} s",
         sweep.name,
         summary.done,
         summary.skipped,

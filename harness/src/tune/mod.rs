@@ -53,6 +53,9 @@ pub enum SamplerSpec {
         /// Candidates per suggestion.
         #[serde(default = "twenty_four")]
         n_ei_candidates: usize,
+        /// One joint estimator over every parameter (Optuna's `multivariate=True`).
+        #[serde(default)]
+        multivariate: bool,
     },
     /// Uniform random search (for comparison).
     Random,
@@ -70,6 +73,7 @@ impl Default for SamplerSpec {
         Self::Tpe {
             n_startup_trials: 10,
             n_ei_candidates: 24,
+            multivariate: false,
         }
     }
 }
@@ -81,13 +85,92 @@ impl SamplerSpec {
             Self::Tpe {
                 n_startup_trials,
                 n_ei_candidates,
+                multivariate,
             } => Sampler::Tpe(TpeConfig {
                 n_startup_trials,
                 n_ei_candidates,
+                multivariate,
                 ..TpeConfig::default()
             }),
         }
     }
+}
+
+/// What a pruner reads from a training job's periodic evaluation (`train.eval_every`,
+/// `train.eval_episodes` episodes with the deterministic policy, in the agent's own
+/// environment).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum IntermediateMetric {
+    /// Share of the evaluation episodes that end within 10 mm of the goal (maximise).
+    #[default]
+    SuccessRate,
+    /// Mean undiscounted return (maximise).
+    EpisodeReward,
+    /// Mean final distance to the goal, mm (minimise).
+    FinalDistanceMm,
+}
+
+impl IntermediateMetric {
+    /// The direction in which the metric improves.
+    pub fn direction(self) -> Direction {
+        match self {
+            Self::SuccessRate | Self::EpisodeReward => Direction::Maximize,
+            Self::FinalDistanceMm => Direction::Minimize,
+        }
+    }
+
+    /// The metric of one evaluation.
+    pub fn of(self, e: &agents::train::EvalMetrics) -> f64 {
+        match self {
+            Self::SuccessRate => {
+                let n = e.final_distances.len().max(1) as f64;
+                e.final_distances
+                    .iter()
+                    .filter(|d| **d < crate::results::SUCCESS_M)
+                    .count() as f64
+                    / n
+            }
+            Self::EpisodeReward => e.episode_reward,
+            Self::FinalDistanceMm => e.final_distance * 1e3,
+        }
+    }
+}
+
+/// `[tune.pruner]`: whether and how trials are stopped early.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum PrunerSpec {
+    /// Every trial trains to its full budget.
+    #[default]
+    None,
+    /// Optuna's `MedianPruner`: at a training evaluation, stop the trial when its best
+    /// intermediate value so far is worse than the median of the complete trials' values at
+    /// the same step.
+    Median {
+        /// Complete trials needed before any trial is pruned.
+        #[serde(default = "five")]
+        n_startup_trials: usize,
+        /// No pruning before this training step.
+        #[serde(default)]
+        n_warmup_steps: u64,
+        /// Judge every this many steps after the warm-up (a multiple of `train.eval_every`).
+        #[serde(default = "one")]
+        interval_steps: u64,
+        /// What the intermediate value is; it must improve in the study's `direction`.
+        #[serde(default)]
+        metric: IntermediateMetric,
+        /// The trained agent whose evaluations count (default: every trained agent's).
+        #[serde(default)]
+        agent: Option<String>,
+    },
+}
+
+fn five() -> usize {
+    5
+}
+fn one() -> u64 {
+    1
 }
 
 /// `[tune]`: what `harness tune` searches.
@@ -109,6 +192,9 @@ pub struct TuneSpec {
     /// The sampler (TPE by default).
     #[serde(default)]
     pub sampler: SamplerSpec,
+    /// The pruner (none by default).
+    #[serde(default)]
+    pub pruner: PrunerSpec,
     /// Scenario path → distribution, e.g. `"agents.avoid.train.ddpg.gamma" = { float = [0.9,
     /// 0.999] }`.
     pub space: BTreeMap<String, Distribution>,
@@ -135,6 +221,11 @@ pub struct TuneArgs {
     /// print the space, and run nothing.
     #[arg(long)]
     pub dry_run: bool,
+    /// Journals of this study written elsewhere (shards, each with its own `tune.seed`): write
+    /// them as one journal at OUT/<study>/study.log, which must not exist yet, and run
+    /// nothing; a later `harness tune` continues the merged study.
+    #[arg(long, num_args = 1..)]
+    pub merge: Vec<PathBuf>,
 }
 
 /// Why a study could not run.
@@ -222,6 +313,44 @@ pub fn load_spec(file: &Path, set: &[(String, toml::Value)]) -> Result<TuneSpec,
         all.push((path.clone(), d.value(d.to_internal(0.5 * (lo + hi)))));
         scenario::load(file, &all)?;
     }
+    if let PrunerSpec::Median {
+        metric,
+        agent,
+        interval_steps,
+        ..
+    } = &spec.pruner
+    {
+        if metric.direction() != spec.direction {
+            return Err(invalid(
+                file,
+                "tune.pruner.metric",
+                &format!(
+                    "a metric that improves in the study's direction ({:?})",
+                    spec.direction
+                ),
+                format!("{metric:?}"),
+            ));
+        }
+        if *interval_steps == 0 {
+            return Err(invalid(file, "tune.pruner.interval_steps", "at least 1", 0));
+        }
+        let judged = sc.agents.iter().any(|a| {
+            a.checkpoint.is_none()
+                && a.process.is_none()
+                && a.train.eval_every > 0
+                && a.train.eval_episodes > 0
+                && agent.as_ref().is_none_or(|n| *n == a.name)
+        });
+        if !judged {
+            return Err(invalid(
+                file,
+                "tune.pruner",
+                "a trained agent (no checkpoint) with train.eval_every > 0 and \
+                 train.eval_episodes > 0 whose evaluations it judges",
+                "none",
+            ));
+        }
+    }
     if !sc
         .eval
         .controllers
@@ -281,6 +410,23 @@ pub fn run(args: &TuneArgs, progress: &dyn Fn(&str)) -> Result<TuneOutcome, Tune
         });
     }
     let journal = Journal::new(&dir.join("study.log"));
+    if !args.merge.is_empty() {
+        if journal.path().exists() {
+            return Err(invalid(
+                file,
+                "--merge",
+                "an --out whose study journal does not exist yet",
+                journal.path().display(),
+            ));
+        }
+        let n = journal::merge(&args.merge, &spec.study, journal.path())?;
+        progress(&format!(
+            "merged {n} trials of study {:?} from {} journals into {}",
+            spec.study,
+            args.merge.len(),
+            journal.path().display()
+        ));
+    }
     let (studies, ids) = journal::read(journal.path())?;
     // Trial ids count every study's trials in the file; the next one is their number.
     let mut next_id = ids.iter().map(Vec::len).sum::<usize>();
@@ -314,27 +460,40 @@ pub fn run(args: &TuneArgs, progress: &dyn Fn(&str)) -> Result<TuneOutcome, Tune
     let names: Vec<&String> = spec.space.keys().collect();
     let dists: Vec<&Distribution> = spec.space.values().collect();
     let space: Vec<Distribution> = dists.iter().map(|d| (*d).clone()).collect();
-    let target = args.trials.unwrap_or(spec.n_trials);
+    // A merge runs nothing: it reports the merged study.
+    let target = if args.merge.is_empty() {
+        args.trials.unwrap_or(spec.n_trials)
+    } else {
+        trials.len()
+    };
     let sampler = spec.sampler.sampler();
     let sign = match spec.direction {
         Direction::Minimize => 1.0,
         Direction::Maximize => -1.0,
     };
     while trials.len() < target {
+        // Pruned trials count and always fall in the bad group, as Optuna ranks them after
+        // every complete trial.
         let history: Vec<Observation> = trials
             .iter()
-            .filter(|t| t.state == TrialState::Complete)
             .filter_map(|t| {
+                let loss = match t.state {
+                    TrialState::Complete => sign * t.value?,
+                    TrialState::Pruned => f64::INFINITY,
+                    _ => return None,
+                };
                 let x = names
                     .iter()
                     .zip(&dists)
                     .map(|(n, d)| t.params.get(*n).map(|(v, _)| d.to_sampler_space(*v)))
                     .collect::<Option<Vec<f64>>>()?;
-                Some(Observation {
-                    x,
-                    loss: sign * t.value?,
-                })
+                Some(Observation { x, loss })
             })
+            .collect();
+        let complete: Vec<&BTreeMap<i64, f64>> = trials
+            .iter()
+            .filter(|t| t.state == TrialState::Complete)
+            .map(|t| &t.intermediate)
             .collect();
         let batch = args.jobs.max(1).min(target - trials.len());
         let mut started = Vec::new();
@@ -378,17 +537,34 @@ pub fn run(args: &TuneArgs, progress: &dyn Fn(&str)) -> Result<TuneOutcome, Tune
         } else {
             std::thread::available_parallelism().map_or(1, |n| n.get())
         };
-        let results: Vec<Result<Option<f64>, TuneError>> = {
+        let results: Vec<(Result<TrialEnd, TuneError>, BTreeMap<i64, f64>)> = {
             use rayon::prelude::*;
             started
                 .par_iter()
-                .map(|(t, _, run_name)| run_trial(args, &set, &spec, t, run_name, threads))
+                .map(|(t, id, run_name)| {
+                    let judge = TrialPruner {
+                        spec: &spec.pruner,
+                        direction: spec.direction,
+                        complete: &complete,
+                        journal: &journal,
+                        trial_id: *id,
+                        state: std::sync::Mutex::new(PruneState::default()),
+                    };
+                    let r = run_trial(args, &set, &spec, t, run_name, threads, &judge);
+                    (r, judge.into_values())
+                })
                 .collect()
         };
-        for ((mut t, id, _), r) in started.into_iter().zip(results) {
+        for ((mut t, id, _), (r, intermediate)) in started.into_iter().zip(results) {
+            t.intermediate = intermediate;
             let (state, value) = match r {
-                Ok(Some(v)) => (TrialState::Complete, Some(v)),
-                Ok(None) => (TrialState::Fail, None),
+                Ok(TrialEnd::Complete(v)) => (TrialState::Complete, Some(v)),
+                // As Optuna does: a pruned trial's value is its last intermediate value.
+                Ok(TrialEnd::Pruned) => (
+                    TrialState::Pruned,
+                    t.intermediate.values().next_back().copied(),
+                ),
+                Ok(TrialEnd::Fail) => (TrialState::Fail, None),
                 Err(e) if e.is_config() => return Err(e),
                 Err(_) => (TrialState::Fail, None),
             };
@@ -411,13 +587,100 @@ pub fn run(args: &TuneArgs, progress: &dyn Fn(&str)) -> Result<TuneOutcome, Tune
         Some(b) => write_best(file, &set, &trials[b], &dir)?,
         None => None,
     };
-    Ok(TuneOutcome {
+    let outcome = TuneOutcome {
         dir,
         trials,
         resumed_failed,
         best,
         best_note,
-    })
+    };
+    write_study_pages(&outcome, &spec, progress);
+    Ok(outcome)
+}
+
+/// `OUT/<study>/trials.md` (what `harness tune` prints) and the study's figures
+/// (`study-history.{svg,png}`, `study-params.{svg,png}`). A figure that cannot be drawn is
+/// said, not fatal: the journal is the study.
+fn write_study_pages(o: &TuneOutcome, spec: &TuneSpec, progress: &dyn Fn(&str)) {
+    if let Err(e) = crate::results::io::write_atomic(&o.dir.join("trials.md"), report(o)) {
+        progress(&format!("trials.md not written: {e}"));
+    }
+    use crate::report::figures::study::{StudyFigure, TrialMark, TrialPoint};
+    let params: Vec<(String, bool)> = spec
+        .space
+        .iter()
+        .map(|(k, d)| {
+            let log = matches!(
+                d,
+                Distribution::Float { log: true, .. } | Distribution::Int { log: true, .. }
+            );
+            (k.clone(), log)
+        })
+        .collect();
+    let trials: Vec<TrialPoint> = o
+        .trials
+        .iter()
+        .filter_map(|t| {
+            let mark = match t.state {
+                TrialState::Complete => TrialMark::Complete,
+                TrialState::Pruned => TrialMark::Pruned,
+                _ => return None,
+            };
+            let params = params
+                .iter()
+                .map(|(k, _)| {
+                    t.params
+                        .get(k)
+                        .map_or(f64::NAN, |(v, d)| match d.value(*v) {
+                            toml::Value::Integer(i) => i as f64,
+                            toml::Value::Float(x) => x,
+                            _ => *v, // a choice that is not a number: its index
+                        })
+                })
+                .collect();
+            Some(TrialPoint {
+                number: t.number,
+                value: t.value?,
+                mark,
+                params,
+            })
+        })
+        .collect();
+    let fig = StudyFigure {
+        title: format!("study {}", spec.study),
+        objective: format!("{} of {}", spec.objective.metric, spec.objective.controller),
+        maximize: spec.direction == Direction::Maximize,
+        params,
+        trials,
+    };
+    let save = |plot: &dyn Fn(&Path) -> Result<(), String>| {
+        if let Err(e) = plot(&o.dir) {
+            progress(&format!("study figure not drawn: {e}"));
+        }
+    };
+    use crate::report::figures::save as draw;
+    save(&|d| {
+        draw(
+            &fig.history(),
+            d,
+            "study-history",
+            "study",
+            "objective per trial",
+            true,
+        )
+        .map(|_| ())
+    });
+    save(&|d| {
+        draw(
+            &fig.slices(),
+            d,
+            "study-params",
+            "study",
+            "objective per parameter",
+            true,
+        )
+        .map(|_| ())
+    });
 }
 
 /// The overrides of a trial's values, after the command line's.
@@ -427,6 +690,147 @@ fn trial_overrides(set: &[(String, toml::Value)], t: &Trial) -> Vec<(String, tom
     all
 }
 
+/// How a trial's run ended.
+enum TrialEnd {
+    /// Every job done; the objective's value.
+    Complete(f64),
+    /// The pruner stopped its training.
+    Pruned,
+    /// A job failed, or the objective has no finite value.
+    Fail,
+}
+
+/// What a running trial's pruner has heard.
+#[derive(Default)]
+struct PruneState {
+    /// Step → the judged training jobs' values at that step, as they arrive.
+    reports: BTreeMap<i64, Vec<f64>>,
+    /// Step → the trial's intermediate value (the mean over its judged jobs).
+    values: BTreeMap<i64, f64>,
+    /// Whether the trial was pruned.
+    pruned: bool,
+}
+
+/// The pruner of one running trial: it collects the periodic evaluations of the trial's
+/// judged training jobs (one per seed and cell), writes their mean at each step to the journal
+/// as the trial's intermediate value once every judged job has reported that step, and applies
+/// Optuna's median rule to it.
+struct TrialPruner<'a> {
+    spec: &'a PrunerSpec,
+    direction: Direction,
+    /// Intermediate values of the trials complete when this batch started.
+    complete: &'a [&'a BTreeMap<i64, f64>],
+    journal: &'a Journal,
+    trial_id: usize,
+    state: std::sync::Mutex<PruneState>,
+}
+
+impl TrialPruner<'_> {
+    /// Whether the trial's jobs for `agent` are judged at all.
+    fn judges(&self, agent: &str) -> bool {
+        match self.spec {
+            PrunerSpec::None => false,
+            PrunerSpec::Median { agent: a, .. } => a.as_deref().is_none_or(|a| a == agent),
+        }
+    }
+
+    /// Hears one judged job's evaluation at `step`; true when the trial is pruned (now or
+    /// before). `n_jobs`: the trial's judged training jobs.
+    fn hear(&self, step: u64, value: f64, n_jobs: usize) -> bool {
+        let PrunerSpec::Median {
+            n_startup_trials,
+            n_warmup_steps,
+            interval_steps,
+            ..
+        } = self.spec
+        else {
+            return false;
+        };
+        let Ok(mut st) = self.state.lock() else {
+            return false;
+        };
+        if st.pruned {
+            return true;
+        }
+        let step = step as i64;
+        let got = st.reports.entry(step).or_default();
+        got.push(value);
+        if got.len() < n_jobs {
+            return false;
+        }
+        let mean = got.iter().sum::<f64>() / got.len() as f64;
+        st.values.insert(step, mean);
+        // The journal is the study's record, not the run's: a failed write loses one
+        // intermediate value, never the trial.
+        let _ = self
+            .journal
+            .append(&[journal::intermediate(self.trial_id, step, mean)]);
+        st.pruned = median_prunes(
+            &st.values,
+            step,
+            self.complete,
+            self.direction,
+            *n_startup_trials,
+            *n_warmup_steps as i64,
+            *interval_steps as i64,
+        );
+        st.pruned
+    }
+
+    fn into_values(self) -> BTreeMap<i64, f64> {
+        self.state
+            .into_inner()
+            .map(|s| s.values)
+            .unwrap_or_default()
+    }
+}
+
+/// Optuna's `MedianPruner` (`PercentilePruner` at 50 %): prune at `step` when at least
+/// `n_startup` trials are complete, the warm-up is over, the step is on the interval, and the
+/// trial's best value so far is worse than the median of the complete trials' values at that
+/// step (a trial with no finite value yet is pruned; no complete trial with a value at that step
+/// prunes nothing).
+pub fn median_prunes(
+    values: &BTreeMap<i64, f64>,
+    step: i64,
+    complete: &[&BTreeMap<i64, f64>],
+    direction: Direction,
+    n_startup: usize,
+    n_warmup: i64,
+    interval: i64,
+) -> bool {
+    if complete.len() < n_startup || step < n_warmup || (step - n_warmup) % interval.max(1) != 0 {
+        return false;
+    }
+    let finite = values.values().copied().filter(|v| v.is_finite());
+    let best = match direction {
+        Direction::Maximize => finite.fold(f64::NAN, f64::max),
+        Direction::Minimize => finite.fold(f64::NAN, f64::min),
+    };
+    let mut others: Vec<f64> = complete
+        .iter()
+        .filter_map(|t| t.get(&step).copied())
+        .filter(|v| v.is_finite())
+        .collect();
+    if others.is_empty() {
+        return false;
+    }
+    if best.is_nan() {
+        return true;
+    }
+    others.sort_by(f64::total_cmp);
+    let n = others.len();
+    let median = if n % 2 == 1 {
+        others[n / 2]
+    } else {
+        0.5 * (others[n / 2 - 1] + others[n / 2])
+    };
+    match direction {
+        Direction::Maximize => best < median,
+        Direction::Minimize => best > median,
+    }
+}
+
 fn run_trial(
     args: &TuneArgs,
     set: &[(String, toml::Value)],
@@ -434,7 +838,8 @@ fn run_trial(
     t: &Trial,
     run_name: &str,
     threads: usize,
-) -> Result<Option<f64>, TuneError> {
+    judge: &TrialPruner,
+) -> Result<TrialEnd, TuneError> {
     let req = SweepRequest {
         paths: vec![args.scenario.clone()],
         set: trial_overrides(set, t)
@@ -448,14 +853,30 @@ fn run_trial(
         shard: None,
     };
     let planned = sweep::prepare(&req)?;
-    let summary = sweep::run_planned(&planned, threads)?;
+    let judged = |j: &crate::runner::Job| match &j.kind {
+        crate::runner::JobKind::Train { agent } => judge.judges(agent),
+        crate::runner::JobKind::Eval => false,
+    };
+    let n_jobs = planned.jobs.iter().filter(|j| judged(j)).count();
+    let metric = match spec.pruner {
+        PrunerSpec::Median { metric, .. } => metric,
+        PrunerSpec::None => IntermediateMetric::default(),
+    };
+    let prune = |j: &crate::runner::Job, _: &str, e: &agents::train::EvalMetrics| {
+        judged(j) && judge.hear(e.step, metric.of(e), n_jobs)
+    };
+    let pruner: sweep::Pruner = &prune;
+    let summary = sweep::run_planned_pruned(&planned, threads, Some(pruner))?;
     if !summary.failed.is_empty() {
-        return Ok(None);
+        return Ok(TrialEnd::Fail);
+    }
+    if summary.pruned > 0 {
+        return Ok(TrialEnd::Pruned);
     }
     let stats = crate::report::write_report(&planned.run_dir)
         .map(|(s, _)| s)
         .unwrap_or_default();
-    Ok(objective_value(&stats, &spec.objective))
+    Ok(objective_value(&stats, &spec.objective).map_or(TrialEnd::Fail, TrialEnd::Complete))
 }
 
 /// `best.toml`: the scenario with the best trial's values, as a file that `extends` the tuned
@@ -590,4 +1011,73 @@ pub fn report(o: &TuneOutcome) -> String {
         o.dir.display()
     ));
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn steps(v: &[(i64, f64)]) -> BTreeMap<i64, f64> {
+        v.iter().copied().collect()
+    }
+
+    #[test]
+    fn the_median_rule_prunes_a_trial_whose_best_so_far_is_below_the_median_at_that_step() {
+        let others = [
+            steps(&[(1000, 0.2), (2000, 0.5)]),
+            steps(&[(1000, 0.3), (2000, 0.6)]),
+            steps(&[(1000, 0.4), (2000, 0.7)]),
+        ];
+        let complete: Vec<&BTreeMap<i64, f64>> = others.iter().collect();
+        let max = Direction::Maximize;
+        let prunes = |v: &[(i64, f64)], step, startup, warmup| {
+            median_prunes(&steps(v), step, &complete, max, startup, warmup, 1)
+        };
+        // Median at 2000 is 0.6.
+        assert!(prunes(&[(1000, 0.1), (2000, 0.55)], 2000, 3, 0));
+        assert!(!prunes(&[(1000, 0.1), (2000, 0.65)], 2000, 3, 0));
+        // Optuna judges the best value so far, not the latest.
+        assert!(!prunes(&[(1000, 0.9), (2000, 0.0)], 2000, 3, 0));
+        // Too few complete trials, or still warming up: never.
+        assert!(!prunes(&[(1000, 0.1), (2000, 0.55)], 2000, 4, 0));
+        assert!(!prunes(&[(1000, 0.1), (2000, 0.55)], 2000, 3, 2001));
+        // No complete trial has a value at this step: nothing to compare with.
+        assert!(!prunes(&[(3000, 0.0)], 3000, 3, 0));
+        // Minimising mirrors it: median 0.6, a best of 0.65 is worse.
+        let min = |v: &[(i64, f64)]| {
+            median_prunes(&steps(v), 2000, &complete, Direction::Minimize, 3, 0, 1)
+        };
+        assert!(min(&[(2000, 0.65)]));
+        assert!(!min(&[(2000, 0.55)]));
+        // Even count: the mean of the middle two (0.5 and 0.7 at 2000: 0.6).
+        let two = [&others[0], &others[2]];
+        assert!(median_prunes(
+            &steps(&[(2000, 0.59)]),
+            2000,
+            &two,
+            max,
+            2,
+            0,
+            1
+        ));
+        assert!(!median_prunes(
+            &steps(&[(2000, 0.61)]),
+            2000,
+            &two,
+            max,
+            2,
+            0,
+            1
+        ));
+        // Off the interval (every 2000 steps after a warm-up of 0): not judged at 1000.
+        assert!(!median_prunes(
+            &steps(&[(1000, 0.0)]),
+            1000,
+            &complete,
+            max,
+            3,
+            0,
+            2000
+        ));
+    }
 }

@@ -3,7 +3,8 @@
 //!   acting agent, with and without the obstacle side by side;
 //! - [`cloud`]: the obstacle points the sensor head saw, one colour per sensor, over the path;
 //! - [`curves`]: learning curves per agent (mean and ±1 σ band across seeds);
-//! - [`distribution`]: the error distribution per group and metrics against swept parameters.
+//! - [`distribution`]: the error distribution per group and metrics against swept parameters;
+//! - [`study`]: a hyperparameter study's objective per trial and against each parameter.
 //!
 //! Lengths are drawn in millimetres (reports use mm; results are in m). Colours: the paper's
 //! purple (Agent#1) and cyan (Agent#2) for the agents, for recognisability; everything else
@@ -13,6 +14,7 @@ pub mod cloud;
 pub mod curves;
 pub mod distribution;
 pub mod select;
+pub mod study;
 pub mod trajectory;
 
 use plotters::coord::Shift;

@@ -54,6 +54,19 @@ fn trials_are_ordinary_runs_and_the_journal_reads_back_their_values() {
         );
     }
     assert!(out.contains("(best)") && out.contains("best.toml"), "{out}");
+    // The study's page: the printed table, and its figures.
+    let table = std::fs::read_to_string(dir.join("trials.md")).unwrap();
+    assert!(
+        table.contains("| 3 ") && table.contains("(best)"),
+        "{table}"
+    );
+    for f in ["study-history", "study-params"] {
+        let svg = std::fs::read_to_string(dir.join(format!("{f}.svg"))).unwrap();
+        assert!(
+            svg.contains("<svg") && dir.join(format!("{f}.png")).exists(),
+            "{f}"
+        );
+    }
     // The best configuration is a scenario that validates as it is.
     let (code, _, err) = harness(&["validate", dir.join("best.toml").to_str().unwrap()]);
     assert_eq!(code, 0, "{err}");

@@ -183,6 +183,7 @@ struct AcrossSeeds {
     e_max: (f64, f64),
     collisions: (f64, f64),
     d_tr: (f64, f64),
+    clean_success: (f64, f64),
 }
 
 fn across_seeds(eps: &[Ep]) -> Option<AcrossSeeds> {
@@ -205,6 +206,9 @@ fn across_seeds(eps: &[Ep]) -> Option<AcrossSeeds> {
         e_max: stat(&|g| g.iter().map(|x| x.e).fold(0.0, f64::max)),
         collisions: stat(&|g| g.iter().filter(|x| x.collision).count() as f64),
         d_tr: stat(&|g| mean(g, |x| x.d_tr)),
+        clean_success: stat(&|g| {
+            g.iter().filter(|x| x.success && !x.collision).count() as f64 / g.len() as f64
+        }),
     })
 }
 
@@ -286,6 +290,8 @@ fn group_stats(key: GroupKey, eps: &[Ep]) -> GroupStats {
         seeds_collisions_hw: pick(|a| a.collisions).map(|v| v.1),
         seeds_mean_d_tr_mm: pick(|a| a.d_tr).map(|v| v.0),
         seeds_mean_d_tr_hw_mm: pick(|a| a.d_tr).map(|v| v.1),
+        seeds_clean_success_rate: pick(|a| a.clean_success).map(|v| v.0),
+        seeds_clean_success_hw: pick(|a| a.clean_success).map(|v| v.1),
     }
 }
 

@@ -329,15 +329,16 @@ pub fn markdown(stats: &[GroupStats]) -> String {
         .filter(|g| g.seeds_e_mean_mm.is_some())
         .collect();
     if !multi.is_empty() {
-        s.push_str("\nAcross seeds: each seed's statistic over its own episodes, then mean ± 95 % Student-t half-width over the seeds (mm; collisions in episodes per seed).\n\n| scenario | cell | controller | variant | seeds | mean e | max e | collisions | d_tr |\n|---|---|---|---|---|---|---|---|---|\n");
+        s.push_str("\nAcross seeds: each seed's statistic over its own episodes, then mean ± 95 % Student-t half-width over the seeds (mm; collisions in episodes per seed; clean success = e < 10 mm and no contact, in %).\n\n| scenario | cell | controller | variant | seeds | mean e | max e | collisions | d_tr | clean success |\n|---|---|---|---|---|---|---|---|---|---|\n");
         let v = |x: Option<f64>| x.unwrap_or(f64::NAN);
         for g in multi {
             let k = &g.key;
             s.push_str(&format!(
-                "| {} | {} | {} | {} | {} | {:.2} ± {:.2} | {:.2} ± {:.2} | {:.1} ± {:.1} | {:.1} ± {:.1} |\n",
+                "| {} | {} | {} | {} | {} | {:.2} ± {:.2} | {:.2} ± {:.2} | {:.1} ± {:.1} | {:.1} ± {:.1} | {:.1} ± {:.1} |\n",
                 k.scenario, k.cell, k.controller, k.variant, g.seeds,
                 v(g.seeds_e_mean_mm), v(g.seeds_e_mean_hw_mm), v(g.seeds_e_max_mm), v(g.seeds_e_max_hw_mm),
                 v(g.seeds_collisions), v(g.seeds_collisions_hw), v(g.seeds_mean_d_tr_mm), v(g.seeds_mean_d_tr_hw_mm),
+                100.0 * v(g.seeds_clean_success_rate), 100.0 * v(g.seeds_clean_success_hw),
             ));
         }
         s.push('\n');

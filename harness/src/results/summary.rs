@@ -117,6 +117,12 @@ pub struct GroupStats {
     pub seeds_mean_d_tr_mm: Option<f64>,
     /// 95 % half-width of that mean (mm).
     pub seeds_mean_d_tr_hw_mm: Option<f64>,
+    /// Mean over seeds of each seed's clean success rate (share: e < 10 mm and no contact).
+    #[serde(default)]
+    pub seeds_clean_success_rate: Option<f64>,
+    /// 95 % half-width of that mean (share).
+    #[serde(default)]
+    pub seeds_clean_success_hw: Option<f64>,
 }
 
 /// Writes `summary.json` and `summary.csv` (the same records and names) into `dir`.

@@ -643,6 +643,7 @@ fn write_study_pages(o: &TuneOutcome, spec: &TuneSpec, progress: &dyn Fn(&str)) 
                 value: t.value?,
                 mark,
                 params,
+                intermediate: t.intermediate.iter().map(|(&s, &v)| (s, v)).collect(),
             })
         })
         .collect();
@@ -652,6 +653,16 @@ fn write_study_pages(o: &TuneOutcome, spec: &TuneSpec, progress: &dyn Fn(&str)) 
         maximize: spec.direction == Direction::Maximize,
         params,
         trials,
+        intermediate: match &spec.pruner {
+            PrunerSpec::Median { metric, .. } => Some(format!(
+                "{} (training evaluation)",
+                serde_json::to_value(metric)
+                    .ok()
+                    .and_then(|v| v.as_str().map(String::from))
+                    .unwrap_or_default()
+            )),
+            PrunerSpec::None => None,
+        },
     };
     let save = |plot: &dyn Fn(&Path) -> Result<(), String>| {
         if let Err(e) = plot(&o.dir) {

@@ -13,8 +13,9 @@ use super::{err, padded, Plot, CAPTION_PX, FONT, LABEL_PX, OKABE_ITO, TITLE_PX};
 pub enum TrialMark {
     /// Trained its full budget; its value is the objective.
     Complete,
-    /// Stopped by the pruner; its value is its last intermediate value, not the objective, so
-    /// it is drawn apart (hollow) and left out of the best-so-far line.
+    /// Stopped by the pruner; it has no objective (its recorded value is its last
+    /// intermediate value, another scale), so it is marked below the objective's axis and shown
+    /// by its intermediate values.
     Pruned,
 }
 
@@ -29,6 +30,8 @@ pub struct TrialPoint {
     pub mark: TrialMark,
     /// Parameter values in the order of [`StudyFigure::params`], in their own units.
     pub params: Vec<f64>,
+    /// Its intermediate values (training step, value), in step order.
+    pub intermediate: Vec<(i64, f64)>,
 }
 
 /// A study's trials.
@@ -44,6 +47,8 @@ pub struct StudyFigure {
     pub params: Vec<(String, bool)>,
     /// Trials with a value.
     pub trials: Vec<TrialPoint>,
+    /// What the intermediate values are (the pruner's metric), if any.
+    pub intermediate: Option<String>,
 }
 
 /// Objective against trial number ([`StudyFigure::history`]).
@@ -62,34 +67,51 @@ impl StudyFigure {
         Slices(self)
     }
 
+    /// The objective's axis: complete trials only (a pruned trial's value is on another scale).
     fn value_range(&self) -> std::ops::Range<f64> {
-        padded(self.trials.iter().map(|t| t.value), 1e-3)
+        padded(
+            self.trials
+                .iter()
+                .filter(|t| t.mark == TrialMark::Complete)
+                .map(|t| t.value),
+            1e-3,
+        )
     }
 }
 
 impl Plot for History<'_> {
     fn size(&self) -> (u32, u32) {
-        (1200, 620)
+        (1400, 620)
     }
 
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
         let f = self.0;
         let root = root.titled(&f.title, (FONT, TITLE_PX)).map_err(err)?;
+        let with_steps = f.trials.iter().any(|t| !t.intermediate.is_empty());
+        let (left, right) = if with_steps {
+            let (l, r) = root.split_horizontally(700);
+            (l, Some(r))
+        } else {
+            (root.clone(), None)
+        };
         let n = f.trials.iter().map(|t| t.number).max().unwrap_or(0) as f64;
-        let mut chart = ChartBuilder::on(&root)
+        let yr = f.value_range();
+        let floor = yr.start;
+        let mut chart = ChartBuilder::on(&left)
             .caption(
-                "objective of every trial, in trial order, and the best so far",
+                "objective per trial, and the best so far",
                 (FONT, CAPTION_PX),
             )
             .margin(12)
             .x_label_area_size(45)
             .y_label_area_size(80)
-            .build_cartesian_2d(-0.5..n + 0.5, f.value_range())
+            .build_cartesian_2d(-0.5..n + 0.5, yr)
             .map_err(err)?;
         chart
             .configure_mesh()
             .x_desc("trial")
             .y_desc(f.objective.as_str())
+            .x_label_formatter(&|x| format!("{x:.0}"))
             .label_style((FONT, LABEL_PX))
             .axis_desc_style((FONT, LABEL_PX))
             .light_line_style(WHITE.mix(0.0))
@@ -124,7 +146,7 @@ impl Plot for History<'_> {
                     .map(|t| Circle::new((t.number as f64, t.value), 5, done.filled())),
             )
             .map_err(err)?
-            .label("complete: the objective")
+            .label("complete")
             .legend(move |(x, y)| Circle::new((x, y), 5, done.filled()));
         if f.trials.iter().any(|t| t.mark == TrialMark::Pruned) {
             chart
@@ -132,26 +154,67 @@ impl Plot for History<'_> {
                     f.trials
                         .iter()
                         .filter(|t| t.mark == TrialMark::Pruned)
-                        .map(|t| {
-                            Circle::new((t.number as f64, t.value), 5, pruned.stroke_width(2))
-                        }),
+                        .map(|t| Cross::new((t.number as f64, floor), 6, pruned.stroke_width(2))),
                 )
                 .map_err(err)?
-                .label("pruned: its last intermediate value (another scale)")
-                .legend(move |(x, y)| Circle::new((x, y), 5, pruned.stroke_width(2)));
+                .label("pruned (no objective)")
+                .legend(move |(x, y)| Cross::new((x, y), 6, pruned.stroke_width(2)));
         }
         chart
             .configure_series_labels()
-            .position(if f.maximize {
-                SeriesLabelPosition::LowerRight
-            } else {
-                SeriesLabelPosition::UpperRight
-            })
+            .position(SeriesLabelPosition::LowerRight)
             .background_style(WHITE.mix(0.85))
             .border_style(BLACK.mix(0.4))
             .label_font((FONT, LABEL_PX))
             .draw()
             .map_err(err)?;
+        let Some(right) = right else {
+            return Ok(());
+        };
+        let steps = f
+            .trials
+            .iter()
+            .flat_map(|t| t.intermediate.iter().map(|p| p.0 as f64));
+        let vals = f
+            .trials
+            .iter()
+            .flat_map(|t| t.intermediate.iter().map(|p| p.1));
+        let mut chart = ChartBuilder::on(&right)
+            .caption(
+                "intermediate values during training (the pruner's input)",
+                (FONT, CAPTION_PX),
+            )
+            .margin(12)
+            .x_label_area_size(45)
+            .y_label_area_size(80)
+            .build_cartesian_2d(padded(steps, 1.0), padded(vals, 1e-3))
+            .map_err(err)?;
+        chart
+            .configure_mesh()
+            .x_desc("training step")
+            .y_desc(f.intermediate.as_deref().unwrap_or("intermediate value"))
+            .label_style((FONT, LABEL_PX))
+            .axis_desc_style((FONT, LABEL_PX))
+            .light_line_style(WHITE.mix(0.0))
+            .draw()
+            .map_err(err)?;
+        for mark in [TrialMark::Pruned, TrialMark::Complete] {
+            let color = if mark == TrialMark::Complete {
+                done
+            } else {
+                pruned
+            };
+            for t in f.trials.iter().filter(|t| t.mark == mark) {
+                let pts: Vec<(f64, f64)> =
+                    t.intermediate.iter().map(|&(s, v)| (s as f64, v)).collect();
+                chart
+                    .draw_series(LineSeries::new(pts.clone(), color.mix(0.8).stroke_width(2)))
+                    .map_err(err)?;
+                chart
+                    .draw_series(pts.into_iter().map(|p| Circle::new(p, 3, color.filled())))
+                    .map_err(err)?;
+            }
+        }
         Ok(())
     }
 }
@@ -231,6 +294,7 @@ mod tests {
             maximize: true,
             params: (0..n).map(|i| (format!("p{i}"), i % 2 == 0)).collect(),
             trials: vec![],
+            intermediate: None,
         };
         assert_eq!(f(3).slices().size().1, 440);
         assert_eq!(f(7).slices().size().1, 60 + 3 * 380);

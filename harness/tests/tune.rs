@@ -291,3 +291,48 @@ fn shard_journals_merge_into_one_study_that_a_later_tune_continues() {
     assert_eq!(studies[0].trials.len(), 6);
     assert_eq!(studies[0].trials[5].number, 5);
 }
+
+#[test]
+fn a_pruner_metric_that_improves_against_the_study_s_direction_is_refused_naming_the_field() {
+    let tmp = tempfile::tempdir().unwrap();
+    let file = tmp.path().join("prune-bad.toml");
+    let scenario = |pruner: &str| {
+        format!(
+            r#"schema = 1
+name = "prune-bad"
+[testset]
+generate = {{ n = 2, seed = 11 }}
+[[agents]]
+name = "reach"
+env = {{ reward = {{ kind = "dtr" }}, episode = {{ p_obs = 0.0 }} }}
+train = {{ total_steps = 300, eval_every = 100 }}
+[eval]
+controllers = ["agent:reach"]
+[tune]
+n_trials = 2
+objective = {{ metric = "success_rate", controller = "agent:reach" }}
+direction = "maximize"
+pruner = {pruner}
+[tune.space]
+"agents.reach.train.ddpg.gamma" = {{ float = [0.9, 0.99] }}
+"#
+        )
+    };
+    let out = tmp.path().to_str().unwrap();
+    for (pruner, field) in [
+        (
+            r#"{ kind = "median", metric = "final_distance_mm" }"#,
+            "tune.pruner.metric",
+        ),
+        (r#"{ kind = "median", agent = "avoid" }"#, "tune.pruner"),
+    ] {
+        std::fs::write(&file, scenario(pruner)).unwrap();
+        let (code, _, err) = harness(&["tune", file.to_str().unwrap(), "--out", out]);
+        assert_eq!(code, 96, "{err}");
+        assert!(
+            err.contains("prune-bad.toml") && err.contains(field),
+            "{field}: {err}"
+        );
+        assert!(!tmp.path().join("prune-bad").exists(), "nothing ran");
+    }
+}

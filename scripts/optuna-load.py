@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Load a study written by `harness tune` with Optuna itself, and print what Optuna sees.
 
-    python3 -m venv .venv && .venv/bin/pip install optuna==5.1.0
+    python3 -m venv .venv && .venv/bin/pip install -r python/requirements-optuna.txt
     .venv/bin/python scripts/optuna-load.py runs/tune-potential-field/study.log [STUDY]
         [--median-pruner N_STARTUP N_WARMUP INTERVAL]
 

@@ -6,7 +6,9 @@
 //!
 //! The sampler ([`sampler`]) is Optuna's TPE or uniform random search, seeded per trial from
 //! (study, seed, trial number), so a study is the same for the same seed and `--jobs`.
-//! Trials run `--jobs` at a time: each batch is asked from the same history.
+//! Trials run `--jobs` at a time: each batch is asked from the same history. The median pruner
+//! ([`median_prunes`]) judges the trials' training evaluations as they arrive and stops a
+//! trial's training jobs early; `--merge` joins the journals of shards run elsewhere.
 
 pub mod journal;
 pub mod sampler;
@@ -45,7 +47,7 @@ pub struct Objective {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum SamplerSpec {
-    /// Optuna's TPE (univariate).
+    /// Optuna's TPE (univariate, or multivariate with `multivariate = true`).
     Tpe {
         /// Random trials before TPE starts.
         #[serde(default = "ten")]

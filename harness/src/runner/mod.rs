@@ -393,7 +393,7 @@ fn train_status(p: &agents::train::TrainProgress, wall_s: f64) -> String {
 }
 
 /// Share of final distances (m) under the success threshold; NaN for none.
-fn success_share(finals: &[f64]) -> f64 {
+pub(crate) fn success_share(finals: &[f64]) -> f64 {
     if finals.is_empty() {
         return f64::NAN;
     }
@@ -479,15 +479,13 @@ fn run_train(job: &Job, agent: &str, progress: &dyn Progress) -> Result<Trained,
     if let Some(e) = write_error {
         return Err(e.to_string());
     }
+    let mut metrics = serde_json::json!({ "intervals": r.intervals, "evals": r.evals });
     if r.stopped {
-        let metrics = serde_json::json!({
-            "intervals": r.intervals, "evals": r.evals, "pruned_at_step": r.steps,
-        });
+        metrics["pruned_at_step"] = r.steps.into();
         write_json(&job.dir.join(format!("train-{agent}.json")), &metrics)
             .map_err(|e| e.to_string())?;
         return Ok(Trained::Pruned);
     }
-    let metrics = serde_json::json!({ "intervals": r.intervals, "evals": r.evals });
     let manifest = agents::checkpoint::Manifest {
         format_version: agents::checkpoint::FORMAT_VERSION,
         networks: vec![

@@ -125,14 +125,7 @@ impl IntermediateMetric {
     /// The metric of one evaluation.
     pub fn of(self, e: &agents::train::EvalMetrics) -> f64 {
         match self {
-            Self::SuccessRate => {
-                let n = e.final_distances.len().max(1) as f64;
-                e.final_distances
-                    .iter()
-                    .filter(|d| **d < crate::results::SUCCESS_M)
-                    .count() as f64
-                    / n
-            }
+            Self::SuccessRate => crate::runner::success_share(&e.final_distances),
             Self::EpisodeReward => e.episode_reward,
             Self::FinalDistanceMm => e.final_distance * 1e3,
         }
@@ -666,34 +659,28 @@ fn write_study_pages(o: &TuneOutcome, spec: &TuneSpec, progress: &dyn Fn(&str)) 
             PrunerSpec::None => None,
         },
     };
-    let save = |plot: &dyn Fn(&Path) -> Result<(), String>| {
-        if let Err(e) = plot(&o.dir) {
-            progress(&format!("study figure not drawn: {e}"));
-        }
-    };
-    use crate::report::figures::save as draw;
-    save(&|d| {
-        draw(
+    use crate::report::figures::save;
+    let drawn = [
+        save(
             &fig.history(),
-            d,
+            &o.dir,
             "study-history",
             "study",
             "objective per trial",
             true,
-        )
-        .map(|_| ())
-    });
-    save(&|d| {
-        draw(
+        ),
+        save(
             &fig.slices(),
-            d,
+            &o.dir,
             "study-params",
             "study",
             "objective per parameter",
             true,
-        )
-        .map(|_| ())
-    });
+        ),
+    ];
+    for e in drawn.into_iter().filter_map(Result::err) {
+        progress(&format!("study figure not drawn: {e}"));
+    }
 }
 
 /// The overrides of a trial's values, after the command line's.

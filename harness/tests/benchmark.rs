@@ -191,3 +191,135 @@ fn rrt_connect_keeps_clear_of_where_a_walking_person_will_be_and_without_look_ah
     let now_only = rrt_on_walking_person(10, 0);
     assert!(contacts(&now_only) >= 5, "{}", contacts(&now_only));
 }
+
+/// The walking person's episode rules (zoo-human), as Agent#1 would train on them.
+fn walking_env() -> EnvConfig {
+    let file = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../scenarios/benchmark/zoo-human.toml");
+    harness::scenario::load(&file, &[]).unwrap().env
+}
+
+/// Share of `n` episodes from `reset` that the straight line touches (the benchmark's
+/// reference arm and rules).
+fn touched_share(cfg: &EnvConfig, n: usize, mut reset: impl FnMut(bool) -> EpisodeSpec) -> f64 {
+    use harness::scenario::benchmark::admit;
+    use harness::scenario::reference::ReferenceModel;
+    let mut reference = ReferenceModel::new(cfg).unwrap();
+    let need = EpisodeFilter {
+        require_avoidance: true,
+        ..Default::default()
+    };
+    let touched = (0..n)
+        .filter(|&i| admit(&mut reference, &need, &reset(i == 0)).is_ok())
+        .count();
+    touched as f64 / n as f64
+}
+
+#[test]
+fn train_episodes_require_avoidance_gives_that_share_of_episodes_in_the_arms_way() {
+    use agents::GoalEnv;
+    use harness::scenario::benchmark::{FilteredEnv, TrainEpisodes};
+    let cfg = walking_env();
+    let filtered = |share: f64| {
+        let inner = ReachAvoidEnv::new(cfg.clone(), 3).unwrap();
+        FilteredEnv::new(
+            inner,
+            &TrainEpisodes {
+                require_avoidance: share,
+                ..Default::default()
+            },
+        )
+        .unwrap()
+    };
+    let n = 40;
+    let mut plain = ReachAvoidEnv::new(cfg.clone(), 3).unwrap();
+    let base = touched_share(&cfg, n, |first| {
+        plain.reset(first.then_some(5)).unwrap();
+        plain.episode().unwrap().clone()
+    });
+    let mut all = filtered(1.0);
+    let every = touched_share(&cfg, n, |first| {
+        all.reset(first.then_some(5)).unwrap();
+        all.episode().unwrap().clone()
+    });
+    let mut half = filtered(0.5);
+    let some = touched_share(&cfg, n, |first| {
+        half.reset(first.then_some(5)).unwrap();
+        half.episode().unwrap().clone()
+    });
+    assert!(base < 0.2, "Algorithm 1 alone: {base}");
+    assert_eq!(every, 1.0);
+    assert!((0.3..0.8).contains(&some), "half: {some} (plain {base})");
+    // Share 0 is the plain environment, draw for draw.
+    let mut none = filtered(0.0);
+    let mut again = ReachAvoidEnv::new(cfg.clone(), 3).unwrap();
+    for i in 0..5 {
+        let a = none.reset((i == 0).then_some(5)).unwrap();
+        let b = again.reset((i == 0).then_some(5)).unwrap();
+        assert_eq!(a.observation, b.observation);
+    }
+}
+
+#[test]
+fn a_training_mixture_draws_each_rule_set_by_its_weight_and_a_bad_weight_names_its_field() {
+    use agents::GoalEnv;
+    use harness::scenario::benchmark::{EpisodeMix, FilteredEnv, TrainEpisodes};
+    let cfg = suite_env();
+    let walking = walking_env().episode;
+    let mut env = FilteredEnv::new(
+        ReachAvoidEnv::new(cfg.clone(), 1).unwrap(),
+        &TrainEpisodes {
+            require_avoidance: 0.0,
+            mix: vec![EpisodeMix {
+                weight: 3.0,
+                episode: walking,
+            }],
+        },
+    )
+    .unwrap();
+    // The walking person stopped by zeroing its velocity alone (its step count stays) draws
+    // standing obstacles.
+    let mut stopped = walking_env().episode;
+    stopped.obstacle_velocity_mps = [0.0; 3];
+    let mut standing = ReachAvoidEnv::new(
+        EnvConfig {
+            episode: stopped,
+            ..cfg.clone()
+        },
+        2,
+    )
+    .unwrap();
+    standing.reset(Some(1)).unwrap();
+    assert_eq!(standing.episode().unwrap().obstacles[0].move_steps, None);
+    let n = 200;
+    let moving = (0..n)
+        .filter(|&i| {
+            env.reset((i == 0).then_some(9)).unwrap();
+            env.episode().unwrap().obstacles[0].velocity_mps != [0.0; 3]
+        })
+        .count();
+    assert!(
+        (130..170).contains(&moving),
+        "{moving} of {n} walking (weight 3 of 4)"
+    );
+    // In a scenario file: the entry's episode is merged onto the agent's, and a bad weight is
+    // refused naming the field.
+    let dir = tempfile::tempdir().unwrap();
+    let base = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/base/ours.toml");
+    let text = |w: f64| {
+        format!(
+            "schema = 1\nextends = {base:?}\n[testset]\ngenerate = {{ n = 2, seed = 1 }}\n\
+             [[agents]]\nname = \"a\"\nenv = {{ episode = {{ p_obs = 1.0 }} }}\n\
+             train_episodes = {{ mix = [{{ weight = {w}, episode = {{ obstacle_velocity_mps = [-0.8, 0.0, 0.0] }} }}] }}\n"
+        )
+    };
+    let f = dir.path().join("mix.toml");
+    std::fs::write(&f, text(2.0)).unwrap();
+    let sc = harness::scenario::load(&f, &[]).unwrap();
+    let m = &sc.agents[0].train_episodes.mix[0];
+    assert_eq!(m.episode.p_obs, 1.0, "the agent's own rules underneath");
+    assert_eq!(m.episode.obstacle_velocity_mps, [-0.8, 0.0, 0.0]);
+    std::fs::write(&f, text(-1.0)).unwrap();
+    let e = harness::scenario::load(&f, &[]).unwrap_err().to_string();
+    assert!(e.contains("agents[0].train_episodes.mix[0].weight"), "{e}");
+}

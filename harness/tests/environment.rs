@@ -852,3 +852,54 @@ fn step_rows_carry_the_time_the_commanded_displacement_in_metres_and_joint_angle
         "the straight line moves"
     );
 }
+
+fn approach_env() -> ReachAvoidEnv {
+    let mut cfg = EnvConfig::paper();
+    cfg.observation.obstacle_vector = true;
+    cfg.observation.obstacle_approach = true;
+    ReachAvoidEnv::new(cfg, 42).expect("approach env builds")
+}
+
+#[test]
+fn approach_speed_reads_a_walking_obstacle_and_not_a_standing_one_whatever_the_arm_does() {
+    let mut e = approach_env();
+    let layout = e.config().observation.layout();
+    assert_eq!(
+        (layout.obstacle_vector, layout.obstacle_approach, layout.len),
+        (Some(11..14), Some(14), 15)
+    );
+    // A box standing beside the path while the arm moves past it and towards it: approach 0.
+    e.reset_to(EpisodeSpec {
+        obstacles: vec![cuboid_at([0.9, 0.0, 0.6])],
+        ..free_episode()
+    })
+    .unwrap();
+    for a in [[0.0, 1.0, 0.0], [0.5, 0.5, 0.0], [1.0, 0.0, 0.0]] {
+        let o = e.step(&a).unwrap().obs.observation;
+        assert!(o[14].abs() < 0.05, "standing box reads {} m/s", o[14]);
+    }
+    // The same box walking at 0.8 m/s towards a standing arm (start (0.85, −0.2, 0.75)): it
+    // closes in at its own speed along the TCP → box direction.
+    let mut walking = cuboid_at([0.85, 0.35, 0.6]);
+    walking.velocity_mps = [0.0, -0.8, 0.0];
+    let o0 = e
+        .reset_to(EpisodeSpec {
+            obstacles: vec![walking],
+            ..free_episode()
+        })
+        .unwrap();
+    assert_eq!(o0.observation[14], 0.0, "no rate before the first period");
+    let o = e.step(&[0.0, 0.0, 0.0]).unwrap().obs.observation;
+    assert!(
+        (o[14] - 0.8).abs() < 0.05,
+        "walking box reads {} m/s",
+        o[14]
+    );
+    // Backing away at the box's speed leaves the same approach speed: the arm's motion cancels.
+    let o = e.step(&[0.0, -1.0, 0.0]).unwrap().obs.observation;
+    assert!(
+        (o[14] - 0.8).abs() < 0.08,
+        "while backing off: {} m/s",
+        o[14]
+    );
+}

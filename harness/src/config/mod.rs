@@ -495,6 +495,14 @@ pub struct ObservationConfig {
     /// 3 values; zeros when none is present or it is beyond `absent_distance_m`): the direction a
     /// ring of range sensors gives, which a single distance does not.
     pub obstacle_vector: bool,
+    /// Append the nearest obstacle point's approach speed towards the TCP (m/s, 1 value;
+    /// positive when it closes in): `−(ḋ + n·v)` from the change of the obstacle vector over
+    /// the last control period (`ḋ`, its length's rate; `n`, its direction) and the TCP
+    /// velocity `v`, so the arm's own motion cancels and a static obstacle reads 0. A range
+    /// sensor's range rate gives the same, which a single snapshot cannot: a person walking in
+    /// and a pillar look alike without it. 0 at reset and when no obstacle is in range at
+    /// either end of the period.
+    pub obstacle_approach: bool,
 }
 
 impl ObservationConfig {
@@ -509,6 +517,10 @@ impl ObservationConfig {
         };
         let goal_delta = take3(self.goal_delta);
         let obstacle_vector = take3(self.obstacle_vector);
+        let obstacle_approach = self.obstacle_approach.then(|| {
+            next += 1;
+            next - 1
+        });
         ObservationLayout {
             tcp: 0..3,
             velocity: 3..6,
@@ -517,12 +529,14 @@ impl ObservationConfig {
             contact: 10,
             goal_delta,
             obstacle_vector,
+            obstacle_approach,
             len: next,
         }
     }
 
-    /// Length of the observation: the paper's 11 values, then the goal delta and the obstacle
-    /// vector when enabled (in that order, as `ReachAvoidEnv` writes them).
+    /// Length of the observation: the paper's 11 values, then the goal delta, the obstacle
+    /// vector and the approach speed when enabled (in that order, as `ReachAvoidEnv` writes
+    /// them).
     pub fn obs_dim(&self) -> usize {
         self.layout().len
     }
@@ -547,6 +561,8 @@ pub struct ObservationLayout {
     pub goal_delta: Option<std::ops::Range<usize>>,
     /// TCP → nearest obstacle point (m), when enabled.
     pub obstacle_vector: Option<std::ops::Range<usize>>,
+    /// The nearest obstacle point's approach speed (m/s), when enabled.
+    pub obstacle_approach: Option<usize>,
     /// Number of entries.
     pub len: usize,
 }

@@ -79,6 +79,9 @@ pub fn named_layout(l: &ObservationLayout) -> BTreeMap<String, [usize; 2]> {
     if let Some(r) = &l.obstacle_vector {
         put("obstacle_vector", r);
     }
+    if let Some(i) = l.obstacle_approach {
+        put("obstacle_approach", &(i..i + 1));
+    }
     m
 }
 

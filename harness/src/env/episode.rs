@@ -176,7 +176,11 @@ fn draw_obstacle(cfg: &EnvConfig, rng: &mut ChaCha8Rng) -> (ObstacleSpec, Obstac
         yaw_rad: yaw,
         appear_step,
         velocity_mps: e.obstacle_velocity_mps,
-        move_steps: e.obstacle_move_steps,
+        // Without a velocity the obstacle stands whatever the step count says (a training
+        // mixture's entry stops a walking obstacle by zeroing its velocity alone).
+        move_steps: e
+            .obstacle_move_steps
+            .filter(|_| e.obstacle_velocity_mps != [0.0; 3]),
         appear_after: None,
     };
     let standing = ObstacleSpec {

@@ -43,6 +43,9 @@ pub struct StepRecord {
     pub meas: Measurement,
     /// Ground-truth `d_obs` (m) per `observation.obstacle_distance`, whatever the source.
     pub d_obs_truth_m: f64,
+    /// The nearest obstacle point's approach speed towards the TCP (m/s, positive closing in)
+    /// from the configured source (`observation.obstacle_approach`); 0 after reset.
+    pub obstacle_approach_mps: f64,
     /// The sensor head's held readings (empty without a head).
     pub head: Vec<Reading>,
     /// Remaining IK position error of the commanded target (m).
@@ -146,6 +149,7 @@ impl<B: Backend> ReachAvoidEnv<B> {
             speed_limited: false,
             q: home.clone(),
             d_obs_truth_m: cfg.absent_distance_m,
+            obstacle_approach_mps: 0.0,
             head: Vec::new(),
         };
         Ok(Self {
@@ -213,6 +217,13 @@ impl<B: Backend> ReachAvoidEnv<B> {
     /// The TCP pose with the fixed tool orientation at `p` (m).
     pub fn tcp_pose_at(&self, p: [f64; 3]) -> Isometry3<f64> {
         Isometry3::from_parts(Translation3::new(p[0], p[1], p[2]), self.tool_rot)
+    }
+
+    /// Reseeds the episode generator (and the backend's noise) as `reset(Some(seed))` does,
+    /// without starting an episode.
+    pub fn reseed(&mut self, seed: u64) -> Result<(), EnvError> {
+        self.rng = ChaCha8Rng::seed_from_u64(seed);
+        self.backend.reseed(seed).map_err(backend_error)
     }
 
     /// Draws an episode with Algorithm 1 from the environment's generator.
@@ -320,6 +331,7 @@ impl<B: Backend> ReachAvoidEnv<B> {
             target_m,
             meas: m,
             d_obs_truth_m: truth,
+            obstacle_approach_mps: 0.0,
             head: st.head.unwrap_or_default(),
             ik_err_m: st.ik_err_m,
             speed_limited: st.speed_limited,
@@ -372,6 +384,9 @@ impl<B: Backend> ReachAvoidEnv<B> {
         if o.obstacle_vector {
             observation.extend(m.obstacle_vec_m.map(|v| v as f32));
         }
+        if o.obstacle_approach {
+            observation.push(self.record.obstacle_approach_mps as f32);
+        }
         debug_assert_eq!(
             observation.len(),
             o.layout().len,
@@ -407,6 +422,20 @@ fn check_lengths(
     Ok(())
 }
 
+/// The speed at which the nearest obstacle point closes in on the TCP (m/s), from the obstacle
+/// vector at the start (`prev`) and end (`now`) of a control period of `dt` s and the TCP
+/// velocity `v` over it: with `d = ‖now‖`, `n = now / d`, `ḋ = n·(v_obstacle − v)`, so
+/// `−n·v_obstacle = −(ḋ + n·v)`. 0 when either vector is absent (zeros).
+fn approach_speed(prev: [f64; 3], now: [f64; 3], v: [f64; 3], dt: f64) -> f64 {
+    let norm = |a: [f64; 3]| (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt();
+    let (d0, d1) = (norm(prev), norm(now));
+    if d0 == 0.0 || d1 == 0.0 || dt <= 0.0 {
+        return 0.0;
+    }
+    let n_dot_v = (now[0] * v[0] + now[1] * v[1] + now[2] * v[2]) / d1;
+    -((d1 - d0) / dt + n_dot_v)
+}
+
 fn f32x3(v: [f64; 3]) -> [f32; 3] {
     [v[0] as f32, v[1] as f32, v[2] as f32]
 }
@@ -430,8 +459,7 @@ impl<B: Backend> GoalEnv for ReachAvoidEnv<B> {
 
     fn reset(&mut self, seed: Option<u64>) -> Result<GoalObs, EnvError> {
         if let Some(s) = seed {
-            self.rng = ChaCha8Rng::seed_from_u64(s);
-            self.backend.reseed(s).map_err(backend_error)?;
+            self.reseed(s)?;
         }
         let spec = self.sample_episode()?;
         self.reset_to(spec)
@@ -478,6 +506,7 @@ impl<B: Backend> GoalEnv for ReachAvoidEnv<B> {
                 "simulation diverged (non-finite TCP)".into(),
             ));
         }
+        let prev_vec = self.record.meas.obstacle_vec_m;
         self.record = match self.record_of(t, st, target) {
             Ok(r) => r,
             Err(e) => {
@@ -485,6 +514,12 @@ impl<B: Backend> GoalEnv for ReachAvoidEnv<B> {
                 return Err(e);
             }
         };
+        self.record.obstacle_approach_mps = approach_speed(
+            prev_vec,
+            self.record.meas.obstacle_vec_m,
+            self.record.vel_mps,
+            self.cfg.control.control_dt_s,
+        );
         let obs = self.observe();
         let info = self.info();
         let mut reward = [0.0f32];

@@ -416,11 +416,19 @@ fn run_train(job: &Job, agent: &str, progress: &dyn Progress) -> Result<Trained,
         .find(|a| a.name == agent)
         .ok_or_else(|| format!("agent {agent} not in scenario"))?;
     let s = job.seed.to_string();
-    let mut env = ReachAvoidEnv::new(
+    let plain = ReachAvoidEnv::new(
         spec.env.clone(),
         derive_seed(&[&job.scenario.name, &job.cell.id, &s, agent, "env"]),
     )
     .map_err(|e| e.to_string())?;
+    let mut env: Box<dyn agents::GoalEnv> = if spec.train_episodes.is_plain() {
+        Box::new(plain)
+    } else {
+        Box::new(
+            crate::scenario::benchmark::FilteredEnv::new(plain, &spec.train_episodes)
+                .map_err(|e| e.to_string())?,
+        )
+    };
     let mut eval_env = ReachAvoidEnv::new(
         spec.env.clone(),
         derive_seed(&[&job.scenario.name, &job.cell.id, &s, agent, "eval-env"]),
@@ -469,7 +477,7 @@ fn run_train(job: &Job, agent: &str, progress: &dyn Progress) -> Result<Trained,
         flow
     };
     let r = agents::train::train_observed(
-        &mut env,
+        env.as_mut(),
         &mut eval_env,
         &spec.train,
         train_seed,

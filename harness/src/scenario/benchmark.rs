@@ -201,3 +201,177 @@ pub fn generate(
     };
     Ok((kept, report))
 }
+
+/// How an agent's training episodes are drawn (its `train_episodes`): from a mixture of episode
+/// rules, and a share of them by the benchmark's own rules with avoidance required (the
+/// straight line would touch). On the walking person only about 1 in 20 of Algorithm 1's
+/// episodes puts the person in the arm's way, so without the share the avoider meets the case
+/// it is for a few dozen times in 5 × 10⁴ steps; without the mixture it meets one kind of
+/// obstacle.
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrainEpisodes {
+    /// Share of training episodes (0–1) kept only when the straight line touches an obstacle,
+    /// first at step 3 or later, with the start 0.10 m clear (the `--require-avoidance` rules).
+    pub require_avoidance: f64,
+    /// Further episode rules to draw from beside the agent's own `env.episode` (weight 1): each
+    /// episode picks one rule set with probability proportional to its weight. Each entry's
+    /// `episode` table is merged onto the agent's `env.episode` when the scenario loads.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub mix: Vec<EpisodeMix>,
+}
+
+/// One further set of episode rules of a training mixture.
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EpisodeMix {
+    /// Relative weight (> 0; the agent's own rules weigh 1).
+    pub weight: f64,
+    /// The episode rules (the agent's `env.episode` with this entry's fields merged on top).
+    #[serde(default)]
+    pub episode: crate::config::EpisodeConfig,
+}
+
+impl TrainEpisodes {
+    /// Whether every episode is drawn as Algorithm 1 draws it from the agent's own rules.
+    pub fn is_plain(&self) -> bool {
+        self.require_avoidance == 0.0 && self.mix.is_empty()
+    }
+
+    /// `Err((field, expected))` for a share outside [0, 1] or a weight that is not positive.
+    pub fn validate(&self) -> Result<(), (String, &'static str)> {
+        if !(0.0..=1.0).contains(&self.require_avoidance) {
+            return Err(("require_avoidance".into(), "a share in [0, 1]"));
+        }
+        for (j, m) in self.mix.iter().enumerate() {
+            if !(m.weight > 0.0 && m.weight.is_finite()) {
+                return Err((format!("mix[{j}].weight"), "a positive finite weight"));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// A training environment whose episodes follow [`TrainEpisodes`]: one simulated environment
+/// per set of episode rules (the same robot, observation and reward), each episode drawn from
+/// one of them and filtered by [`admit`] where required. Steps go to the environment that
+/// drew the running episode.
+pub struct FilteredEnv {
+    envs: Vec<ReachAvoidEnv>,
+    weights: Vec<f64>,
+    current: usize,
+    reference: ReferenceModel,
+    share: f64,
+    filter: EpisodeFilter,
+    rng: rand_chacha::ChaCha8Rng,
+}
+
+impl FilteredEnv {
+    /// Wraps `inner` (whose configuration gives the agent's own episode rules) with `rules`,
+    /// building an environment per mixture entry around the same robot.
+    pub fn new(
+        inner: ReachAvoidEnv,
+        rules: &TrainEpisodes,
+    ) -> Result<Self, crate::config::BuildError> {
+        use rand::SeedableRng;
+        let reference = ReferenceModel::new(inner.config())?;
+        let mut envs = Vec::with_capacity(1 + rules.mix.len());
+        let mut weights = vec![1.0];
+        for m in &rules.mix {
+            let mut cfg = inner.config().clone();
+            cfg.episode = m.episode.clone();
+            envs.push(ReachAvoidEnv::with_model(cfg, inner.model().clone(), 0)?);
+            weights.push(m.weight);
+        }
+        envs.insert(0, inner);
+        Ok(Self {
+            envs,
+            weights,
+            current: 0,
+            reference,
+            share: rules.require_avoidance,
+            filter: EpisodeFilter {
+                require_avoidance: true,
+                ..EpisodeFilter::default()
+            },
+            rng: rand_chacha::ChaCha8Rng::seed_from_u64(0),
+        })
+    }
+
+    /// The running episode's specification.
+    pub fn episode(&self) -> Option<&EpisodeSpec> {
+        self.envs[self.current].episode()
+    }
+}
+
+/// Candidates tried for one filtered episode before the draw counts as a configuration error.
+const MAX_CANDIDATES: usize = 10_000;
+
+impl agents::GoalEnv for FilteredEnv {
+    fn spec(&self) -> agents::EnvSpec {
+        self.envs[0].spec()
+    }
+
+    fn reset(&mut self, seed: Option<u64>) -> Result<agents::GoalObs, agents::EnvError> {
+        use rand::{Rng, SeedableRng};
+        if let Some(s) = seed {
+            // The mixture's and the share's draws get their own stream, and the agent's own
+            // rules keep the seed itself, so with neither the episodes are the plain
+            // environment's.
+            self.rng = rand_chacha::ChaCha8Rng::seed_from_u64(s ^ 0x9e37_79b9_7f4a_7c15);
+            for (i, e) in self.envs.iter_mut().enumerate() {
+                e.reseed(s.wrapping_add((i as u64).wrapping_mul(0x2545_f491_4f6c_dd1d)))?;
+            }
+        }
+        if self.envs.len() > 1 {
+            let total: f64 = self.weights.iter().sum();
+            let mut u = self.rng.random::<f64>() * total;
+            self.current = self.weights.len() - 1;
+            for (i, w) in self.weights.iter().enumerate() {
+                if u < *w {
+                    self.current = i;
+                    break;
+                }
+                u -= w;
+            }
+        }
+        let env = &mut self.envs[self.current];
+        if self.share == 0.0 || self.rng.random::<f64>() >= self.share {
+            return env.reset(None);
+        }
+        for _ in 0..MAX_CANDIDATES {
+            let ep = env.sample_episode()?;
+            if let Ok(ep) = admit(&mut self.reference, &self.filter, &ep) {
+                return env.reset_to(ep);
+            }
+        }
+        Err(agents::EnvError::Failed(format!(
+            "train_episodes.require_avoidance: no episode of {MAX_CANDIDATES} candidates needs \
+             avoidance under these episode rules"
+        )))
+    }
+
+    fn step(&mut self, action: &[f32]) -> Result<agents::StepResult, agents::EnvError> {
+        self.envs[self.current].step(action)
+    }
+
+    fn compute_reward(
+        &self,
+        achieved: &[f32],
+        desired: &[f32],
+        info: &[f32],
+        out: &mut [f32],
+    ) -> Result<(), agents::EnvError> {
+        self.envs[0].compute_reward(achieved, desired, info, out)
+    }
+
+    fn compute_terminated(
+        &self,
+        achieved: &[f32],
+        desired: &[f32],
+        info: &[f32],
+        out: &mut [bool],
+    ) -> Result<(), agents::EnvError> {
+        self.envs[0].compute_terminated(achieved, desired, info, out)
+    }
+}

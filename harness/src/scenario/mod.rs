@@ -23,6 +23,7 @@ use crate::control::ControllerSpec;
 use crate::env::EpisodeSpec;
 pub use crate::results::record::{Direction, RegressRule, Tolerance, METRICS, STATS};
 use agents::train::TrainConfig;
+pub use benchmark::TrainEpisodes;
 
 /// Schema version this harness reads.
 pub const SCHEMA_VERSION: u32 = 1;
@@ -104,6 +105,10 @@ pub struct AgentSpec {
     /// Training settings (Table A1 and 5 × 10⁴ steps by default).
     #[serde(default)]
     pub train: TrainConfig,
+    /// Which training episodes must need avoidance (default: every one as Algorithm 1 draws
+    /// it); the evaluation environment of training is never filtered.
+    #[serde(default, skip_serializing_if = "TrainEpisodes::is_plain")]
+    pub train_episodes: TrainEpisodes,
     /// A trained agent to evaluate instead of training one: a checkpoint written by
     /// `harness train` (path relative to the scenario file). No train job is planned for it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -494,6 +499,26 @@ pub fn resolve(file: &Path, mut value: toml::Value) -> Result<Scenario, Scenario
             if let Some(own) = a.get("env").cloned() {
                 merge(&mut e, own);
             }
+            // A training mixture's episode rules are the agent's own with the entry's on top.
+            let own_episode = e
+                .get("episode")
+                .cloned()
+                .unwrap_or(toml::Value::Table(Default::default()));
+            if let Some(mix) = a
+                .get_mut("train_episodes")
+                .and_then(|t| t.get_mut("mix"))
+                .and_then(|m| m.as_array_mut())
+            {
+                for m in mix.iter_mut() {
+                    let mut ep = own_episode.clone();
+                    if let Some(over) = m.get("episode").cloned() {
+                        merge(&mut ep, over);
+                    }
+                    if let Some(t) = m.as_table_mut() {
+                        t.insert("episode".into(), ep);
+                    }
+                }
+            }
             if let Some(t) = a.as_table_mut() {
                 t.insert("env".into(), e);
             }
@@ -643,6 +668,26 @@ impl Scenario {
                     "the scenario's env.observation (agents evaluated together must see the same observation; set it once under [env.observation])",
                     &format!("{:?}", a.env.observation),
                 );
+            }
+            if let Err((field, expected)) = a.train_episodes.validate() {
+                return err(
+                    format!("agents[{i}].train_episodes.{field}"),
+                    expected,
+                    &format!("{:?}", a.train_episodes),
+                );
+            }
+            for (j, m) in a.train_episodes.mix.iter().enumerate() {
+                let cfg = EnvConfig {
+                    episode: m.episode.clone(),
+                    ..a.env.clone()
+                };
+                cfg.validate().map_err(|e| {
+                    ScenarioError::from_config(
+                        file,
+                        &format!("agents[{i}].train_episodes.mix[{j}]."),
+                        e,
+                    )
+                })?;
             }
             let t = &a.train;
             if t.total_steps == 0 {

@@ -1,0 +1,87 @@
+#!/usr/bin/env python3
+"""Across-seed statistics of agents evaluated side by side as separate controllers.
+
+A run of `scenarios/experiments/suite-seeds/` evaluates the five training seeds of one Agent#1
+as the controllers `two_agent:seed0,reach` … `two_agent:seed4,reach` (and their `shielded:`
+forms) on each suite. This reads the run's `summary.csv` (docs/results.md) and prints, per
+suite and controller family, each seed's contacts and clean success, and the mean ± 95 %
+interval over the seeds (Student t, n − 1 degrees of freedom) of clean success (%), contacts,
+mean e and max e (mm), then the pooled row over the suites. Only the standard library.
+
+Usage: scripts/across-seeds.py RUN_DIR [--committed 0]
+"""
+
+import argparse
+import csv
+import math
+import re
+import statistics
+import sys
+from pathlib import Path
+
+# Two-sided 97.5 % quantiles of Student's t by degrees of freedom.
+T975 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306, 9: 2.262}
+
+PATTERN = re.compile(r"^(?P<prefix>(?:shielded:)?)two_agent:seed(?P<seed>\d+),(?P<reacher>.+)$")
+
+
+def mean_hw(xs):
+    """Mean and the half-width of its 95 % interval (0 for a single value)."""
+    m = statistics.fmean(xs)
+    if len(xs) < 2:
+        return m, 0.0
+    return m, T975.get(len(xs) - 1, 1.96) * statistics.stdev(xs) / math.sqrt(len(xs))
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("run_dir", type=Path)
+    ap.add_argument("--committed", type=int, default=0, help="the committed seed (default 0)")
+    a = ap.parse_args()
+    path = a.run_dir / "summary.csv"
+    try:
+        rows = list(csv.DictReader(path.open(newline="")))
+    except OSError as e:
+        sys.exit(f"{path}: {e}")
+    # (suite, family) -> seed -> row
+    groups = {}
+    for r in rows:
+        m = PATTERN.match(r["controller"])
+        if not m or r["variant"] == "without_obstacle":
+            continue
+        family = f"{m['prefix']}two_agent:seed*,{m['reacher']}"
+        suite = r["scenario"]
+        groups.setdefault((suite, family), {})[int(m["seed"])] = r
+    if not groups:
+        sys.exit(f"{path}: no two_agent:seedN controllers")
+    pooled = {}
+    print("| suite | system | per seed: contacts · clean success | clean success % (mean ± 95 %) | contacts | mean e (mm) | max e (mm) | committed seed − mean (points) |")
+    print("|---|---|---|---|---|---|---|---|")
+    for (suite, family), by_seed in sorted(groups.items()):
+        seeds = sorted(by_seed)
+        succ = [100 * float(by_seed[s]["clean_success_rate"]) for s in seeds]
+        coll = [int(by_seed[s]["collisions"]) for s in seeds]
+        emean = [float(by_seed[s]["e_mean_mm"]) for s in seeds]
+        emax = [float(by_seed[s]["e_max_mm"]) for s in seeds]
+        for s in seeds:
+            p = pooled.setdefault((family, s), [0, 0.0, 0])
+            n = int(by_seed[s]["episodes"])
+            p[0] += coll[seeds.index(s)]
+            p[1] += float(by_seed[s]["clean_success_rate"]) * n
+            p[2] += n
+        per = ", ".join(f"{s}: {c} · {x:.1f} %" for s, c, x in zip(seeds, coll, succ))
+        (sm, sh), (cm, ch), (em, eh), (xm, xh) = map(mean_hw, (succ, coll, emean, emax))
+        committed = succ[seeds.index(a.committed)] - sm if a.committed in seeds else float("nan")
+        print(f"| {suite} | {family} | {per} | {sm:.1f} ± {sh:.1f} | {cm:.1f} ± {ch:.1f} | {em:.2f} ± {eh:.2f} | {xm:.1f} ± {xh:.1f} | {committed:+.1f} |")
+    for family in sorted({f for f, _ in pooled}):
+        seeds = sorted(s for f, s in pooled if f == family)
+        succ = [100 * pooled[(family, s)][1] / pooled[(family, s)][2] for s in seeds]
+        coll = [pooled[(family, s)][0] for s in seeds]
+        n = pooled[(family, seeds[0])][2]
+        per = ", ".join(f"{s}: {c} · {x:.1f} %" for s, c, x in zip(seeds, coll, succ))
+        (sm, sh), (cm, ch) = mean_hw(succ), mean_hw(coll)
+        print(f"| pooled ({n} episodes) | {family} | {per} | {sm:.1f} ± {sh:.1f} | {cm:.1f} ± {ch:.1f} | | | |")
+
+
+if __name__ == "__main__":
+    main()

@@ -63,10 +63,10 @@ def main():
         coll = [int(by_seed[s]["collisions"]) for s in seeds]
         emean = [float(by_seed[s]["e_mean_mm"]) for s in seeds]
         emax = [float(by_seed[s]["e_max_mm"]) for s in seeds]
-        for s in seeds:
+        for s, c in zip(seeds, coll):
             p = pooled.setdefault((family, s), [0, 0.0, 0])
             n = int(by_seed[s]["episodes"])
-            p[0] += coll[seeds.index(s)]
+            p[0] += c
             p[1] += float(by_seed[s]["clean_success_rate"]) * n
             p[2] += n
         per = ", ".join(f"{s}: {c} · {x:.1f} %" for s, c, x in zip(seeds, coll, succ))

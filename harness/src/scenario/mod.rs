@@ -105,8 +105,9 @@ pub struct AgentSpec {
     /// Training settings (Table A1 and 5 × 10⁴ steps by default).
     #[serde(default)]
     pub train: TrainConfig,
-    /// Which training episodes must need avoidance (default: every one as Algorithm 1 draws
-    /// it); the evaluation environment of training is never filtered.
+    /// How training episodes are drawn: a mixture of episode rules and a share that must need
+    /// avoidance (default: every one as Algorithm 1 draws it from `env.episode`); the
+    /// evaluation environment of training is never filtered.
     #[serde(default, skip_serializing_if = "TrainEpisodes::is_plain")]
     pub train_episodes: TrainEpisodes,
     /// A trained agent to evaluate instead of training one: a checkpoint written by

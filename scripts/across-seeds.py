@@ -4,11 +4,12 @@
 A run of `scenarios/experiments/suite-seeds/` evaluates the five training seeds of one Agent#1
 as the controllers `two_agent:seed0,reach` … `two_agent:seed4,reach` (and their `shielded:`
 forms) on each suite. This reads the run's `summary.csv` (docs/results.md) and prints, per
-suite and controller family, each seed's contacts and clean success, and the mean ± 95 %
+suite, cell (ground truth, sensor head, …) and controller family, each seed's contacts and clean success, and the mean ± 95 %
 interval over the seeds (Student t, n − 1 degrees of freedom) of clean success (%), contacts,
-mean e and max e (mm), then the pooled row over the suites. Only the standard library.
+mean e and max e (mm), then the pooled row over the suites per cell and family. Only the standard library.
 
-Usage: scripts/across-seeds.py RUN_DIR [--committed 0]
+Usage: scripts/across-seeds.py RUN_DIR [--committed 0] (one seed for every cell, or one per
+cell in cell order: `--committed 0,4` = seed 0 in cell-0, seed 4 in cell-1)
 """
 
 import argparse
@@ -36,14 +37,24 @@ def mean_hw(xs):
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("run_dir", type=Path)
-    ap.add_argument("--committed", type=int, default=0, help="the committed seed (default 0)")
+    ap.add_argument("--committed", default="0", help="the committed seed, or one per cell: 0,4")
     a = ap.parse_args()
+    try:
+        committed_seeds = [int(x) for x in a.committed.split(",")]
+    except ValueError:
+        sys.exit(f"--committed: expected seeds like 0 or 0,4, found {a.committed!r}")
+
+    def committed_of(cell):
+        """The committed seed of `cell` (`cell-<k>`)."""
+        k = int(cell.rsplit("-", 1)[-1]) if cell.rsplit("-", 1)[-1].isdigit() else 0
+        return committed_seeds[min(k, len(committed_seeds) - 1)]
+
     path = a.run_dir / "summary.csv"
     try:
         rows = list(csv.DictReader(path.open(newline="")))
     except OSError as e:
         sys.exit(f"{path}: {e}")
-    # (suite, family) -> seed -> row
+    # (suite, cell, family) -> seed -> row
     groups = {}
     for r in rows:
         m = PATTERN.match(r["controller"])
@@ -51,37 +62,38 @@ def main():
             continue
         family = f"{m['prefix']}two_agent:seed*,{m['reacher']}"
         suite = r["scenario"]
-        groups.setdefault((suite, family), {})[int(m["seed"])] = r
+        cell = r["cell"]
+        groups.setdefault((suite, cell, family), {})[int(m["seed"])] = r
     if not groups:
         sys.exit(f"{path}: no two_agent:seedN controllers")
     pooled = {}
-    print("| suite | system | per seed: contacts · clean success | clean success % (mean ± 95 %) | contacts | mean e (mm) | max e (mm) | committed seed − mean (points) |")
-    print("|---|---|---|---|---|---|---|---|")
-    for (suite, family), by_seed in sorted(groups.items()):
+    print("| suite | cell | system | per seed: contacts · clean success | clean success % (mean ± 95 %) | contacts | mean e (mm) | max e (mm) | committed seed − mean (points) |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for (suite, cell, family), by_seed in sorted(groups.items()):
         seeds = sorted(by_seed)
         succ = [100 * float(by_seed[s]["clean_success_rate"]) for s in seeds]
         coll = [int(by_seed[s]["collisions"]) for s in seeds]
         emean = [float(by_seed[s]["e_mean_mm"]) for s in seeds]
         emax = [float(by_seed[s]["e_max_mm"]) for s in seeds]
         for s, c in zip(seeds, coll):
-            p = pooled.setdefault((family, s), [0, 0.0, 0])
+            p = pooled.setdefault((cell, family, s), [0, 0.0, 0])
             n = int(by_seed[s]["episodes"])
             p[0] += c
             p[1] += float(by_seed[s]["clean_success_rate"]) * n
             p[2] += n
         per = ", ".join(f"{s}: {c} · {x:.1f} %" for s, c, x in zip(seeds, coll, succ))
         (sm, sh), (cm, ch), (em, eh), (xm, xh) = map(mean_hw, (succ, coll, emean, emax))
-        committed = succ[seeds.index(a.committed)] - sm if a.committed in seeds else float("nan")
-        print(f"| {suite} | {family} | {per} | {sm:.1f} ± {sh:.1f} | {cm:.1f} ± {ch:.1f} | {em:.2f} ± {eh:.2f} | {xm:.1f} ± {xh:.1f} | {committed:+.1f} |")
-    for family in sorted({f for f, _ in pooled}):
-        seeds = sorted(s for f, s in pooled if f == family)
-        succ = [100 * pooled[(family, s)][1] / pooled[(family, s)][2] for s in seeds]
-        coll = [pooled[(family, s)][0] for s in seeds]
-        n = pooled[(family, seeds[0])][2]
+        c = committed_of(cell)
+        committed = succ[seeds.index(c)] - sm if c in seeds else float("nan")
+        print(f"| {suite} | {cell} | {family} | {per} | {sm:.1f} ± {sh:.1f} | {cm:.1f} ± {ch:.1f} | {em:.2f} ± {eh:.2f} | {xm:.1f} ± {xh:.1f} | {committed:+.1f} |")
+    for cell, family in sorted({(c, f) for c, f, _ in pooled}):
+        seeds = sorted(s for c, f, s in pooled if (c, f) == (cell, family))
+        succ = [100 * pooled[(cell, family, s)][1] / pooled[(cell, family, s)][2] for s in seeds]
+        coll = [pooled[(cell, family, s)][0] for s in seeds]
+        n = pooled[(cell, family, seeds[0])][2]
         per = ", ".join(f"{s}: {c} · {x:.1f} %" for s, c, x in zip(seeds, coll, succ))
         (sm, sh), (cm, ch) = mean_hw(succ), mean_hw(coll)
-        print(f"| pooled ({n} episodes) | {family} | {per} | {sm:.1f} ± {sh:.1f} | {cm:.1f} ± {ch:.1f} | | | |")
-
+        print(f"| pooled ({n} episodes) | {cell} | {family} | {per} | {sm:.1f} ± {sh:.1f} | {cm:.1f} ± {ch:.1f} | | | |")
 
 if __name__ == "__main__":
     main()

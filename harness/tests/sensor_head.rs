@@ -1,14 +1,18 @@
 //! The simulated VL53L1X sensor head and its serial frame: ranges and statuses against known
 //! geometry, mixed-target averaging, the 15 Hz sample-and-hold, blindness to the robot, the
-//! `d_obs` source switch in the environment, and the frame decoder under garbage.
+//! `d_obs` source switch in the environment, rings on other links and the head's arm distance,
+//! and the frame decoder under garbage.
 
 use agents::GoalEnv;
-use harness::config::{DObsSource, EnvConfig};
+use harness::config::{load_robot, DObsSource, EnvConfig, HeadDistance, RobotConfig};
 use harness::env::{EpisodeSpec, ReachAvoidEnv};
 use harness::protocol::head_frame::{self, FrameDecoder, HeadFrame, RawReading};
+use harness::sim::arm_distance_to_points;
 use harness::sim::obstacle::{ObstacleSpec, Scene, ShapeSpec};
-use harness::sim::tof::{BelowMin, SensorHead, SensorHeadConfig, STATUS_SIGNAL_FAIL};
-use nalgebra::{Isometry3, Vector3};
+use harness::sim::tof::{
+    ArmPose, BelowMin, SensorHead, SensorHeadConfig, SensorRing, STATUS_SIGNAL_FAIL,
+};
+use nalgebra::{Isometry3, Point3, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -38,6 +42,19 @@ fn plate(x_face: f64, y_lo: f64, y_hi: f64) -> ObstacleSpec {
         velocity_mps: [0.0; 3],
         move_steps: None,
         appear_after: None,
+    }
+}
+
+/// The TCP passing the paper's cuboid at 0.15 m along +y.
+fn passing_the_pillar() -> EpisodeSpec {
+    EpisodeSpec {
+        start_m: [0.8, -0.3, 0.75],
+        goal_m: [0.8, 0.3, 0.75],
+        obstacles: vec![ObstacleSpec {
+            shape: ShapeSpec::paper_cuboid(),
+            position_m: [0.95, 0.0, 0.6],
+            ..plate(0.0, 0.0, 1.0)
+        }],
     }
 }
 
@@ -302,15 +319,7 @@ fn the_sensor_head_source_feeds_observation_and_keeps_ground_truth_in_the_record
     let mut cfg = EnvConfig::paper();
     cfg.observation.d_obs_source = DObsSource::SensorHead;
     cfg.observation.obstacle_vector = true;
-    let episode = EpisodeSpec {
-        start_m: [0.8, -0.3, 0.75],
-        goal_m: [0.8, 0.3, 0.75],
-        obstacles: vec![ObstacleSpec {
-            shape: ShapeSpec::paper_cuboid(),
-            position_m: [0.95, 0.0, 0.6],
-            ..plate(0.0, 0.0, 1.0)
-        }],
-    };
+    let episode = passing_the_pillar();
     let run = |seed: u64| {
         let mut env = ReachAvoidEnv::new(cfg.clone(), seed).unwrap();
         let mut obs = env.reset_to(episode.clone()).unwrap();
@@ -503,4 +512,157 @@ fn invalid_sensor_head_settings_name_the_field() {
     let mut cfg = EnvConfig::paper();
     cfg.sensor_head.offsets_m = Some(vec![0.0; 3]);
     assert_eq!(cfg.validate().unwrap_err().field, "sensor_head.offsets_m");
+}
+
+/// The RV-12SDL's forearm ring of the experiments: 8 sensors on the capsule's surface.
+fn forearm_ring() -> SensorRing {
+    SensorRing {
+        link: "link4".into(),
+        count: 8,
+        radius_m: 0.06,
+        offset_m: 0.33,
+        first_azimuth_deg: 0.0,
+        tilt_deg: 0.0,
+    }
+}
+
+#[test]
+fn a_forearm_ring_sees_a_block_beside_the_forearm_that_the_wrist_ring_cannot() {
+    let model = load_robot(&RobotConfig::default()).unwrap();
+    let q = [0.0, 0.0, 90f64.to_radians(), 0.0, 90f64.to_radians(), 0.0];
+    let mut chain = Vec::new();
+    model.frames(&q, &mut chain);
+    let tcp = model.fk(&q);
+    let mut cfg = exact_head();
+    cfg.rings = vec![forearm_ring()];
+    let mut head = SensorHead::on_arm(cfg.clone(), 0, &model).unwrap();
+    assert_eq!(head.count(), 18);
+    let at = ArmPose {
+        tcp: &tcp,
+        chain: &chain,
+    };
+    // A 6 cm cube 0.25 m out along the ring's first sensor axis, beside the forearm's middle.
+    let (aperture, axis) = head.sensor_pose(10, at);
+    let (lf, local) = model.link_frames["link4"];
+    let on_axis = chain[lf] * local * Point3::new(0.06, 0.0, 0.33);
+    assert!(
+        (aperture - on_axis).norm() < 1e-9,
+        "sensor 10 sits on the forearm ring"
+    );
+    let centre = aperture + axis * 0.28;
+    let scene = Scene::new(vec![ObstacleSpec {
+        shape: ShapeSpec::Cuboid {
+            size_m: [0.06, 0.06, 0.06],
+        },
+        position_m: centre.coords.into(),
+        ..plate(0.0, 0.0, 1.0)
+    }]);
+    let r = head.measure(at, &scene);
+    assert!(
+        r[..10].iter().all(|x| x.status == STATUS_SIGNAL_FAIL),
+        "the wrist ring does not see the block: {:?}",
+        &r[..10]
+    );
+    let range = f64::from(r[10].range_mm) * 1e-3;
+    assert!(
+        r[10].status == 0 && (0.2..0.27).contains(&range),
+        "the forearm sensor facing the block reads its near face (0.25 m along the axis, the \
+         face not quite square to every ray): {:?}",
+        r[10]
+    );
+    // The wrist head alone, the paper's, sees nothing.
+    let mut wrist = SensorHead::new(exact_head(), 0).unwrap();
+    assert!(wrist
+        .measure(&tcp, &scene)
+        .iter()
+        .all(|x| x.status == STATUS_SIGNAL_FAIL));
+}
+
+#[test]
+fn a_ring_on_an_unknown_link_or_without_the_arm_is_refused_naming_the_ring() {
+    let model = load_robot(&RobotConfig::default()).unwrap();
+    let mut cfg = exact_head();
+    cfg.rings = vec![
+        forearm_ring(),
+        SensorRing {
+            link: "link9".into(),
+            ..forearm_ring()
+        },
+    ];
+    let e = SensorHead::on_arm(cfg.clone(), 0, &model).err().unwrap();
+    assert_eq!(e.field, "rings[1].link");
+    assert!(e.expected.contains("link4"), "{e}");
+    let e = SensorHead::new(cfg.clone(), 0).err().unwrap();
+    assert_eq!(e.field, "rings[0].link");
+    cfg.rings[1].count = 0;
+    assert_eq!(cfg.validate().unwrap_err().field, "rings[1].count");
+    cfg.rings[1].count = 30;
+    assert_eq!(
+        cfg.validate().unwrap_err().field,
+        "count",
+        "more than a frame carries"
+    );
+    // Through the environment: the scenario's field.
+    let mut env_cfg = EnvConfig::paper();
+    env_cfg.observation.d_obs_source = DObsSource::SensorHead;
+    env_cfg.sensor_head.rings = vec![SensorRing {
+        link: "forearm".into(),
+        ..forearm_ring()
+    }];
+    let e = ReachAvoidEnv::new(env_cfg, 1).err().unwrap().to_string();
+    assert!(e.contains("sensor_head.rings[0].link"), "{e}");
+}
+
+#[test]
+fn the_head_as_arm_distance_reads_the_arms_clearance_of_the_points_the_readings_imply() {
+    let mut cfg = EnvConfig::paper();
+    cfg.observation.d_obs_source = DObsSource::SensorHead;
+    cfg.sensor_head = exact_head();
+    cfg.observation.head_distance = HeadDistance::Arm;
+    let episode = passing_the_pillar();
+    let mut env = ReachAvoidEnv::new(cfg, 1).unwrap();
+    let model = load_robot(&RobotConfig::default()).unwrap();
+    let mut obs = env.reset_to(episode).unwrap();
+    let (mut seen, mut closer) = (0, 0);
+    for _ in 0..30 {
+        let r = env.record();
+        let usable: Vec<_> = r.head.iter().filter(|h| h.usable(1.5)).collect();
+        if let Some(min_range) = usable.iter().map(|h| h.range_m).reduce(f64::min) {
+            seen += 1;
+            let (d, _) =
+                arm_distance_to_points(&model, &r.q, usable.iter().map(|h| h.point_m())).unwrap();
+            assert!((f64::from(obs.observation[9]) - d).abs() < 1e-6);
+            // Each aperture sits on the head's collider, so at the sampled pose a point is no
+            // farther from the arm than from its sensor; the held reading is up to two
+            // periods old (0.05 m a period), and the arm may have moved away since.
+            assert!(d <= min_range + 0.1, "{d} > {min_range}");
+            closer += usize::from(d < min_range - 0.01);
+        } else {
+            assert_eq!(obs.observation[9], 1.5);
+        }
+        obs = env.step(&[0.0, 1.0, 0.0]).unwrap().obs;
+    }
+    assert!(seen > 3, "the head sees the pillar while passing it");
+    assert!(
+        closer > 0,
+        "some point is closer to another link than to its sensor"
+    );
+}
+
+#[test]
+fn the_distance_of_points_to_the_arm_is_measured_to_the_nearest_collider() {
+    let model = load_robot(&RobotConfig::default()).unwrap();
+    let q = [0.0; 6];
+    let mut chain = Vec::new();
+    model.frames(&q, &mut chain);
+    // Arm straight up: the forearm capsule (radius 0.06) runs up the z axis of link4's frame.
+    let (lf, local) = model.link_frames["link4"];
+    let f = chain[lf] * local;
+    let beside = f * Point3::new(0.26, 0.0, 0.33);
+    let far = f * Point3::new(0.9, 0.0, 0.33);
+    let (d, p) =
+        arm_distance_to_points(&model, &q, [far.coords.into(), beside.coords.into()]).unwrap();
+    assert!((d - 0.2).abs() < 1e-4, "{d}");
+    assert_eq!(p, <[f64; 3]>::from(beside.coords));
+    assert!(arm_distance_to_points(&model, &q, []).is_none());
 }

@@ -29,6 +29,7 @@ use super::{
 use crate::config::{Aabb, ConfigError, EnvConfig};
 use crate::protocol::mxt::{self, data_type, Dat, Packet};
 use crate::sim::robot::RobotModel;
+use crate::sim::tof::ArmPose;
 use crate::sim::world::World;
 use crate::sim::{plan_step, pose_links};
 
@@ -540,7 +541,7 @@ impl MelfaBackend {
                 env.control.control_dt_s,
                 env.episode.appear_clearance_m,
                 if backend.head.kind == HeadLinkKind::Simulated {
-                    super::sim::simulated_head(env, env_seed)?
+                    super::sim::simulated_head(env, env_seed, &model)?
                 } else {
                     None
                 },
@@ -769,7 +770,13 @@ impl MelfaBackend {
             &mut self.link_poses,
         );
         if let Some(w) = &mut self.world {
-            w.reset(ep, &tcp);
+            w.reset(
+                ep,
+                ArmPose {
+                    tcp: &tcp,
+                    chain: &self.frames,
+                },
+            );
         }
         if let Some(h) = &mut self.head {
             h.poll()?;
@@ -791,8 +798,16 @@ impl MelfaBackend {
             dt,
         );
         if let Some(w) = &mut self.world {
-            let tcp = self.model.fk(&self.q_meas);
-            w.before_motion(&tcp);
+            let tcp = pose_links(
+                &self.model,
+                &self.q_meas,
+                &mut self.frames,
+                &mut self.link_poses,
+            );
+            w.before_motion(ArmPose {
+                tcp: &tcp,
+                chain: &self.frames,
+            });
         }
         let n = (dt / self.cfg.period_s - 1e-9).ceil().max(1.0) as usize;
         let from = self.q_cmd.clone();
@@ -838,7 +853,7 @@ impl Backend for MelfaBackend {
     fn reseed(&mut self, seed: u64) -> Result<(), BackendError> {
         if let Some(w) = &mut self.world {
             if w.head().is_some() {
-                let head = super::sim::simulated_head(&self.env, seed)
+                let head = super::sim::simulated_head(&self.env, seed, &self.model)
                     .map_err(|e| BackendError::Episode(e.to_string()))?;
                 w.set_head(head);
             }

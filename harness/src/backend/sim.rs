@@ -11,13 +11,18 @@ use crate::sim::tof::SensorHead;
 use crate::sim::world::World;
 use crate::sim::{plan_step, Arm};
 
-/// The simulated head of `cfg` when `d_obs` comes from it (seeded from the environment's seed).
-pub fn simulated_head(cfg: &EnvConfig, env_seed: u64) -> Result<Option<SensorHead>, ConfigError> {
+/// The simulated head of `cfg` on `model` when `d_obs` comes from it (seeded from the
+/// environment's seed).
+pub fn simulated_head(
+    cfg: &EnvConfig,
+    env_seed: u64,
+    model: &RobotModel,
+) -> Result<Option<SensorHead>, ConfigError> {
     if cfg.observation.d_obs_source != DObsSource::SensorHead {
         return Ok(None);
     }
     let seed = agents::seed::derive_seed(&[&env_seed.to_string(), "sensor_head"]);
-    SensorHead::new(cfg.sensor_head.clone(), seed)
+    SensorHead::on_arm(cfg.sensor_head.clone(), seed, model)
         .map(Some)
         .map_err(|e| ConfigError::new(format!("sensor_head.{}", e.field), e.expected, e.found))
 }
@@ -38,6 +43,7 @@ impl SimBackend {
         home: &[f64],
         env_seed: u64,
     ) -> Result<Self, crate::config::BuildError> {
+        let head = simulated_head(cfg, env_seed, &model)?;
         let mut arm = Arm::new(
             model,
             cfg.control.mode,
@@ -48,7 +54,7 @@ impl SimBackend {
         let world = World::new(
             cfg.control.control_dt_s,
             cfg.episode.appear_clearance_m,
-            simulated_head(cfg, env_seed)?,
+            head,
         );
         Ok(Self {
             cfg: cfg.clone(),
@@ -97,8 +103,8 @@ impl Backend for SimBackend {
     }
 
     fn reseed(&mut self, seed: u64) -> Result<(), BackendError> {
-        let head =
-            simulated_head(&self.cfg, seed).map_err(|e| BackendError::Episode(e.to_string()))?;
+        let head = simulated_head(&self.cfg, seed, self.arm.model())
+            .map_err(|e| BackendError::Episode(e.to_string()))?;
         self.world.set_head(head);
         Ok(())
     }
@@ -111,7 +117,7 @@ impl Backend for SimBackend {
         let sol =
             super::start_configuration(self.arm.model(), ep, tool, &self.home, &self.cfg.robot.ik)?;
         self.arm.reset(&sol.q);
-        self.world.reset(ep, self.arm.tcp());
+        self.world.reset(ep, self.arm.pose());
         Ok(self.state(None, sol.pos_err_m, false))
     }
 
@@ -128,7 +134,7 @@ impl Backend for SimBackend {
             self.cfg.robot.speed_scale,
             dt,
         );
-        self.world.before_motion(self.arm.tcp());
+        self.world.before_motion(self.arm.pose());
         self.arm.drive(&plan.q_next, dt);
         self.world
             .after_motion(self.arm.tcp(), &model.shapes, self.arm.link_poses());

@@ -469,6 +469,25 @@ pub enum DObsSource {
     SensorHead,
 }
 
+/// How the sensor head's readings become `d_obs` (with `d_obs_source = "sensor_head"`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum HeadDistance {
+    /// The smallest usable reading: the range from a sensor's aperture (the paper's host).
+    #[default]
+    Range,
+    /// The smallest distance from any point a usable reading implies (aperture + range along
+    /// the axis) to any arm collider, the arm posed at the measured joint angles: the head's
+    /// estimate of what `obstacle_distance = "arm"` gives with ground truth. A ring reads the
+    /// range along its axes, so an obstacle beside the wrist or below the flange reads far
+    /// while it is close to the arm; the host knows its own pose and geometry.
+    Arm,
+}
+
+fn is_range(h: &HeadDistance) -> bool {
+    *h == HeadDistance::Range
+}
+
 fn is_ground_truth(s: &DObsSource) -> bool {
     *s == DObsSource::GroundTruth
 }
@@ -488,6 +507,10 @@ pub struct ObservationConfig {
     /// block all use this source; step records keep the ground truth too.
     #[serde(skip_serializing_if = "is_ground_truth")]
     pub d_obs_source: DObsSource,
+    /// How the head's readings become `d_obs` with `d_obs_source = "sensor_head"` (default:
+    /// the smallest range, as the paper); ignored with ground truth.
+    #[serde(skip_serializing_if = "is_range")]
+    pub head_distance: HeadDistance,
     /// Append `(goal − TCP) / control.max_step_m` (3 values, in steps): goal-relative inputs
     /// resolve millimetres that the raw coordinates (~1 m) bury.
     pub goal_delta: bool,

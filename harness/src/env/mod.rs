@@ -17,11 +17,11 @@ use std::sync::Arc;
 use crate::backend::sim::SimBackend;
 use crate::backend::{Backend, BackendError, BackendState, EpisodeStart};
 use crate::config::{home_and_tool, load_robot, BuildError};
-use crate::config::{DObsSource, EnvConfig, ObstacleDistance};
+use crate::config::{DObsSource, EnvConfig, HeadDistance, ObstacleDistance};
 use crate::sim::obstacle::{Measurement, Scene};
 use crate::sim::robot::RobotModel;
 use crate::sim::tof::{Reading, SensorHead};
-use crate::sim::Arm;
+use crate::sim::{arm_distance_to_points, Arm};
 pub use episode::EpisodeSpec;
 use reward::{INFO_DIM, INFO_NAMES};
 
@@ -310,7 +310,22 @@ impl<B: Backend> ReachAvoidEnv<B> {
                         self.backend.name()
                     )));
                 }
-                (m.d_obs_m, m.obstacle_vec_m) = match st.head_nearest {
+                let nearest = match self.cfg.observation.head_distance {
+                    HeadDistance::Range => st.head_nearest,
+                    HeadDistance::Arm => {
+                        let max = self.cfg.sensor_head.max_range_m;
+                        let points = st
+                            .head
+                            .iter()
+                            .flatten()
+                            .filter(|r| r.usable(max))
+                            .map(|r| r.point_m());
+                        let tcp = st.tcp.translation.vector;
+                        arm_distance_to_points(&self.model, &st.q, points)
+                            .map(|(d, p)| (d, [0, 1, 2].map(|i| p[i] - tcp[i])))
+                    }
+                };
+                (m.d_obs_m, m.obstacle_vec_m) = match nearest {
                     Some((d, v)) if d <= absent => (d, v),
                     _ => (absent, [0.0; 3]),
                 };

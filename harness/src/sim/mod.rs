@@ -13,6 +13,7 @@ use std::sync::Arc;
 use physics::{PhysicsArm, PhysicsConfig, PhysicsError};
 use robot::{to_parry, RobotModel};
 use serde::{Deserialize, Serialize};
+use tof::ArmPose;
 
 /// How the arm is simulated.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -34,13 +35,8 @@ pub fn measure_pose(
     absent_distance_m: f64,
 ) -> obstacle::Measurement {
     let mut frames = Vec::new();
-    model.frames(q, &mut frames);
-    let poses: Vec<_> = model
-        .shapes
-        .iter()
-        .map(|s| to_parry(&(frames[s.frame] * s.local)))
-        .collect();
-    let tcp = frames[model.dof()] * model.tool;
+    let mut poses = Vec::new();
+    let tcp = pose_links(model, q, &mut frames, &mut poses);
     scene.measure(
         &tcp.translation.vector,
         &model.shapes,
@@ -56,6 +52,30 @@ pub fn builtin_robot(name: &str) -> Option<&'static str> {
         "offset6" => Some(include_str!("../../robots/offset6.urdf")),
         _ => None,
     }
+}
+
+/// The smallest distance (m) from any of `points` (m, base frame) to any collider of `model`
+/// posed at `q` (rad), with that point; `None` without points. A point inside a collider is at
+/// distance 0.
+pub fn arm_distance_to_points(
+    model: &RobotModel,
+    q: &[f64],
+    points: impl IntoIterator<Item = [f64; 3]>,
+) -> Option<(f64, [f64; 3])> {
+    let mut frames = Vec::new();
+    let mut poses = Vec::new();
+    pose_links(model, q, &mut frames, &mut poses);
+    let mut best: Option<(f64, [f64; 3])> = None;
+    for p in points {
+        let pt = parry3d::math::Vector::new(p[0] as f32, p[1] as f32, p[2] as f32);
+        for (s, pose) in model.shapes.iter().zip(&poses) {
+            let d = f64::from(s.shape.distance_to_point(pose, pt, true));
+            if best.is_none_or(|(b, _)| d < b) {
+                best = Some((d, p));
+            }
+        }
+    }
+    best
 }
 
 /// Names of the built-in robots.
@@ -116,6 +136,14 @@ impl Arm {
     /// TCP pose (base frame, m).
     pub fn tcp(&self) -> &Isometry3<f64> {
         &self.tcp
+    }
+
+    /// The arm's pose for a sensor head: the TCP and the chain frames (base frame, m).
+    pub fn pose(&self) -> ArmPose<'_> {
+        ArmPose {
+            tcp: &self.tcp,
+            chain: &self.frames,
+        }
     }
 
     /// World poses of the model's link shapes (same order as `model().shapes`).

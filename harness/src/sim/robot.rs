@@ -84,6 +84,9 @@ pub struct RobotModel {
     pub shapes: Vec<LinkShape>,
     /// Name of the link used as TCP.
     pub tcp_link: String,
+    /// Where every placed link sits: its chain frame (0 = base, k = after joint k) and its
+    /// pose in that frame (m), by URDF link name.
+    pub link_frames: std::collections::BTreeMap<String, (usize, Isometry3<f64>)>,
     /// The parsed URDF, kept so the physics backend builds its multibody from the same data.
     pub urdf: urdf_rs::Robot,
 }
@@ -350,6 +353,7 @@ impl RobotModel {
             tool,
             shapes,
             tcp_link: tcp_link.to_string(),
+            link_frames: place.into_iter().collect(),
             urdf,
         })
     }

@@ -23,6 +23,10 @@
 //!
 //! The host takes `d_obs` as the smallest valid (status 0) reading within `max_range_m`
 //! (1.5 m), as the paper does.
+//!
+//! Beyond the paper's head, sensors may sit on other links of the arm (`rings`, or a mount's
+//! `link`): a ring on the forearm sees what the wrist ring cannot. Such a head is built on the
+//! robot model ([`SensorHead::on_arm`]) and sampled with the arm's chain frames ([`ArmPose`]).
 
 use nalgebra::{Isometry3, Point3, Unit, UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
@@ -32,6 +36,7 @@ use serde::{Deserialize, Serialize};
 use std::collections::VecDeque;
 
 use super::obstacle::Scene;
+use super::robot::RobotModel;
 use crate::protocol::head_frame::{self, FrameDecoder, HeadFrame, RawReading, MAX_SENSORS};
 
 /// VL53L1X range status: valid.
@@ -56,15 +61,82 @@ pub enum BelowMin {
     SignalFail,
 }
 
-/// One sensor's mount on the head, in the TCP frame (z = tool axis, pointing out of the
-/// flange).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+/// One sensor's mount: on the head, in the TCP frame (z = tool axis, pointing out of the
+/// flange), or on another link of the arm.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SensorMount {
-    /// Position of the sensor's aperture (m, TCP frame).
+    /// Position of the sensor's aperture (m, in the frame of `link`).
     pub position_m: [f64; 3],
-    /// Viewing direction (TCP frame; normalised on use).
+    /// Viewing direction (in the frame of `link`; normalised on use).
     pub direction: [f64; 3],
+    /// The URDF link the sensor is fixed to, its position and direction given in that link's
+    /// frame (the frame its collision origins are given in); `None` = the TCP frame (the
+    /// wrist head).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub link: Option<String>,
+}
+
+/// A further ring of sensors on one link of the arm (e.g. the forearm), around the link
+/// frame's z axis, every sensor pointing radially outwards: sensing for the links behind the
+/// wrist head, which its ring cannot see.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SensorRing {
+    /// The URDF link the ring is fixed to (e.g. `"link4"`, the RV-12SDL's forearm).
+    pub link: String,
+    /// Sensors on the ring.
+    pub count: usize,
+    /// Ring radius (m): the link's outer surface (the RV-12SDL forearm capsule has 0.06 m).
+    pub radius_m: f64,
+    /// Ring centre along the link frame's z axis (m).
+    pub offset_m: f64,
+    /// Azimuth of the ring's first sensor about z from the link frame's x axis (deg); the
+    /// others follow every 360°/count.
+    #[serde(default)]
+    pub first_azimuth_deg: f64,
+    /// Tilt of every sensor axis from the ring plane towards +z (deg; 0 = radial).
+    #[serde(default)]
+    pub tilt_deg: f64,
+}
+
+/// Mounts of a ring of `count` sensors of radius `r` (m) at `z` (m) around a frame's z axis,
+/// radial, tilted by `tilt_deg` towards +z.
+fn ring_mounts(
+    count: usize,
+    r: f64,
+    z: f64,
+    first_azimuth_deg: f64,
+    tilt_deg: f64,
+    link: Option<&str>,
+) -> impl Iterator<Item = SensorMount> + '_ {
+    let (st, ct) = tilt_deg.to_radians().sin_cos();
+    (0..count).map(move |i| {
+        let phi = (first_azimuth_deg + 360.0 * i as f64 / count as f64).to_radians();
+        let (s, c) = phi.sin_cos();
+        SensorMount {
+            position_m: [r * c, r * s, z],
+            direction: [ct * c, ct * s, st],
+            link: link.map(str::to_string),
+        }
+    })
+}
+
+/// Where a head's mounts are at one instant: the TCP pose and the arm's chain frames (base
+/// frame, m). A head on the TCP alone needs no chain.
+#[derive(Debug, Clone, Copy)]
+pub struct ArmPose<'a> {
+    /// TCP pose.
+    pub tcp: &'a Isometry3<f64>,
+    /// Chain frames (index 0 = base, k = after joint k), as `RobotModel::frames` gives them;
+    /// may be empty when every mount is on the TCP.
+    pub chain: &'a [Isometry3<f64>],
+}
+
+impl<'a> From<&'a Isometry3<f64>> for ArmPose<'a> {
+    fn from(tcp: &'a Isometry3<f64>) -> Self {
+        Self { tcp, chain: &[] }
+    }
 }
 
 /// The sensor head's configuration. Defaults: the paper's ten VL53L1X on one ring around the
@@ -87,6 +159,11 @@ pub struct SensorHeadConfig {
     pub tilt_deg: f64,
     /// Explicit mounts; when set they replace the ring (`count` must match).
     pub mounts: Option<Vec<SensorMount>>,
+    /// Further rings on other links of the arm (default none, the paper's head); their sensors
+    /// follow the head's `count` in the frame, ring by ring. Needs the simulated arm (the
+    /// hardware head link carries the wrist head only).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub rings: Vec<SensorRing>,
     /// Full cone angle of each sensor (deg; datasheet: 27).
     pub fov_deg: f64,
     /// Rays cast per sensor and sample.
@@ -137,6 +214,7 @@ impl Default for SensorHeadConfig {
             first_azimuth_deg: 0.0,
             tilt_deg: 0.0,
             mounts: None,
+            rings: Vec::new(),
             fov_deg: 27.0,
             rays: 16,
             max_range_m: 1.5,
@@ -200,12 +278,34 @@ impl SensorHeadConfig {
                 Err(err(field, "a probability in [0, 1]", v.to_string()))
             }
         };
-        if self.count == 0 || self.count > MAX_SENSORS {
+        if self.count == 0 || self.total_count() > MAX_SENSORS {
             return Err(err(
                 "count",
-                &format!("1 to {MAX_SENSORS} sensors"),
-                self.count.to_string(),
+                &format!("1 to {MAX_SENSORS} sensors, rings included"),
+                self.total_count().to_string(),
             ));
+        }
+        for (i, r) in self.rings.iter().enumerate() {
+            let f = |name: &str| format!("rings[{i}].{name}");
+            if r.count == 0 {
+                return Err(err(&f("count"), "at least 1 sensor", "0".into()));
+            }
+            if !(r.radius_m >= 0.0 && r.radius_m.is_finite()) {
+                return Err(err(
+                    &f("radius_m"),
+                    "a non-negative finite number",
+                    r.radius_m.to_string(),
+                ));
+            }
+            for (name, v) in [
+                ("offset_m", r.offset_m),
+                ("first_azimuth_deg", r.first_azimuth_deg),
+                ("tilt_deg", r.tilt_deg),
+            ] {
+                if !v.is_finite() {
+                    return Err(err(&f(name), "a finite number", v.to_string()));
+                }
+            }
         }
         if let Some(m) = &self.mounts {
             if m.len() != self.count {
@@ -227,10 +327,10 @@ impl SensorHeadConfig {
             }
         }
         if let Some(o) = &self.offsets_m {
-            if o.len() != self.count || o.iter().any(|v| !v.is_finite()) {
+            if o.len() != self.total_count() || o.iter().any(|v| !v.is_finite()) {
                 return Err(err(
                     "offsets_m",
-                    &format!("{} finite offsets (m)", self.count),
+                    &format!("{} finite offsets (m)", self.total_count()),
                     format!("{o:?}"),
                 ));
             }
@@ -285,27 +385,36 @@ impl SensorHeadConfig {
         Ok(())
     }
 
-    /// The mounts: the explicit list or the ring.
+    /// Sensors in all: the head's `count` and every ring's.
+    pub fn total_count(&self) -> usize {
+        self.count + self.rings.iter().map(|r| r.count).sum::<usize>()
+    }
+
+    /// The mounts: the head's (the explicit list or its ring), then every further ring's.
     pub fn resolved_mounts(&self) -> Vec<SensorMount> {
-        if let Some(m) = &self.mounts {
-            return m.clone();
+        let mut out: Vec<SensorMount> = match &self.mounts {
+            Some(m) => m.clone(),
+            None => ring_mounts(
+                self.count,
+                self.ring_radius_m,
+                self.ring_offset_m,
+                self.first_azimuth_deg,
+                self.tilt_deg,
+                None,
+            )
+            .collect(),
+        };
+        for r in &self.rings {
+            out.extend(ring_mounts(
+                r.count,
+                r.radius_m,
+                r.offset_m,
+                r.first_azimuth_deg,
+                r.tilt_deg,
+                Some(&r.link),
+            ));
         }
-        let (st, ct) = self.tilt_deg.to_radians().sin_cos();
-        (0..self.count)
-            .map(|i| {
-                let phi =
-                    (self.first_azimuth_deg + 360.0 * i as f64 / self.count as f64).to_radians();
-                let (s, c) = phi.sin_cos();
-                SensorMount {
-                    position_m: [
-                        self.ring_radius_m * c,
-                        self.ring_radius_m * s,
-                        self.ring_offset_m,
-                    ],
-                    direction: [ct * c, ct * s, st],
-                }
-            })
-            .collect()
+        out
     }
 }
 
@@ -383,6 +492,8 @@ impl Reading {
 }
 
 struct Mount {
+    /// The chain frame the sensor moves with and the link's pose in it; `None` = the TCP.
+    on: Option<(usize, Isometry3<f64>)>,
     origin: Point3<f64>,
     axis: Unit<Vector3<f64>>,
     rot: UnitQuaternion<f64>,
@@ -392,6 +503,16 @@ struct Pending {
     deliver_s: f64,
     bytes: Vec<u8>,
     tcp: Isometry3<f64>,
+    chain: Vec<Isometry3<f64>>,
+}
+
+/// The pose of the frame `m` is fixed to with the arm at `at`. A link mount without the chain
+/// (a caller that gave the TCP only) falls back to the TCP.
+fn mount_frame(m: &Mount, at: &ArmPose) -> Isometry3<f64> {
+    match m.on {
+        Some((k, link)) => at.chain.get(k).map_or(*at.tcp, |f| f * link),
+        None => *at.tcp,
+    }
 }
 
 /// The simulated head: chip model, sampling clock, serial frames and delivery.
@@ -420,37 +541,97 @@ pub struct SensorHead {
 }
 
 impl SensorHead {
-    /// Builds a head from a validated configuration; `seed` seeds offsets, noise and dropouts.
+    /// Builds a head on the TCP alone from a validated configuration; `seed` seeds offsets,
+    /// noise and dropouts. A mount on another link is refused: that needs [`Self::on_arm`].
     pub fn new(cfg: SensorHeadConfig, seed: u64) -> Result<Self, HeadConfigError> {
+        Self::build(cfg, seed, None)
+    }
+
+    /// Builds a head whose mounts may sit on any link of `model` (by URDF link name); its
+    /// samples then need the arm's chain frames ([`ArmPose::chain`]).
+    pub fn on_arm(
+        cfg: SensorHeadConfig,
+        seed: u64,
+        model: &RobotModel,
+    ) -> Result<Self, HeadConfigError> {
+        Self::build(cfg, seed, Some(model))
+    }
+
+    fn build(
+        cfg: SensorHeadConfig,
+        seed: u64,
+        model: Option<&RobotModel>,
+    ) -> Result<Self, HeadConfigError> {
         cfg.validate()?;
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        // The field a mount comes from, for errors: the head's list or its ring's.
+        let field_of = |i: usize| match cfg.mounts {
+            Some(_) if i < cfg.count => format!("mounts[{i}].link"),
+            _ => {
+                let mut first = cfg.count;
+                let j = cfg
+                    .rings
+                    .iter()
+                    .position(|r| {
+                        first += r.count;
+                        i < first
+                    })
+                    .unwrap_or(0);
+                format!("rings[{j}].link")
+            }
+        };
         let mounts = cfg
             .resolved_mounts()
             .iter()
-            .map(|m| {
+            .enumerate()
+            .map(|(i, m)| {
+                let on = match (&m.link, model) {
+                    (None, _) => None,
+                    (Some(link), Some(model)) => {
+                        Some(*model.link_frames.get(link).ok_or_else(|| HeadConfigError {
+                            field: field_of(i),
+                            expected: format!(
+                                "a link of the robot ({})",
+                                model.link_frames.keys().cloned().collect::<Vec<_>>().join(", ")
+                            ),
+                            found: link.clone(),
+                        })?)
+                    }
+                    (Some(link), None) => {
+                        return Err(HeadConfigError {
+                            field: field_of(i),
+                            expected: "a sensor on the TCP (mounts on arm links need the \
+                                       simulated arm; the hardware head carries the wrist head \
+                                       only)"
+                                .into(),
+                            found: link.clone(),
+                        })
+                    }
+                };
                 let axis = Unit::new_normalize(Vector3::from(m.direction));
                 let rot =
                     UnitQuaternion::rotation_between(&Vector3::z(), &axis).unwrap_or_else(|| {
                         // Axis exactly −z: any half turn about a perpendicular axis.
                         UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI)
                     });
-                Mount {
+                Ok(Mount {
+                    on,
                     origin: Point3::from(Vector3::from(m.position_m)),
                     axis,
                     rot,
-                }
+                })
             })
-            .collect();
+            .collect::<Result<Vec<_>, _>>()?;
         let offsets = match &cfg.offsets_m {
             Some(o) => o.clone(),
             None => {
                 let n = Normal::new(0.0, cfg.offset_sigma_m.max(0.0))
                     .unwrap_or_else(|_| Normal::new(0.0, 0.0).expect("σ = 0 is valid"));
-                (0..cfg.count).map(|_| n.sample(&mut rng)).collect()
+                (0..cfg.total_count()).map(|_| n.sample(&mut rng)).collect()
             }
         };
         let rays = cone_rays(cfg.rays, cfg.fov_deg.to_radians() / 2.0);
-        let n = cfg.count;
+        let n = mounts.len();
         Ok(Self {
             mounts,
             rays,
@@ -490,22 +671,29 @@ impl SensorHead {
         &self.offsets
     }
 
-    /// Sensor `i`'s aperture and unit axis in the base frame for the TCP pose `tcp`.
-    pub fn sensor_pose(&self, i: usize, tcp: &Isometry3<f64>) -> (Point3<f64>, Vector3<f64>) {
+    /// Sensor `i`'s aperture and unit axis in the base frame with the arm at `at`.
+    pub fn sensor_pose<'a>(
+        &self,
+        i: usize,
+        at: impl Into<ArmPose<'a>>,
+    ) -> (Point3<f64>, Vector3<f64>) {
         let m = &self.mounts[i];
-        (tcp * m.origin, tcp.rotation * m.axis.into_inner())
+        let f = mount_frame(m, &at.into());
+        (f * m.origin, f.rotation * m.axis.into_inner())
     }
 
-    /// Sensor `i`'s ray directions (unit, base frame) for the TCP pose `tcp`.
-    pub fn ray_directions(&self, i: usize, tcp: &Isometry3<f64>) -> Vec<Vector3<f64>> {
-        let rot = tcp.rotation * self.mounts[i].rot;
+    /// Sensor `i`'s ray directions (unit, base frame) with the arm at `at`.
+    pub fn ray_directions<'a>(&self, i: usize, at: impl Into<ArmPose<'a>>) -> Vec<Vector3<f64>> {
+        let m = &self.mounts[i];
+        let rot = mount_frame(m, &at.into()).rotation * m.rot;
         self.rays.iter().map(|r| rot * r).collect()
     }
 
-    /// One instantaneous reading of every sensor (the chip model, with noise) for the TCP at
-    /// `tcp` and the obstacles present in `scene`. Only obstacles are cast against: the head
+    /// One instantaneous reading of every sensor (the chip model, with noise) with the arm at
+    /// `at` and the obstacles present in `scene`. Only obstacles are cast against: the head
     /// never sees the robot.
-    pub fn measure(&mut self, tcp: &Isometry3<f64>, scene: &Scene) -> Vec<RawReading> {
+    pub fn measure<'a>(&mut self, at: impl Into<ArmPose<'a>>, scene: &Scene) -> Vec<RawReading> {
+        let at = at.into();
         let Self {
             cfg: c,
             mounts,
@@ -528,9 +716,10 @@ impl SensorHead {
         }));
         let mut out = Vec::with_capacity(mounts.len());
         for (i, m) in mounts.iter().enumerate() {
-            let origin = tcp * m.origin;
-            let axis = tcp.rotation * m.axis.into_inner();
-            let rot = (tcp.rotation * m.rot).to_rotation_matrix();
+            let frame = mount_frame(m, &at);
+            let origin = frame * m.origin;
+            let axis = frame.rotation * m.axis.into_inner();
+            let rot = (frame.rotation * m.rot).to_rotation_matrix();
             let o32 = parry3d::math::Vector::new(origin.x as f32, origin.y as f32, origin.z as f32);
             // A part can be seen only if some corner of its box lies in front of the aperture.
             candidates.clear();
@@ -642,31 +831,39 @@ impl SensorHead {
     /// Starts an episode at time 0: the head has been running, so a frame of the current scene is
     /// available at once; the next sample is taken at `phase_s` (or one period later when the
     /// phase is 0).
-    pub fn reset(&mut self, tcp: &Isometry3<f64>, scene: &Scene) {
+    pub fn reset<'a>(&mut self, at: impl Into<ArmPose<'a>>, scene: &Scene) {
+        let at = at.into();
         self.pending.clear();
         self.decoder = FrameDecoder::expecting(self.count());
-        let raw = self.measure(tcp, scene);
-        self.enqueue(0.0, raw, *tcp, true);
+        let raw = self.measure(at, scene);
+        self.enqueue(0.0, raw, &at, true);
         self.deliver(0.0);
         self.next_k = u64::from(self.cfg.phase_s <= 0.0);
     }
 
     /// Takes every sample due in `[from_s, to_s)` from the state given (the simulated state at
     /// `from_s`, the latest one at or before those instants).
-    pub fn sample_due(&mut self, from_s: f64, to_s: f64, tcp: &Isometry3<f64>, scene: &Scene) {
+    pub fn sample_due<'a>(
+        &mut self,
+        from_s: f64,
+        to_s: f64,
+        at: impl Into<ArmPose<'a>>,
+        scene: &Scene,
+    ) {
+        let at = at.into();
         while self.sample_time(self.next_k) < to_s - 1e-12 {
             let ts = self.sample_time(self.next_k).max(from_s);
             let raw = if self.rng.random::<f64>() < self.cfg.p_dropout {
                 self.last_raw.clone()
             } else {
-                self.measure(tcp, scene)
+                self.measure(at, scene)
             };
-            self.enqueue(ts, raw, *tcp, false);
+            self.enqueue(ts, raw, &at, false);
             self.next_k += 1;
         }
     }
 
-    fn enqueue(&mut self, ts: f64, raw: Vec<RawReading>, tcp: Isometry3<f64>, immediate: bool) {
+    fn enqueue(&mut self, ts: f64, raw: Vec<RawReading>, at: &ArmPose, immediate: bool) {
         let frame = HeadFrame {
             seq: self.seq,
             time_us: ((ts * 1e6) as u64 & 0xFFFF_FFFF) as u32,
@@ -684,7 +881,8 @@ impl SensorHead {
             self.pending.push_back(Pending {
                 deliver_s,
                 bytes,
-                tcp,
+                tcp: *at.tcp,
+                chain: at.chain.to_vec(),
             });
         }
     }
@@ -705,7 +903,13 @@ impl SensorHead {
                     .iter()
                     .enumerate()
                     .map(|(i, r)| {
-                        let (o, d) = self.sensor_pose(i, &p.tcp);
+                        let (o, d) = self.sensor_pose(
+                            i,
+                            ArmPose {
+                                tcp: &p.tcp,
+                                chain: &p.chain,
+                            },
+                        );
                         Reading {
                             range_m: f64::from(r.range_mm) * 1e-3,
                             status: r.status,

@@ -8,7 +8,7 @@ use nalgebra::{Isometry3, Vector3};
 
 use super::obstacle::{Measurement, ObstacleSpec, Scene};
 use super::robot::LinkShape;
-use super::tof::{Reading, SensorHead};
+use super::tof::{ArmPose, Reading, SensorHead};
 
 /// What an episode starts with.
 #[derive(Debug, Clone, PartialEq)]
@@ -55,13 +55,13 @@ impl World {
         self.head = head;
     }
 
-    /// Starts an episode with the arm's TCP at `tcp`.
-    pub fn reset(&mut self, ep: &EpisodeStart, tcp: &Isometry3<f64>) {
+    /// Starts an episode with the arm at `at` (its TCP and chain frames).
+    pub fn reset(&mut self, ep: &EpisodeStart, at: ArmPose) {
         self.scene = Scene::new(ep.obstacles.clone());
         self.start = ep.clone();
         self.t = 0;
         if let Some(h) = &mut self.head {
-            h.reset(tcp, &self.scene);
+            h.reset(at, &self.scene);
         }
     }
 
@@ -82,10 +82,10 @@ impl World {
 
     /// Before the arm moves in a control period: the head samples the state at the period's
     /// start (the latest simulated instant at or before its sampling times).
-    pub fn before_motion(&mut self, tcp: &Isometry3<f64>) {
+    pub fn before_motion(&mut self, at: ArmPose) {
         if let Some(h) = &mut self.head {
             let t0 = f64::from(self.t) * self.dt_s;
-            h.sample_due(t0, t0 + self.dt_s, tcp, &self.scene);
+            h.sample_due(t0, t0 + self.dt_s, at, &self.scene);
         }
     }
 

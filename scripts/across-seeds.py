@@ -46,7 +46,8 @@ def main():
 
     def committed_of(cell):
         """The committed seed of `cell` (`cell-<k>`)."""
-        k = int(cell.rsplit("-", 1)[-1]) if cell.rsplit("-", 1)[-1].isdigit() else 0
+        k = cell.rsplit("-", 1)[-1]
+        k = int(k) if k.isdigit() else 0
         return committed_seeds[min(k, len(committed_seeds) - 1)]
 
     path = a.run_dir / "summary.csv"

@@ -62,6 +62,9 @@ pub fn arm_distance_to_points(
     q: &[f64],
     points: impl IntoIterator<Item = [f64; 3]>,
 ) -> Option<(f64, [f64; 3])> {
+    let mut points = points.into_iter().peekable();
+    // Most steps see nothing: pose the arm only for points to measure.
+    points.peek()?;
     let mut frames = Vec::new();
     let mut poses = Vec::new();
     pose_links(model, q, &mut frames, &mut poses);

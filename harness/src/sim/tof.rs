@@ -564,64 +564,60 @@ impl SensorHead {
     ) -> Result<Self, HeadConfigError> {
         cfg.validate()?;
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        // The field a mount comes from, for errors: the head's list or its ring's.
-        let field_of = |i: usize| match cfg.mounts {
-            Some(_) if i < cfg.count => format!("mounts[{i}].link"),
-            _ => {
-                let mut first = cfg.count;
-                let j = cfg
-                    .rings
+        // Every link named, where the scenario names it, before any mount is placed.
+        let named = cfg
+            .mounts
+            .iter()
+            .flatten()
+            .enumerate()
+            .filter_map(|(i, m)| Some((format!("mounts[{i}].link"), m.link.as_ref()?)))
+            .chain(
+                cfg.rings
                     .iter()
-                    .position(|r| {
-                        first += r.count;
-                        i < first
-                    })
-                    .unwrap_or(0);
-                format!("rings[{j}].link")
+                    .enumerate()
+                    .map(|(j, r)| (format!("rings[{j}].link"), &r.link)),
+            );
+        for (field, link) in named {
+            let known = model.map(|m| m.link_frames.contains_key(link));
+            if known != Some(true) {
+                return Err(HeadConfigError {
+                    field,
+                    expected: match model {
+                        Some(m) => format!(
+                            "a link of the robot ({})",
+                            m.link_frames.keys().cloned().collect::<Vec<_>>().join(", ")
+                        ),
+                        None => "a sensor on the TCP (mounts on arm links need the simulated \
+                                 arm; the hardware head carries the wrist head only)"
+                            .into(),
+                    },
+                    found: link.clone(),
+                });
             }
-        };
-        let mounts = cfg
+        }
+        let mounts: Vec<Mount> = cfg
             .resolved_mounts()
             .iter()
-            .enumerate()
-            .map(|(i, m)| {
-                let on = match (&m.link, model) {
-                    (None, _) => None,
-                    (Some(link), Some(model)) => {
-                        Some(*model.link_frames.get(link).ok_or_else(|| HeadConfigError {
-                            field: field_of(i),
-                            expected: format!(
-                                "a link of the robot ({})",
-                                model.link_frames.keys().cloned().collect::<Vec<_>>().join(", ")
-                            ),
-                            found: link.clone(),
-                        })?)
-                    }
-                    (Some(link), None) => {
-                        return Err(HeadConfigError {
-                            field: field_of(i),
-                            expected: "a sensor on the TCP (mounts on arm links need the \
-                                       simulated arm; the hardware head carries the wrist head \
-                                       only)"
-                                .into(),
-                            found: link.clone(),
-                        })
-                    }
-                };
+            .map(|m| {
+                let on = m
+                    .link
+                    .as_ref()
+                    .zip(model)
+                    .and_then(|(link, model)| model.link_frames.get(link).copied());
                 let axis = Unit::new_normalize(Vector3::from(m.direction));
                 let rot =
                     UnitQuaternion::rotation_between(&Vector3::z(), &axis).unwrap_or_else(|| {
                         // Axis exactly −z: any half turn about a perpendicular axis.
                         UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI)
                     });
-                Ok(Mount {
+                Mount {
                     on,
                     origin: Point3::from(Vector3::from(m.position_m)),
                     axis,
                     rot,
-                })
+                }
             })
-            .collect::<Result<Vec<_>, _>>()?;
+            .collect();
         let offsets = match &cfg.offsets_m {
             Some(o) => o.clone(),
             None => {

@@ -10,7 +10,6 @@ pub mod cluster;
 pub mod provenance;
 pub mod sweep;
 
-use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -906,6 +905,34 @@ pub struct SweepSummary {
     pub pruned: usize,
 }
 
+/// Runs `f` on every item on `pool`'s threads, each thread taking the next item once it is
+/// free, and returns the results in item order. Not `par_iter`: a rayon worker that waits on
+/// another pool (polars writes its CSV and Parquet files on its own) steals work from its own
+/// pool meanwhile, so a job stalled for another job's whole length and more jobs ran at once
+/// than there are threads. Here each thread runs one loop and there is nothing to steal.
+pub(crate) fn run_each<T: Sync, R: Send>(
+    pool: &rayon::ThreadPool,
+    items: &[T],
+    f: impl Fn(&T) -> R + Sync,
+) -> Vec<R> {
+    let next = AtomicUsize::new(0);
+    let slots: Vec<std::sync::Mutex<Option<R>>> =
+        items.iter().map(|_| Default::default()).collect();
+    pool.broadcast(|_| loop {
+        let i = next.fetch_add(1, Ordering::SeqCst);
+        let Some(item) = items.get(i) else { break };
+        let r = f(item);
+        if let Ok(mut slot) = slots[i].lock() {
+            *slot = Some(r);
+        }
+    });
+    // An item that panics re-panics out of `broadcast`, so here every slot is set.
+    slots
+        .into_iter()
+        .filter_map(|s| s.into_inner().ok().flatten())
+        .collect()
+}
+
 /// Runs the jobs in three phases, each in parallel on `threads`: eval jobs that need no
 /// training of this sweep (committed agents, classical controllers: results within seconds),
 /// then train jobs, then the eval jobs of what was trained.
@@ -967,8 +994,7 @@ pub fn run(
         let (exclusive, parallel): (Vec<&Job>, Vec<&Job>) = phase_jobs
             .into_iter()
             .partition(|j| j.scenario.backend.exclusive() && matches!(j.kind, JobKind::Eval));
-        let mut outcomes: Vec<Result<Outcome, RunError>> =
-            pool.install(|| parallel.par_iter().map(|j| one(j)).collect());
+        let mut outcomes: Vec<Result<Outcome, RunError>> = run_each(&pool, &parallel, |j| one(j));
         let mut stopped = false;
         for j in exclusive {
             if stopped {
@@ -993,4 +1019,31 @@ pub fn run(
         }
     }
     Ok(summary)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_job_waiting_on_another_pool_does_not_let_its_thread_start_the_next_job() {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build();
+        let other = rayon::ThreadPoolBuilder::new().num_threads(1).build();
+        let (Ok(pool), Ok(other)) = (pool, other) else {
+            panic!("thread pools")
+        };
+        let events = std::sync::Mutex::new(Vec::new());
+        let log = |e: (&'static str, u32)| events.lock().map(|mut v| v.push(e)).is_ok();
+        let out = run_each(&pool, &[0u32, 1, 2], |&k| {
+            log(("start", k));
+            // What polars' CSV writer does from inside a job.
+            other.install(|| std::thread::sleep(std::time::Duration::from_millis(20)));
+            log(("end", k));
+            k * 10
+        });
+        assert_eq!(out, [0, 10, 20], "results in item order");
+        let events = events.into_inner().unwrap_or_default();
+        let want: Vec<_> = (0..3).flat_map(|k| [("start", k), ("end", k)]).collect();
+        assert_eq!(events, want, "one job at a time on one thread");
+    }
 }

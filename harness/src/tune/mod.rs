@@ -532,24 +532,24 @@ pub fn run(args: &TuneArgs, progress: &dyn Fn(&str)) -> Result<TuneOutcome, Tune
         } else {
             std::thread::available_parallelism().map_or(1, |n| n.get())
         };
-        let results: Vec<(Result<TrialEnd, TuneError>, BTreeMap<i64, f64>)> = {
-            use rayon::prelude::*;
-            started
-                .par_iter()
-                .map(|(t, id, run_name)| {
-                    let judge = TrialPruner {
-                        spec: &spec.pruner,
-                        direction: spec.direction,
-                        complete: &complete,
-                        journal: &journal,
-                        trial_id: *id,
-                        state: std::sync::Mutex::new(PruneState::default()),
-                    };
-                    let r = run_trial(args, &set, &spec, t, run_name, threads, &judge);
-                    (r, judge.into_values())
-                })
-                .collect()
-        };
+        // One thread per trial of the batch; each trial's sweep runs on a pool of its own.
+        let trials_pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(batch)
+            .build()
+            .map_err(|e| RunError::Io(e.to_string()))?;
+        let results: Vec<(Result<TrialEnd, TuneError>, BTreeMap<i64, f64>)> =
+            crate::runner::run_each(&trials_pool, &started, |(t, id, run_name)| {
+                let judge = TrialPruner {
+                    spec: &spec.pruner,
+                    direction: spec.direction,
+                    complete: &complete,
+                    journal: &journal,
+                    trial_id: *id,
+                    state: std::sync::Mutex::new(PruneState::default()),
+                };
+                let r = run_trial(args, &set, &spec, t, run_name, threads, &judge);
+                (r, judge.into_values())
+            });
         for ((mut t, id, _), (r, intermediate)) in started.into_iter().zip(results) {
             t.intermediate = intermediate;
             let (state, value) = match r {

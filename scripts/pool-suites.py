@@ -46,29 +46,44 @@ def main():
         rows = list(csv.DictReader(path.open(newline="")))
     except OSError as e:
         sys.exit(f"{path}: cannot read ({e})")
-    pooled = defaultdict(lambda: {"n": 0, "contacts": 0, "clean": 0.0, "stuck": 0.0, "e": 0.0, "max": 0.0})
+    records = []
     for i, r in enumerate(rows, start=2):
-        if args.variant and r.get("variant") != args.variant:
+        if r.get("scenario") in args.skip or (args.variant and r.get("variant") != args.variant):
             continue
         try:
-            n = int(r["episodes"])
-            key = (r["cell_label"], r["controller"], r["variant"])
-            p = pooled[key]
-            p["n"] += n
-            p["contacts"] += int(r["collisions"])
-            p["clean"] += n * float(r["clean_success_rate"])
-            p["stuck"] += n * float(r["stuck_rate"])
-            p["e"] += n * float(r["e_mean_mm"])
-            p["max"] = max(p["max"], float(r["e_max_mm"]))
+            records.append(
+                {
+                    "scenario": r["scenario"],
+                    "cell": r["cell"],
+                    "label": r["cell_label"],
+                    "controller": r["controller"],
+                    "variant": r["variant"],
+                    "n": int(r["episodes"]),
+                    "contacts": int(r["collisions"]),
+                    "clean": float(r["clean_success_rate"]),
+                    "stuck": float(r["stuck_rate"]),
+                    "e": float(r["e_mean_mm"]),
+                    "max": float(r["e_max_mm"]),
+                }
+            )
         except (KeyError, ValueError) as e:
-            sys.exit(f"{path}: row {i}: expected episodes, collisions, clean_success_rate, stuck_rate, e_mean_mm, e_max_mm ({e})")
-    if args.skip:
-        rows = [r for r in rows if r["scenario"] not in args.skip]
-    if args.variant:
-        rows = [r for r in rows if r["variant"] == args.variant]
+            sys.exit(
+                f"{path}: row {i}: expected scenario, cell, cell_label, controller, variant, episodes, "
+                f"collisions, clean_success_rate, stuck_rate, e_mean_mm, e_max_mm ({e})"
+            )
     if args.by_suite:
-        print_by_suite(rows)
+        print_by_suite(records)
         return
+    pooled = defaultdict(lambda: {"n": 0, "contacts": 0, "clean": 0.0, "stuck": 0.0, "e": 0.0, "max": 0.0})
+    for r in records:
+        p = pooled[(r["label"], r["controller"], r["variant"])]
+        n = r["n"]
+        p["n"] += n
+        p["contacts"] += r["contacts"]
+        p["clean"] += n * r["clean"]
+        p["stuck"] += n * r["stuck"]
+        p["e"] += n * r["e"]
+        p["max"] = max(p["max"], r["max"])
     # The variant column only where the run has more than one.
     variants = len({v for (_, _, v) in pooled}) > 1
     print(
@@ -87,9 +102,9 @@ def main():
         )
 
 
-def print_by_suite(rows):
+def print_by_suite(records):
     """A table per cell (by id) and variant: controllers down, suites across, pooled last."""
-    suites = list(dict.fromkeys(r["scenario"] for r in rows))
+    suites = list(dict.fromkeys(r["scenario"] for r in records))
     common = ""
     if len(suites) > 1:
         first = suites[0]
@@ -98,13 +113,9 @@ def print_by_suite(rows):
         common = common[: common.rfind("-") + 1]
     label = {}
     table = defaultdict(lambda: defaultdict(dict))
-    for r in rows:
-        label.setdefault(r["cell"], r["cell_label"])
-        table[(r["cell"], r["variant"])][r["controller"]][r["scenario"]] = (
-            int(r["episodes"]),
-            int(r["collisions"]),
-            float(r["clean_success_rate"]),
-        )
+    for r in records:
+        label.setdefault(r["cell"], r["label"])
+        table[(r["cell"], r["variant"])][r["controller"]][r["scenario"]] = r
     for (cell, variant), by_controller in table.items():
         print(f"{cell}: {short(label[cell])} ({variant}) — contacts · clean success:\n")
         print("| controller | " + " | ".join(x[len(common):] for x in suites) + " | pooled |")
@@ -113,10 +124,10 @@ def print_by_suite(rows):
             cells = []
             for x in suites:
                 got = by_suite.get(x)
-                cells.append("–" if got is None else f"{got[1]} · {100 * got[2]:.1f} %")
-            n = sum(g[0] for g in by_suite.values())
-            contacts = sum(g[1] for g in by_suite.values())
-            clean = sum(g[0] * g[2] for g in by_suite.values()) / n
+                cells.append("–" if got is None else f"{got['contacts']} · {100 * got['clean']:.1f} %")
+            n = sum(g["n"] for g in by_suite.values())
+            contacts = sum(g["contacts"] for g in by_suite.values())
+            clean = sum(g["n"] * g["clean"] for g in by_suite.values()) / n
             cells.append(f"{contacts} · {100 * clean:.1f} % ({n:,})")
             print(f"| `{ctrl}` | " + " | ".join(cells) + " |")
         print()

@@ -117,19 +117,26 @@ impl Ddpg {
     /// Fresh networks (PyTorch default initialisation); targets start as copies
     /// (Algorithm 1 line 1).
     pub fn new(cfg: DdpgConfig, obs_dim: usize, act_dim: usize, rng: &mut impl Rng) -> Self {
-        let actor_spec = MlpSpec {
+        let (actor_spec, critic_spec) = Self::specs(&cfg, obs_dim, act_dim);
+        let actor = Mlp::new(actor_spec, rng);
+        let critic = Mlp::new(critic_spec, rng);
+        Self::from_networks(cfg, actor, critic)
+    }
+
+    /// The actor's and the critic's architecture for `cfg`: μ maps the `obs_dim` policy input
+    /// through tanh to `act_dim` actions, Q maps input and action to one value.
+    pub fn specs(cfg: &DdpgConfig, obs_dim: usize, act_dim: usize) -> (MlpSpec, MlpSpec) {
+        let actor = MlpSpec {
             sizes: [vec![obs_dim], cfg.actor_hidden.clone(), vec![act_dim]].concat(),
             hidden: cfg.hidden_activation,
             output: Activation::Tanh,
         };
-        let critic_spec = MlpSpec {
+        let critic = MlpSpec {
             sizes: [vec![obs_dim + act_dim], cfg.critic_hidden.clone(), vec![1]].concat(),
             hidden: cfg.hidden_activation,
             output: Activation::Identity,
         };
-        let actor = Mlp::new(actor_spec, rng);
-        let critic = Mlp::new(critic_spec, rng);
-        Self::from_networks(cfg, actor, critic)
+        (actor, critic)
     }
 
     /// Wraps given networks (e.g. from a checkpoint); targets start as copies.

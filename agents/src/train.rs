@@ -9,6 +9,7 @@ use serde::{Deserialize, Serialize};
 use crate::ddpg::{Batch, Ddpg, DdpgConfig, UpdateStats};
 use crate::env::{EnvError, GoalEnv};
 use crate::her::{policy_input, BufferError, HerBuffer, HerConfig, Transition};
+use crate::nn::Mlp;
 use crate::noise::{Noise, NoiseConfig};
 use crate::seed::derive_seed;
 
@@ -219,6 +220,17 @@ pub fn train<E: GoalEnv + ?Sized, V: GoalEnv + ?Sized>(
     train_observed(env, eval_env, cfg, seed, &mut |_| Flow::Continue)
 }
 
+/// Trained networks a run starts from instead of fresh ones (fine-tuning an agent, e.g. one
+/// trained on exact distances, on a noisier observation). The optimizers' moments and the
+/// replay buffer still start empty.
+#[derive(Debug, Clone)]
+pub struct WarmStart {
+    /// Initial policy μ; its input and output widths must be the environment's.
+    pub actor: Mlp,
+    /// Initial critic Q; its input width must be the actor's input plus its output.
+    pub critic: Mlp,
+}
+
 /// [`train`], calling `observe` every [`OBSERVE_EVERY`] steps, whenever a logging interval
 /// closes and after every periodic evaluation (for progress displays, live logs and pruners).
 /// The observer cannot change the run's draws, only end it early with [`Flow::Stop`].
@@ -227,6 +239,45 @@ pub fn train_observed<E: GoalEnv + ?Sized, V: GoalEnv + ?Sized>(
     eval_env: &mut V,
     cfg: &TrainConfig,
     seed: u64,
+    observe: &mut dyn FnMut(&TrainProgress) -> Flow,
+) -> Result<TrainResult, TrainError> {
+    train_from(env, eval_env, cfg, seed, None, observe)
+}
+
+/// The networks `warm` checked against the environment's widths and the configured hidden
+/// layers, so that a warm start cannot silently train another architecture than the one named.
+fn warm_learner(
+    cfg: &DdpgConfig,
+    warm: WarmStart,
+    in_dim: usize,
+    act_dim: usize,
+) -> Result<Ddpg, TrainError> {
+    let (want_actor, want_critic) = Ddpg::specs(cfg, in_dim, act_dim);
+    let show = |s: &crate::nn::MlpSpec| format!("{:?} with {:?}", s.sizes, s.hidden);
+    if warm.actor.spec() != &want_actor || warm.critic.spec() != &want_critic {
+        return Err(TrainError::Config {
+            field: "warm_start",
+            what: format!(
+                "the checkpoint's networks (actor {}, critic {}) differ from this run's (actor \
+                 {}, critic {}: widths set by the observation and ddpg.*_hidden)",
+                show(warm.actor.spec()),
+                show(warm.critic.spec()),
+                show(&want_actor),
+                show(&want_critic),
+            ),
+        });
+    }
+    Ok(Ddpg::from_networks(cfg.clone(), warm.actor, warm.critic))
+}
+
+/// [`train_observed`] from the networks `warm` where given (fresh ones otherwise). A warm start
+/// changes only the initial networks: the seed's noise, sampling and episode draws are the same.
+pub fn train_from<E: GoalEnv + ?Sized, V: GoalEnv + ?Sized>(
+    env: &mut E,
+    eval_env: &mut V,
+    cfg: &TrainConfig,
+    seed: u64,
+    warm: Option<WarmStart>,
     observe: &mut dyn FnMut(&TrainProgress) -> Flow,
 ) -> Result<TrainResult, TrainError> {
     if cfg.batch_size == 0 {
@@ -245,7 +296,10 @@ pub fn train_observed<E: GoalEnv + ?Sized, V: GoalEnv + ?Sized>(
     let s = seed.to_string();
     let mut init_rng = ChaCha8Rng::seed_from_u64(derive_seed(&[&s, "init"]));
     let (in_dim, _) = crate::her::policy_input_layout(&spec);
-    let mut ddpg = Ddpg::new(cfg.ddpg.clone(), in_dim, spec.action_dim, &mut init_rng);
+    let mut ddpg = match warm {
+        Some(w) => warm_learner(&cfg.ddpg, w, in_dim, spec.action_dim)?,
+        None => Ddpg::new(cfg.ddpg.clone(), in_dim, spec.action_dim, &mut init_rng),
+    };
     let mut noise = Noise::new(
         cfg.noise,
         spec.action_dim,

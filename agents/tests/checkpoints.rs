@@ -191,3 +191,47 @@ fn an_observer_that_stops_at_an_evaluation_ends_the_run_there_with_the_same_bits
     assert_eq!(observed.evals, full.evals);
     assert_eq!(observed.steps, 600);
 }
+
+#[test]
+fn a_warm_start_begins_from_the_given_networks_and_refuses_other_widths() {
+    use agents::train::{train_from, Flow, WarmStart};
+    let cfg = small();
+    let trained = train(&mut PointEnv::new(1), &mut PointEnv::new(2), &cfg, 11).unwrap();
+    let warm = WarmStart {
+        actor: trained.ddpg.actor.clone(),
+        critic: trained.ddpg.critic.clone(),
+    };
+    // Without updates (every step before learning starts) a run ends with its initial networks.
+    let mut idle = cfg.clone();
+    idle.total_steps = idle.learning_starts;
+    idle.eval_every = 0;
+    let run = |warm: Option<WarmStart>| {
+        let mut envs = (PointEnv::new(3), PointEnv::new(4));
+        train_from(&mut envs.0, &mut envs.1, &idle, 5, warm, &mut |_| {
+            Flow::Continue
+        })
+    };
+    let from_warm = run(Some(warm.clone())).unwrap();
+    assert_eq!(from_warm.ddpg.actor, trained.ddpg.actor);
+    assert_eq!(from_warm.ddpg.critic, trained.ddpg.critic);
+    assert_eq!(from_warm.ddpg.critic_target, trained.ddpg.critic);
+    // The control: the same run without a warm start begins from fresh networks.
+    assert_ne!(run(None).unwrap().ddpg.actor, trained.ddpg.actor);
+
+    let mut wide = cfg.clone();
+    wide.ddpg.actor_hidden = vec![64, 64];
+    let err = train_from(
+        &mut PointEnv::new(3),
+        &mut PointEnv::new(4),
+        &wide,
+        5,
+        Some(warm),
+        &mut |_| Flow::Continue,
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        err.contains("train.warm_start") && err.contains("actor [6, 64, 64, 3]"),
+        "{err}"
+    );
+}

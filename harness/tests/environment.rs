@@ -903,3 +903,47 @@ fn approach_speed_reads_a_walking_obstacle_and_not_a_standing_one_whatever_the_a
         o[14]
     );
 }
+
+#[test]
+fn the_clearance_gradient_in_the_observation_predicts_the_next_steps_change_of_d_obs() {
+    // d_obs is the arm's clearance; the pillar stands beside the forearm, 0.3 m from the TCP,
+    // so the forearm is what comes closest and the TCP → obstacle vector does not say how the
+    // clearance changes.
+    let mut cfg = EnvConfig::paper();
+    cfg.observation.obstacle_distance = harness::config::ObstacleDistance::Arm;
+    cfg.observation.obstacle_vector = true;
+    cfg.observation.clearance_gradient = true;
+    let layout = cfg.observation.layout();
+    let g_at = layout.clearance_gradient.clone().expect("enabled");
+    assert_eq!(g_at.end, layout.len, "the gradient comes last");
+    let mut e = ReachAvoidEnv::new(cfg, 42).unwrap();
+    let ep = EpisodeSpec {
+        start_m: [1.05, 0.0, 0.8],
+        goal_m: [1.0, 0.3, 0.8],
+        obstacles: vec![cuboid_at([0.75, 0.2, 0.6])],
+    };
+    let obs = e.reset_to(ep.clone()).unwrap().observation;
+    let d0 = f64::from(obs[layout.d_obs]);
+    let g: Vec<f64> = obs[g_at].iter().map(|&x| f64::from(x)).collect();
+    let k = g.iter().map(|x| x * x).sum::<f64>().sqrt();
+    assert!(d0 > 0.02 && d0 < 0.2, "clearance {d0}");
+    let v = harness::config::ObservationLayout::xyz(&obs, layout.obstacle_vector.as_ref().unwrap());
+    let vn = v.iter().map(|x| f64::from(x * x)).sum::<f64>().sqrt();
+    let cos = -g.iter().zip(v).map(|(a, b)| a * f64::from(b)).sum::<f64>() / (k * vn);
+    assert!(
+        cos < 0.9,
+        "the gradient is not the TCP's direction (cos {cos})"
+    );
+    // Steps of 5 mm along and against the gradient change d_obs by about ± k × 5 mm.
+    for sign in [1.0, -1.0] {
+        e.reset_to(ep.clone()).unwrap();
+        let a: Vec<f32> = g.iter().map(|x| (sign * 0.1 * x / k) as f32).collect();
+        let d1 = f64::from(e.step(&a).unwrap().obs.observation[layout.d_obs]);
+        let want = sign * k * 0.005;
+        assert!(
+            ((d1 - d0) - want).abs() < 0.25 * want.abs(),
+            "step {sign}: d_obs changed {} m, the gradient says {want} m",
+            d1 - d0
+        );
+    }
+}

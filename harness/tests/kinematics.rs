@@ -135,6 +135,57 @@ fn jacobian_matches_finite_differences() {
 }
 
 #[test]
+fn the_clearance_gradient_predicts_how_a_link_point_moves_when_the_tcp_steps() {
+    // A point on the forearm (frame 3) and one on the wrist (frame 5), each 0.1 m from a fixed
+    // obstacle point; the TCP steps 0.1 mm along each axis at the fixed tool orientation and the
+    // IK moves the joints. The distance's change must be what the gradient says.
+    let m = rv12();
+    let cfg = EnvConfig::paper();
+    let home: Vec<f64> = cfg.robot.home_deg.iter().map(|d| d.to_radians()).collect();
+    let tcp0 = m.fk(&home);
+    let mut frames = Vec::new();
+    m.frames(&home, &mut frames);
+    let opt = IkOptions::default();
+    for (frame, local, offset) in [
+        (3, Vector3::new(0.05, 0.0, 0.2), Vector3::new(0.0, 0.1, 0.0)),
+        (
+            5,
+            Vector3::new(0.0, 0.0, 0.05),
+            Vector3::new(0.06, 0.0, -0.08),
+        ),
+    ] {
+        let a = frames[frame] * nalgebra::Point3::from(local);
+        let b = a.coords + offset;
+        let g = m.clearance_gradient(&home, frame, a.coords.into(), b.into(), opt.damping);
+        let d0 = (a.coords - b).norm();
+        let h = 1e-4;
+        let mut moved_along_tcp = 0.0f64;
+        for i in 0..3 {
+            let mut p = tcp0.translation.vector;
+            p[i] += h;
+            let target = Isometry3::from_parts(Translation3::from(p), tcp0.rotation);
+            let sol = m.ik(&target, &home, &home, &opt);
+            assert!(sol.converged);
+            let mut f = Vec::new();
+            m.frames(&sol.q, &mut f);
+            let a1 = f[frame] * nalgebra::Point3::from(local);
+            let fd = ((a1.coords - b).norm() - d0) / h;
+            assert!(
+                (fd - g[i]).abs() < 2e-3,
+                "frame {frame}, axis {i}: finite difference {fd} vs gradient {}",
+                g[i]
+            );
+            moved_along_tcp += fd.abs();
+        }
+        // The control: the point does move with the TCP (a zero gradient would pass above).
+        assert!(moved_along_tcp > 0.1, "frame {frame}: {moved_along_tcp}");
+    }
+    // A point of the base does not move with the TCP.
+    let base = m.clearance_gradient(&home, 0, [0.0, 0.0, 0.1], [0.2, 0.0, 0.1], opt.damping);
+    assert_eq!(base, [0.0; 3]);
+}
+
+#[test]
 fn ik_reaches_1000_random_workspace_points_below_0_1_mm_with_fixed_orientation() {
     let m = rv12();
     let cfg = EnvConfig::paper();

@@ -42,6 +42,18 @@ fn files(name: &str) -> std::path::PathBuf {
     d.join("child.toml")
 }
 
+/// `file` loaded with the overrides `over` (`-s key=value` pairs).
+fn load_with(
+    file: &std::path::Path,
+    over: &[(&str, &str)],
+) -> Result<scenario::Scenario, scenario::ScenarioError> {
+    let o: Vec<_> = over
+        .iter()
+        .map(|(k, v)| (k.to_string(), parse_value(v)))
+        .collect();
+    scenario::load(file, &o)
+}
+
 #[test]
 fn extends_then_file_then_overrides_then_cells_take_precedence_in_that_order() {
     let f = files("precedence");
@@ -134,13 +146,7 @@ fn errors_name_file_line_and_field() {
 #[test]
 fn shield_settings_and_shielded_controllers_are_validated_naming_the_field() {
     let d = files("shield");
-    let load = |over: &[(&str, &str)]| {
-        let o: Vec<_> = over
-            .iter()
-            .map(|(k, v)| (k.to_string(), parse_value(v)))
-            .collect();
-        scenario::load(&d, &o)
-    };
+    let load = |over: &[(&str, &str)]| load_with(&d, over);
     let shielded = r#"["shielded:agent:a"]"#;
     let e = load(&[("eval.controllers", shielded)]).unwrap_err();
     assert_eq!(e.field, "eval.controllers[0]", "{e}");
@@ -159,4 +165,28 @@ fn shield_settings_and_shielded_controllers_are_validated_naming_the_field() {
     }
     let e = load(&[("shield.margins_m", "0.1")]).unwrap_err();
     assert!(e.field.contains("margins_m"), "{e}");
+}
+
+#[test]
+fn a_warm_start_must_name_an_existing_file_and_an_agent_that_is_trained() {
+    let f = files("warm");
+    let load = |over: &[(&str, &str)]| load_with(&f, over);
+    let e = load(&[("agents.a.warm_start", r#""missing.safetensors""#)]).unwrap_err();
+    assert_eq!(e.field, "agents[0].warm_start", "{e}");
+    assert!(e.to_string().contains("missing.safetensors"), "{e}");
+    std::fs::write(f.with_file_name("w.safetensors"), b"x").unwrap();
+    let ok = load(&[("agents.a.warm_start", r#""w.safetensors""#)]).unwrap();
+    let agent = &ok.agents[0];
+    assert_eq!(
+        agent.warm_start_file(&f),
+        Some(f.with_file_name("w.safetensors")),
+        "resolved against the scenario file"
+    );
+    assert!(agent.is_trained(), "a warm start is still trained");
+    let e = load(&[
+        ("agents.a.warm_start", r#""w.safetensors""#),
+        ("agents.a.checkpoint", r#""w.safetensors""#),
+    ])
+    .unwrap_err();
+    assert_eq!(e.field, "agents[0].warm_start", "{e}");
 }

@@ -325,8 +325,11 @@ fn the_shield_keeps_the_sensor_head_system_off_the_pillar_it_touched_unshielded(
     let sc = &job.scenario;
     let episodes = sc.episodes(&job.file).unwrap();
     let run = |spec: &str| {
-        let mut env = ReachAvoidEnv::new(sc.env.clone(), job.seed).unwrap();
-        let spec = spec.parse().unwrap();
+        let spec: harness::control::ControllerSpec = spec.parse().unwrap();
+        // The environment writes the observation the controller reads (a shield's gradient).
+        let mut env_cfg = sc.env.clone();
+        env_cfg.observation = spec.observation_for(&sc.env.observation);
+        let mut env = ReachAvoidEnv::new(env_cfg, job.seed).unwrap();
         let feed = Default::default();
         let mut ctrl =
             harness::runner::build_controller(sc, &job.file, &job.dir, &spec, &feed, 0).unwrap();

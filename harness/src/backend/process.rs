@@ -196,6 +196,7 @@ impl ProcessBackend {
                 min_link_dist_m: t.min_link_dist_m,
                 present: t.present,
                 obstacle_vec_m: t.obstacle_vec_m,
+                nearest_pair: None,
             }),
             head,
             head_nearest,

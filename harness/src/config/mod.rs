@@ -526,24 +526,36 @@ pub struct ObservationConfig {
     /// and a pillar look alike without it. 0 at reset and when no obstacle is in range at
     /// either end of the period.
     pub obstacle_approach: bool,
+    /// Append the gradient of `d_obs` with respect to the TCP position at the fixed tool
+    /// orientation (∂d_obs/∂p, dimensionless, 3 values): where `d_obs` is the arm's clearance
+    /// (`obstacle_distance = "arm"`, or the head read as the arm's distance) it comes from the
+    /// nearest arm–obstacle point pair and the arm's Jacobians (`RobotModel::clearance_gradient`),
+    /// so a TCP step that swings another link towards the obstacle shows; otherwise it is
+    /// minus the obstacle vector's direction. Zeros when no obstacle is in range or the arm
+    /// touches. Meant for the shield (which asks for it); agents trained without it are
+    /// given the observation without these values.
+    #[serde(skip_serializing_if = "is_false")]
+    pub clearance_gradient: bool,
+}
+
+fn is_false(b: &bool) -> bool {
+    !*b
 }
 
 impl ObservationConfig {
     /// Where each quantity sits in the observation this configuration gives.
     pub fn layout(&self) -> ObservationLayout {
         let mut next = OBS_DIM;
-        let mut take3 = |on: bool| {
+        let mut take = |on: bool, n: usize| {
             on.then(|| {
-                next += 3;
-                next - 3..next
+                next += n;
+                next - n..next
             })
         };
-        let goal_delta = take3(self.goal_delta);
-        let obstacle_vector = take3(self.obstacle_vector);
-        let obstacle_approach = self.obstacle_approach.then(|| {
-            next += 1;
-            next - 1
-        });
+        let goal_delta = take(self.goal_delta, 3);
+        let obstacle_vector = take(self.obstacle_vector, 3);
+        let obstacle_approach = take(self.obstacle_approach, 1).map(|r| r.start);
+        let clearance_gradient = take(self.clearance_gradient, 3);
         ObservationLayout {
             tcp: 0..3,
             velocity: 3..6,
@@ -553,13 +565,14 @@ impl ObservationConfig {
             goal_delta,
             obstacle_vector,
             obstacle_approach,
+            clearance_gradient,
             len: next,
         }
     }
 
     /// Length of the observation: the paper's 11 values, then the goal delta, the obstacle
-    /// vector and the approach speed when enabled (in that order, as `ReachAvoidEnv` writes
-    /// them).
+    /// vector, the approach speed and the clearance gradient when enabled (in that order, as
+    /// `ReachAvoidEnv` writes them).
     pub fn obs_dim(&self) -> usize {
         self.layout().len
     }
@@ -586,11 +599,23 @@ pub struct ObservationLayout {
     pub obstacle_vector: Option<std::ops::Range<usize>>,
     /// The nearest obstacle point's approach speed (m/s), when enabled.
     pub obstacle_approach: Option<usize>,
+    /// ∂d_obs/∂p (dimensionless), when enabled; always last.
+    pub clearance_gradient: Option<std::ops::Range<usize>>,
     /// Number of entries.
     pub len: usize,
 }
 
 impl ObservationLayout {
+    /// This layout without the clearance gradient (which is always last): what a controller
+    /// inside the shield reads.
+    pub fn without_clearance_gradient(&self) -> Self {
+        let mut l = self.clone();
+        if let Some(r) = l.clearance_gradient.take() {
+            l.len = r.start;
+        }
+        l
+    }
+
     /// The three values of `part` in `obs`.
     pub fn xyz(obs: &[f32], part: &std::ops::Range<usize>) -> [f32; 3] {
         [obs[part.start], obs[part.start + 1], obs[part.start + 2]]

@@ -91,17 +91,33 @@ pub fn build(spec: &ControllerSpec, ctx: &BuildContext) -> Result<Box<dyn Policy
             ctx.max_step_m,
             ctx.process,
         )?),
-        ControllerSpec::Shielded(inner) => Box::new(
-            shield::Shielded::new(
-                build(inner, ctx)?,
-                ctx.shield,
-                &ctx.layout,
-                ctx.max_step_m,
-                ctx.control_dt_s,
+        ControllerSpec::Shielded(inner) => {
+            // The controller inside reads the scenario's observation, without the clearance
+            // gradient the shield asks for (`ControllerSpec::observation_for`).
+            let inner_ctx = BuildContext {
+                layout: if ctx.env.observation.clearance_gradient {
+                    ctx.layout.clone()
+                } else {
+                    ctx.layout.without_clearance_gradient()
+                },
+                feed: ctx.feed.clone(),
+                ..*ctx
+            };
+            Box::new(
+                shield::Shielded::new(
+                    (build(inner, &inner_ctx)?, &inner_ctx.layout),
+                    ctx.shield,
+                    &ctx.layout,
+                    ctx.max_step_m,
+                    ctx.control_dt_s,
+                    ctx.env.episode.workspace,
+                )
+                .ok_or_else(|| {
+                    format!(
+                        "{spec}: shielded controllers need env.observation.obstacle_vector = true"
+                    )
+                })?,
             )
-            .ok_or_else(|| {
-                format!("{spec}: shielded controllers need env.observation.obstacle_vector = true")
-            })?,
-        ),
+        }
     })
 }

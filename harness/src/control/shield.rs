@@ -5,16 +5,20 @@ use serde::{Deserialize, Serialize};
 use std::ops::Range;
 
 use super::Policy;
-use crate::config::ObservationLayout;
+use crate::config::{Aabb, ObservationLayout};
 
 /// Settings of the approach limit wrapped round a controller by `shielded:<controller>` (the
 /// `[shield]` table of a scenario). It is a safety filter, not part of the paper: each step, the
-/// part of the action that moves the TCP towards the nearest obstacle (direction n, from the
-/// observation's obstacle vector) is cut so that the arm closes at most `gain` × (estimated
-/// clearance − `margin_m`) per step, less what the obstacle itself closes; moving sideways or
-/// away is never limited. The clearance estimate is `d_obs` minus what arm and obstacle closed
-/// over the last `lag_steps` control periods (a sensor-head reading is one period old). A
-/// discrete control-barrier condition on the clearance: h_{k+1} ≥ (1 − gain) h_k.
+/// part of the action along the direction n in which the clearance falls is cut so that the
+/// clearance falls by at most `gain` × (estimated clearance − `margin_m`) in this step, less what
+/// the obstacle itself closes; motion across n or away is never limited. n and the rate k at
+/// which the clearance falls along it come from the observation's clearance gradient
+/// (∂d_obs/∂p, appended for the shield): with `d_obs` the whole arm's clearance, a TCP step that
+/// swings the forearm or the wrist towards the obstacle counts as an approach. Without a
+/// gradient (nothing sensed, or contact) n is the obstacle vector's direction at rate 1. The
+/// clearance estimate is `d_obs` minus what arm and obstacle closed over the last `lag_steps`
+/// control periods (a sensor-head reading is one period old). A discrete control-barrier
+/// condition on the clearance, h_{k+1} ≥ (1 − gain) h_k, to first order in the step.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ShieldConfig {
@@ -28,6 +32,27 @@ pub struct ShieldConfig {
     /// that the arm did not cause is taken as the obstacle's approach, subtracted from the
     /// allowance (which may then push the arm away) and assumed to go on over the lag.
     pub obstacle_motion: bool,
+    /// Limit the step the environment will make after clipping the TCP target to the workspace
+    /// box, rather than the action as given (a detour the box cuts off can become an approach).
+    /// Off by default: on the validation draws it changed no contact and left more episodes
+    /// stuck at the box (experiment 9).
+    pub clip_to_workspace: bool,
+    /// Where the direction n and the rate k come from.
+    pub direction: ShieldDirection,
+}
+
+/// Which direction of TCP motion the shield limits (`shield.direction`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum ShieldDirection {
+    /// Along the clearance's gradient at its rate (the observation's `clearance_gradient`),
+    /// the obstacle vector where there is none.
+    #[default]
+    Gradient,
+    /// Along the TCP → obstacle vector at rate 1 (the shield before the gradient): with the
+    /// sensor head read as the arm's distance, where the gradient rests on a few noisy points,
+    /// it touched less often on the validation draws in physics mode (experiment 9).
+    ObstacleVector,
 }
 
 impl Default for ShieldConfig {
@@ -37,6 +62,8 @@ impl Default for ShieldConfig {
             gain: 0.5,
             lag_steps: 1.0,
             obstacle_motion: true,
+            clip_to_workspace: false,
+            direction: ShieldDirection::Gradient,
         }
     }
 }
@@ -58,23 +85,35 @@ pub struct Shielded {
     velocity: Range<usize>,
     /// Where `d_obs` (m) sits.
     d_obs: usize,
+    /// Where ∂d_obs/∂p (dimensionless) sits, when the observation has it.
+    gradient: Option<Range<usize>>,
+    /// How many leading entries of the observation the inner controller reads.
+    inner_len: usize,
     /// The environment's `max_step_m` (m per unit action).
     max_step_m: f64,
     /// The environment's control period (s).
     control_dt_s: f64,
+    /// The box the environment clips every TCP target to (m, robot base frame).
+    workspace: Aabb,
+    /// Where the TCP position (m) sits.
+    tcp: Range<usize>,
     /// `d_obs` at the previous step of the episode (m).
     prev_d_obs: Option<f64>,
 }
 
 impl Shielded {
     /// Wraps `inner` for observations of `layout`; `None` when the layout has no obstacle
-    /// vector (the shield needs the obstacle's direction).
+    /// vector (the shield needs the obstacle's direction). `max_step_m`, `control_dt_s` and
+    /// `workspace` are the environment's (`env.control`, `env.episode.workspace`); `inner`
+    /// reads the first `inner.len` entries of observations of `layout` (all but a clearance
+    /// gradient the shield asked for).
     pub fn new(
-        inner: Box<dyn Policy>,
+        (inner, inner_layout): (Box<dyn Policy>, &ObservationLayout),
         cfg: ShieldConfig,
         layout: &ObservationLayout,
         max_step_m: f64,
         control_dt_s: f64,
+        workspace: Aabb,
     ) -> Option<Self> {
         Some(Self {
             inner,
@@ -82,8 +121,12 @@ impl Shielded {
             obstacle_vector: layout.obstacle_vector.clone()?,
             velocity: layout.velocity.clone(),
             d_obs: layout.d_obs,
+            gradient: layout.clearance_gradient.clone(),
+            inner_len: inner_layout.len.min(layout.len),
             max_step_m,
             control_dt_s,
+            workspace,
+            tcp: layout.tcp.clone(),
             prev_d_obs: None,
         })
     }
@@ -92,7 +135,8 @@ impl Shielded {
 impl Policy for Shielded {
     fn act(&mut self, obs: &[f32], out: &mut [f32]) {
         let mut a = [0.0f32; 3];
-        self.inner.act(obs, &mut a);
+        self.inner
+            .act(&obs[..self.inner_len.min(obs.len())], &mut a);
         out.copy_from_slice(&self.filter(obs, a));
     }
 
@@ -111,16 +155,49 @@ impl Policy for Shielded {
 }
 
 impl Shielded {
+    /// The action the environment will execute for `a` from the TCP position `p` (m): clamped
+    /// to the action box, then the target clipped to the workspace; `a` itself unless
+    /// `clip_to_workspace`.
+    fn executed(&self, p: [f64; 3], a: [f32; 3]) -> [f32; 3] {
+        if !self.cfg.clip_to_workspace {
+            return a;
+        }
+        let target = self
+            .workspace
+            .clip([0, 1, 2].map(|i| p[i] + f64::from(a[i].clamp(-1.0, 1.0)) * self.max_step_m));
+        [0, 1, 2].map(|i| ((target[i] - p[i]) / self.max_step_m) as f32)
+    }
+
     /// The action `a` with its approach towards the obstacle limited.
-    fn filter(&mut self, obs: &[f32], mut a: [f32; 3]) -> [f32; 3] {
+    fn filter(&mut self, obs: &[f32], a: [f32; 3]) -> [f32; 3] {
+        let p = ObservationLayout::xyz(obs, &self.tcp).map(f64::from);
+        let mut a = self.executed(p, a);
         let v = ObservationLayout::xyz(obs, &self.obstacle_vector).map(f64::from);
         let norm = v.iter().map(|x| x * x).sum::<f64>().sqrt();
         if norm < 1e-9 {
             self.prev_d_obs = None;
             return a; // no obstacle in sight
         }
-        let n = v.map(|x| x / norm);
-        let dot = |u: [f64; 3]| u[0] * n[0] + u[1] * n[1] + u[2] * n[2];
+        // The direction of TCP motion in which the clearance falls fastest (n) and how fast
+        // it falls per metre along n (k): from the gradient where the observation has one
+        // (the arm's clearance, whichever link is nearest), else towards the obstacle point
+        // at rate 1 (a distance from the TCP).
+        // An environment that does not write the gradient (an observation without it) leaves
+        // the obstacle vector's direction.
+        let g = self
+            .gradient
+            .as_ref()
+            .filter(|r| self.cfg.direction == ShieldDirection::Gradient && r.end <= obs.len())
+            .map(|r| ObservationLayout::xyz(obs, r).map(f64::from))
+            .unwrap_or_default();
+        let k = g.iter().map(|x| x * x).sum::<f64>().sqrt();
+        let (n, k) = if k > 1e-9 {
+            (g.map(|x| -x / k), k)
+        } else {
+            (v.map(|x| x / norm), 1.0)
+        };
+        // Clearance lost per unit of action (m) along n.
+        let dot = |u: [f64; 3]| k * (u[0] * n[0] + u[1] * n[1] + u[2] * n[2]);
         // Velocity (m/s): what the arm closed since the reading was taken.
         let vel = ObservationLayout::xyz(obs, &self.velocity).map(f64::from);
         let arm_m = dot(vel).max(0.0) * self.control_dt_s;
@@ -139,17 +216,19 @@ impl Shielded {
         let toward_m = dot(a.map(f64::from)) * self.max_step_m;
         if toward_m > allowed_m {
             // Remove the excess along n only; the sideways part is the policy's detour.
-            let cut = (toward_m - allowed_m) / self.max_step_m;
+            let cut = (toward_m - allowed_m) / (k * self.max_step_m);
             for (ai, ni) in a.iter_mut().zip(n) {
                 *ai = (f64::from(*ai) - cut * ni).clamp(-1.0, 1.0) as f32;
             }
-            // Clamping to the action box can give some approach back: then shrink the whole
-            // action, which keeps it in the box and scales the approach linearly. (A required
-            // retreat the box cannot fully give is left at what the box allows.)
+            a = self.executed(p, a);
+            // Clamping to the action box (or the workspace) can give some approach back: then
+            // shrink the whole action, which keeps it in both boxes (they are convex and hold
+            // the TCP) and scales the approach linearly. (A required retreat the boxes cannot
+            // fully give is left at what they allow.)
             let toward_m = dot(a.map(f64::from)) * self.max_step_m;
             if allowed_m >= 0.0 && toward_m > allowed_m + 1e-12 {
-                let k = (allowed_m / toward_m) as f32; // in [0, 1): toward_m > allowed_m ≥ 0
-                a = a.map(|x| x * k);
+                let shrink = (allowed_m / toward_m) as f32; // in [0, 1): toward_m > allowed_m ≥ 0
+                a = a.map(|x| x * shrink);
             }
         }
         a
@@ -185,6 +264,11 @@ mod tests {
 
     const STEP: f64 = 0.05;
     const DT: f64 = 1.0 / 15.0;
+    /// A workspace that clips nothing the tests do.
+    const OPEN: Aabb = Aabb {
+        min_m: [-10.0; 3],
+        max_m: [10.0; 3],
+    };
 
     /// An observation with `d_obs`, TCP velocity `vel` (m/s) and obstacle vector `vec` (m) at
     /// offset 11.
@@ -198,11 +282,12 @@ mod tests {
 
     fn shield(action: [f32; 3]) -> Shielded {
         Shielded::new(
-            Box::new(Fixed(action)),
+            (Box::new(Fixed(action)), &layout()),
             ShieldConfig::default(),
             &layout(),
             STEP,
             DT,
+            OPEN,
         )
         .unwrap()
     }
@@ -289,7 +374,7 @@ mod tests {
         assert!(close(a, [0.0, -0.8, 0.0]), "{a:?}");
         // Off: only the arm's own approach is limited, standing still is allowed.
         let mut off = Shielded::new(
-            Box::new(Fixed(still)),
+            (Box::new(Fixed(still)), &layout()),
             ShieldConfig {
                 obstacle_motion: false,
                 ..ShieldConfig::default()
@@ -297,6 +382,7 @@ mod tests {
             &layout(),
             STEP,
             DT,
+            OPEN,
         )
         .unwrap();
         act(&mut off, &obs(0.10, still, n.map(|x| x * 0.10)));
@@ -331,5 +417,102 @@ mod tests {
             act(&mut s, &obs(0.06, still, n.map(|x| x * 0.06))),
             still
         ));
+    }
+
+    #[test]
+    fn a_detour_the_workspace_cuts_off_is_limited_as_the_approach_it_becomes() {
+        // The TCP stands on the box's low-x face; the obstacle lies ahead in +x and +y. The
+        // policy's action (−1, 1, 0) is sideways to it, but the box removes its −x part, so
+        // the environment would move the TCP straight at the obstacle in +y.
+        let wall = Aabb {
+            min_m: [0.7, -1.0, 0.0],
+            max_m: [1.2, 1.0, 1.0],
+        };
+        let p = [0.7f32, 0.0, 0.5];
+        let n = [0.5f32.sqrt(), 0.5f32.sqrt(), 0.0];
+        let d = 0.05f32;
+        let mut o = obs(d, [0.0; 3], n.map(|x| x * d));
+        o[0..3].copy_from_slice(&p);
+        let sideways = [-1.0f32, 1.0, 0.0];
+        let approach = |s: &Shielded, a: [f32; 3]| {
+            let e = s.executed(p.map(f64::from), a);
+            (e[0] * n[0] + e[1] * n[1] + e[2] * n[2]) as f64 * STEP
+        };
+        let allowed = 0.5 * (f64::from(d) - 0.03);
+        let mut boxed = shield(sideways);
+        boxed.workspace = wall;
+        boxed.cfg.clip_to_workspace = true;
+        assert!(
+            approach(&boxed, sideways) > 3.0 * allowed,
+            "unfiltered, the box turns the detour into an approach"
+        );
+        let a = act(&mut boxed, &o);
+        assert!(
+            approach(&boxed, a) <= allowed + 1e-6,
+            "{a:?} closes {} m, allowed {allowed} m",
+            approach(&boxed, a)
+        );
+        // The controls: without the box in the way, or with the setting off, the same sideways
+        // action passes untouched.
+        assert!(close(act(&mut shield(sideways), &o), sideways));
+        let mut off = shield(sideways);
+        off.workspace = wall;
+        assert!(close(act(&mut off, &o), sideways));
+    }
+
+    /// Records the length of the observations it is given.
+    struct Reads(std::rc::Rc<std::cell::Cell<usize>>);
+    impl Policy for Reads {
+        fn act(&mut self, obs: &[f32], out: &mut [f32]) {
+            self.0.set(obs.len());
+            out.copy_from_slice(&[0.0, 1.0, 0.0]);
+        }
+    }
+
+    #[test]
+    fn with_the_clearance_gradient_a_sideways_step_that_swings_a_link_closer_is_limited() {
+        // The obstacle lies ahead of the TCP in +x, but the nearest link is the forearm: a TCP
+        // step in +y closes the clearance at 0.8 m per metre (the gradient says so), although
+        // it is sideways to the TCP → obstacle direction.
+        let with = crate::config::ObservationConfig {
+            obstacle_vector: true,
+            clearance_gradient: true,
+            ..Default::default()
+        }
+        .layout();
+        let g = with.clearance_gradient.clone().unwrap();
+        let d = 0.05f32;
+        let mut o = obs(d, [0.0; 3], [d, 0.0, 0.0]);
+        o.extend([0.0f32; 3]);
+        o[g.start..g.end].copy_from_slice(&[0.0, -0.8, 0.0]);
+        let seen = std::rc::Rc::new(std::cell::Cell::new(0));
+        let mut s = Shielded::new(
+            (Box::new(Reads(seen.clone())), &layout()),
+            ShieldConfig::default(),
+            &with,
+            STEP,
+            DT,
+            OPEN,
+        )
+        .unwrap();
+        let a = act(&mut s, &o);
+        assert_eq!(
+            seen.get(),
+            layout().len,
+            "the inner policy reads its own observation"
+        );
+        let allowed = 0.5 * (f64::from(d) - 0.03);
+        let closes = 0.8 * f64::from(a[1]) * STEP;
+        assert!(
+            closes <= allowed + 1e-6,
+            "{a:?} closes {closes} m, allowed {allowed} m"
+        );
+        assert!(a[1] > 0.0, "the step is shortened, not reversed: {a:?}");
+        // The controls: without the gradient, or told to limit along the obstacle vector, the
+        // same step is sideways to the obstacle vector and passes untouched.
+        let mut plain = shield([0.0, 1.0, 0.0]);
+        assert!(close(act(&mut plain, &o[..layout().len]), [0.0, 1.0, 0.0]));
+        s.cfg.direction = ShieldDirection::ObstacleVector;
+        assert!(close(act(&mut s, &o), [0.0, 1.0, 0.0]));
     }
 }

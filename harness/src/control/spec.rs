@@ -136,7 +136,9 @@ impl ControllerSpec {
     /// obstacle vector appended where the scenario's observation lacks it — as in the
     /// paper's 11-value observation of `paper-strict`. The vector is the same measurement
     /// `d_obs` is the length of (no other draw, no other sensing), so the episodes and the
-    /// head's noise stay those every other controller meets.
+    /// head's noise stay those every other controller meets. Every shield also gets the
+    /// clearance gradient appended last (for itself: the controller inside reads the
+    /// observation without it).
     pub fn observation_for(&self, scenario: &ObservationConfig) -> ObservationConfig {
         let needs_direction = match self {
             Self::PotentialField => true,
@@ -148,6 +150,7 @@ impl ControllerSpec {
         };
         ObservationConfig {
             obstacle_vector: scenario.obstacle_vector || needs_direction,
+            clearance_gradient: scenario.clearance_gradient || matches!(self, Self::Shielded(_)),
             ..*scenario
         }
     }
@@ -264,10 +267,22 @@ mod tests {
             "straight_line",
             "rrt_connect",
             "process:python3 p.py",
-            "shielded:process:python3 p.py",
         ] {
             let c: ControllerSpec = s.parse().unwrap();
             assert_eq!(c.observation_for(&paper), paper, "{s}");
         }
+        // A shield asks for the clearance gradient (appended last) and nothing else for a
+        // controller that reads the scenario's observation.
+        let c: ControllerSpec = "shielded:process:python3 p.py".parse().unwrap();
+        let o = c.observation_for(&paper);
+        assert!(o.clearance_gradient);
+        assert_eq!(o.layout().without_clearance_gradient(), paper.layout());
+        assert_eq!(
+            ObservationConfig {
+                clearance_gradient: false,
+                ..o
+            },
+            paper
+        );
     }
 }

@@ -21,7 +21,7 @@ use crate::config::{DObsSource, EnvConfig, HeadDistance, ObstacleDistance};
 use crate::sim::obstacle::{Measurement, Scene};
 use crate::sim::robot::RobotModel;
 use crate::sim::tof::{Reading, SensorHead};
-use crate::sim::{arm_distance_to_points, Arm};
+use crate::sim::{arm_pair_to_points, Arm};
 pub use episode::EpisodeSpec;
 use reward::{INFO_DIM, INFO_NAMES};
 
@@ -38,6 +38,8 @@ pub struct StepRecord {
     pub vel_mps: [f64; 3],
     /// Commanded TCP target after workspace clipping (m).
     pub target_m: [f64; 3],
+    /// ∂d_obs/∂p (dimensionless) when `observation.clearance_gradient` is on, else zeros.
+    pub clearance_grad: [f64; 3],
     /// The measurement the agent sees: `d_obs` and the obstacle vector from the configured
     /// source (`observation.d_obs_source`); contact and link clearance are always exact.
     pub meas: Measurement,
@@ -138,12 +140,14 @@ impl<B: Backend> ReachAvoidEnv<B> {
             tcp_m: tcp0.translation.vector.into(),
             vel_mps: [0.0; 3],
             target_m: tcp0.translation.vector.into(),
+            clearance_grad: [0.0; 3],
             meas: Measurement {
                 d_obs_m: cfg.absent_distance_m,
                 contact: false,
                 min_link_dist_m: cfg.absent_distance_m,
                 present: 0,
                 obstacle_vec_m: [0.0; 3],
+                nearest_pair: None,
             },
             ik_err_m: 0.0,
             speed_limited: false,
@@ -292,6 +296,7 @@ impl<B: Backend> ReachAvoidEnv<B> {
             min_link_dist_m: f64::NAN,
             present: 0,
             obstacle_vec_m: [0.0; 3],
+            nearest_pair: None,
         });
         if st.truth.is_some() && self.cfg.observation.obstacle_distance == ObstacleDistance::Arm {
             m.d_obs_m = m.min_link_dist_m.clamp(0.0, absent);
@@ -310,6 +315,8 @@ impl<B: Backend> ReachAvoidEnv<B> {
                         self.backend.name()
                     )));
                 }
+                // The head's own point pair, never the scene's.
+                m.nearest_pair = None;
                 let nearest = match self.cfg.observation.head_distance {
                     HeadDistance::Range => st.head_nearest,
                     HeadDistance::Arm => {
@@ -321,8 +328,9 @@ impl<B: Backend> ReachAvoidEnv<B> {
                             .filter(|r| r.usable(max))
                             .map(|r| r.point_m());
                         let tcp = st.tcp.translation.vector;
-                        arm_distance_to_points(&self.model, &st.q, points)
-                            .map(|(d, p)| (d, [0, 1, 2].map(|i| p[i] - tcp[i])))
+                        let nearest = arm_pair_to_points(&self.model, &st.q, points);
+                        m.nearest_pair = nearest.filter(|n| n.0 > 0.0).map(|n| n.1);
+                        nearest.map(|(d, pair)| (d, [0, 1, 2].map(|i| pair.obstacle_m[i] - tcp[i])))
                     }
                 };
                 (m.d_obs_m, m.obstacle_vec_m) = match nearest {
@@ -339,11 +347,13 @@ impl<B: Backend> ReachAvoidEnv<B> {
             }
             DObsSource::GroundTruth => {}
         }
+        let clearance_grad = self.clearance_gradient(&m, &st.q);
         Ok(StepRecord {
             t,
             tcp_m: st.tcp.translation.vector.into(),
             vel_mps: st.vel_mps,
             target_m,
+            clearance_grad,
             meas: m,
             d_obs_truth_m: truth,
             obstacle_approach_mps: 0.0,
@@ -352,6 +362,34 @@ impl<B: Backend> ReachAvoidEnv<B> {
             speed_limited: st.speed_limited,
             q: st.q,
         })
+    }
+
+    /// ∂d_obs/∂p of `observation.clearance_gradient` for the measurement `m` the agent sees,
+    /// the arm at `q` (rad); zeros when it is off or nothing is in range.
+    fn clearance_gradient(&self, m: &Measurement, q: &[f64]) -> [f64; 3] {
+        let o = &self.cfg.observation;
+        if !o.clearance_gradient || m.d_obs_m >= self.cfg.absent_distance_m {
+            return [0.0; 3];
+        }
+        let arm_clearance = match o.d_obs_source {
+            DObsSource::GroundTruth => o.obstacle_distance == ObstacleDistance::Arm,
+            DObsSource::SensorHead => o.head_distance == HeadDistance::Arm,
+        };
+        if arm_clearance {
+            return m.nearest_pair.map_or([0.0; 3], |p| {
+                let damping = self.cfg.robot.ik.damping;
+                self.model
+                    .clearance_gradient(q, p.frame, p.arm_m, p.obstacle_m, damping)
+            });
+        }
+        // d_obs is a distance from the TCP (or the head's aperture): it falls at the rate the
+        // TCP moves towards the point.
+        let v = m.obstacle_vec_m;
+        let n = v.iter().map(|x| x * x).sum::<f64>().sqrt();
+        if n < 1e-12 {
+            return [0.0; 3];
+        }
+        v.map(|x| -x / n)
     }
 
     fn info(&self) -> [f32; INFO_DIM] {
@@ -401,6 +439,9 @@ impl<B: Backend> ReachAvoidEnv<B> {
         }
         if o.obstacle_approach {
             observation.push(self.record.obstacle_approach_mps as f32);
+        }
+        if o.clearance_gradient {
+            observation.extend(self.record.clearance_grad.map(|g| g as f32));
         }
         debug_assert_eq!(
             observation.len(),

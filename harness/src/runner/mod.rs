@@ -475,11 +475,16 @@ fn run_train(job: &Job, agent: &str, progress: &dyn Progress) -> Result<Trained,
         }
         flow
     };
-    let r = agents::train::train_observed(
+    let warm = match spec.warm_start_file(&job.file) {
+        Some(path) => Some(load_warm_start(&path)?),
+        None => None,
+    };
+    let r = agents::train::train_from(
         env.as_mut(),
         &mut eval_env,
         &spec.train,
         train_seed,
+        warm,
         &mut observe,
     )
     .map_err(|e| e.to_string())?;
@@ -523,6 +528,22 @@ fn run_train(job: &Job, agent: &str, progress: &dyn Progress) -> Result<Trained,
     Ok(Trained::Done)
 }
 
+/// The actor and critic of the checkpoint at `path`, for a warm start.
+fn load_warm_start(path: &Path) -> Result<agents::train::WarmStart, String> {
+    let (_, nets) = agents::checkpoint::load(path)
+        .map_err(|e| format!("warm_start {}: {e}", path.display()))?;
+    let take = |name: &str| {
+        nets.iter()
+            .find(|(n, _)| n == name)
+            .map(|(_, m)| m.clone())
+            .ok_or_else(|| format!("warm_start {}: no network named {name}", path.display()))
+    };
+    Ok(agents::train::WarmStart {
+        actor: take("actor")?,
+        critic: take("critic")?,
+    })
+}
+
 /// The controller `spec` (an entry of `eval.controllers`) for scenario `sc` loaded from
 /// `file`; agents without a `checkpoint` are read from the train job directory `dir`. Their
 /// actors must take the observation `sc.env.observation` gives; the controller reads the
@@ -536,7 +557,13 @@ pub fn build_controller(
     seed: u64,
 ) -> Result<Box<dyn Policy>, String> {
     let layout = spec.observation_for(&sc.env.observation).layout();
-    let obs_dim = layout.len;
+    // Agents read the scenario's observation: without the clearance gradient a shield adds.
+    let agent_layout = if sc.env.observation.clearance_gradient {
+        layout.clone()
+    } else {
+        layout.without_clearance_gradient()
+    };
+    let obs_dim = agent_layout.len;
     let cwd = match file.parent() {
         Some(d) if !d.as_os_str().is_empty() => d,
         _ => Path::new("."),
@@ -547,7 +574,7 @@ pub fn build_controller(
             let p = control::process::ProcessPolicy::start(
                 argv,
                 cwd,
-                &layout,
+                &agent_layout,
                 3,
                 sc.env.control.max_step_m,
                 sc.process_policy,

@@ -114,11 +114,25 @@ pub struct AgentSpec {
     /// `harness train` (path relative to the scenario file). No train job is planned for it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub checkpoint: Option<PathBuf>,
+    /// Fine-tuning: the train job starts from this checkpoint's actor and critic instead of
+    /// fresh networks (path relative to the scenario file; its networks must fit this agent's
+    /// observation and `train.ddpg`). Only for an agent that is trained.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub warm_start: Option<PathBuf>,
     /// An external policy to evaluate instead of training one: program and arguments of a
     /// process speaking the policy protocol (`docs/plugins.md`), started in the scenario
     /// file's folder; `harness` means this executable. No train job is planned for it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub process: Option<Vec<String>>,
+}
+
+/// `path` as named in the scenario file `file`: absolute, or relative to the file's folder.
+fn relative_to(file: &Path, path: &Path) -> PathBuf {
+    if path.is_absolute() {
+        path.to_path_buf()
+    } else {
+        file.parent().unwrap_or(Path::new(".")).join(path)
+    }
 }
 
 impl AgentSpec {
@@ -129,13 +143,12 @@ impl AgentSpec {
 
     /// The checkpoint file named by `checkpoint`, resolved against the scenario file `file`.
     pub fn checkpoint_file(&self, file: &Path) -> Option<PathBuf> {
-        self.checkpoint.as_ref().map(|c| {
-            if c.is_absolute() {
-                c.clone()
-            } else {
-                file.parent().unwrap_or(Path::new(".")).join(c)
-            }
-        })
+        self.checkpoint.as_ref().map(|c| relative_to(file, c))
+    }
+
+    /// The checkpoint file named by `warm_start`, resolved against the scenario file `file`.
+    pub fn warm_start_file(&self, file: &Path) -> Option<PathBuf> {
+        self.warm_start.as_ref().map(|c| relative_to(file, c))
     }
 }
 
@@ -660,6 +673,22 @@ impl Scenario {
                         format!("agents[{i}].checkpoint"),
                         "an existing checkpoint file (relative to the scenario file)",
                         &c.display(),
+                    );
+                }
+            }
+            if let Some(w) = a.warm_start_file(file) {
+                if !a.is_trained() {
+                    return err(
+                        format!("agents[{i}].warm_start"),
+                        "no warm start for an agent given by checkpoint or process (it is not trained)",
+                        &w.display(),
+                    );
+                }
+                if !w.is_file() {
+                    return err(
+                        format!("agents[{i}].warm_start"),
+                        "an existing checkpoint file (relative to the scenario file)",
+                        &w.display(),
                     );
                 }
             }

@@ -62,19 +62,37 @@ pub fn arm_distance_to_points(
     q: &[f64],
     points: impl IntoIterator<Item = [f64; 3]>,
 ) -> Option<(f64, [f64; 3])> {
+    arm_pair_to_points(model, q, points).map(|(d, pair)| (d, pair.obstacle_m))
+}
+
+/// [`arm_distance_to_points`] with the collider's closest point and its chain frame (the pair
+/// the clearance's gradient needs).
+pub fn arm_pair_to_points(
+    model: &RobotModel,
+    q: &[f64],
+    points: impl IntoIterator<Item = [f64; 3]>,
+) -> Option<(f64, obstacle::ArmPair)> {
     let mut points = points.into_iter().peekable();
     // Most steps see nothing: pose the arm only for points to measure.
     points.peek()?;
     let mut frames = Vec::new();
     let mut poses = Vec::new();
     pose_links(model, q, &mut frames, &mut poses);
-    let mut best: Option<(f64, [f64; 3])> = None;
+    let mut best: Option<(f64, obstacle::ArmPair)> = None;
     for p in points {
         let pt = parry3d::math::Vector::new(p[0] as f32, p[1] as f32, p[2] as f32);
         for (s, pose) in model.shapes.iter().zip(&poses) {
             let d = f64::from(s.shape.distance_to_point(pose, pt, true));
             if best.is_none_or(|(b, _)| d < b) {
-                best = Some((d, p));
+                let a = s.shape.project_point(pose, pt, true).point;
+                best = Some((
+                    d,
+                    obstacle::ArmPair {
+                        frame: s.frame,
+                        arm_m: [a.x, a.y, a.z].map(f64::from),
+                        obstacle_m: p,
+                    },
+                ));
             }
         }
     }

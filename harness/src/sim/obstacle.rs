@@ -346,6 +346,20 @@ pub struct Measurement {
     /// Vector from the TCP to the nearest obstacle surface point (m); zeros when none is present
     /// within `absent_distance_m`.
     pub obstacle_vec_m: [f64; 3],
+    /// The arm–obstacle point pair of `min_link_dist_m` (for the clearance's gradient); `None`
+    /// when no obstacle is present within `absent_distance_m` or the two touch.
+    pub nearest_pair: Option<ArmPair>,
+}
+
+/// The closest points of an arm collider and an obstacle (m, base frame).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ArmPair {
+    /// Chain frame the arm's point moves with (0 = base, k = after joint k).
+    pub frame: usize,
+    /// The point on the arm collider.
+    pub arm_m: [f64; 3],
+    /// The point on the obstacle (or the measured point).
+    pub obstacle_m: [f64; 3],
 }
 
 impl Scene {
@@ -443,16 +457,28 @@ impl Scene {
         link_poses: &[parry3d::math::Pose],
         parts: &[(parry3d::math::Pose, SharedShape)],
     ) -> f64 {
-        let mut min = f64::INFINITY;
-        for (opose, oshape) in parts {
-            for (ls, lpose) in links.iter().zip(link_poses) {
+        Self::nearest_link(links, link_poses, parts).map_or(f64::INFINITY, |n| n.0)
+    }
+
+    /// The smallest distance (m) from any link collider to any of `parts`, with the indices
+    /// of that link and that part; `None` without links or parts.
+    fn nearest_link(
+        links: &[LinkShape],
+        link_poses: &[parry3d::math::Pose],
+        parts: &[(parry3d::math::Pose, SharedShape)],
+    ) -> Option<(f64, usize, usize)> {
+        let mut best: Option<(f64, usize, usize)> = None;
+        for (k, (opose, oshape)) in parts.iter().enumerate() {
+            for (i, (ls, lpose)) in links.iter().zip(link_poses).enumerate() {
                 let d = parry3d::query::distance(lpose, &*ls.shape, opose, &**oshape)
                     .map(|d| d.distance as f64)
                     .unwrap_or(f64::INFINITY);
-                min = min.min(d);
+                if best.is_none_or(|b| d < b.0) {
+                    best = Some((d, i, k));
+                }
             }
         }
-        min
+        best
     }
 
     /// World parts (parry pose, shape) of every obstacle present now.
@@ -519,12 +545,34 @@ impl Scene {
             Some((d, q)) if d <= absent_distance_m => (q - tcp).into(),
             _ => [0.0; 3],
         };
-        let min_link = self
-            .live
-            .iter()
-            .filter(|(present, _)| *present)
-            .map(|(_, parts)| Self::link_clearance(links, link_poses, parts))
-            .fold(f64::INFINITY, f64::min);
+        let mut nearest_link: Option<(f64, usize, &(parry3d::math::Pose, SharedShape))> = None;
+        for (_, parts) in self.live.iter().filter(|(present, _)| *present) {
+            if let Some((d, i, k)) = Self::nearest_link(links, link_poses, parts) {
+                if nearest_link.is_none_or(|b| d < b.0) {
+                    nearest_link = Some((d, i, &parts[k]));
+                }
+            }
+        }
+        let min_link = nearest_link.map_or(f64::INFINITY, |n| n.0);
+        let nearest_pair = nearest_link
+            .filter(|n| n.0 > 0.0 && n.0 <= absent_distance_m)
+            .and_then(|(_, i, (opose, oshape))| {
+                let far = absent_distance_m as f32 + 1.0;
+                match parry3d::query::closest_points(
+                    &link_poses[i],
+                    &*links[i].shape,
+                    opose,
+                    &**oshape,
+                    far,
+                ) {
+                    Ok(parry3d::query::ClosestPoints::WithinMargin(a, b)) => Some(ArmPair {
+                        frame: links[i].frame,
+                        arm_m: [a.x, a.y, a.z].map(f64::from),
+                        obstacle_m: [b.x, b.y, b.z].map(f64::from),
+                    }),
+                    _ => None,
+                }
+            });
         Measurement {
             d_obs_m: d_obs,
             contact: min_link <= 0.0,
@@ -535,6 +583,7 @@ impl Scene {
             },
             present,
             obstacle_vec_m,
+            nearest_pair,
         }
     }
 }

@@ -91,6 +91,9 @@ pub struct RobotModel {
     pub urdf: urdf_rs::Robot,
 }
 
+/// A joint's unit axis and a point on it (m), base frame.
+type JointAxis = (Vector3<f64>, Vector3<f64>);
+
 /// Options of the inverse-kinematics solver.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -383,25 +386,70 @@ impl RobotModel {
         t * self.tool
     }
 
-    /// Geometric Jacobian (rows: linear xyz, angular xyz) of the TCP and the TCP pose.
-    pub fn jacobian(&self, q: &[f64]) -> (nalgebra::Matrix6xX<f64>, Isometry3<f64>) {
-        let n = self.dof();
-        let mut axes = Vec::with_capacity(n);
+    /// Each joint's axis and origin (base frame) at joint angles `q`, and the TCP pose.
+    fn axes(&self, q: &[f64]) -> (Vec<JointAxis>, Isometry3<f64>) {
+        let mut axes = Vec::with_capacity(self.dof());
         let mut t = Isometry3::identity();
         for (j, &qi) in self.joints.iter().zip(q) {
             let jf = t * j.origin;
             axes.push((jf.rotation * j.axis.into_inner(), jf.translation.vector));
             t = jf * UnitQuaternion::from_axis_angle(&j.axis, qi);
         }
-        let tcp = t * self.tool;
+        (axes, t * self.tool)
+    }
+
+    /// Geometric Jacobian (rows: linear xyz, angular xyz) of the TCP and the TCP pose.
+    pub fn jacobian(&self, q: &[f64]) -> (nalgebra::Matrix6xX<f64>, Isometry3<f64>) {
+        let (axes, tcp) = self.axes(q);
         let p = tcp.translation.vector;
-        let mut jac = nalgebra::Matrix6xX::zeros(n);
+        let mut jac = nalgebra::Matrix6xX::zeros(axes.len());
         for (i, (z, o)) in axes.iter().enumerate() {
             let v = z.cross(&(p - o));
             jac.fixed_view_mut::<3, 1>(0, i).copy_from(&v);
             jac.fixed_view_mut::<3, 1>(3, i).copy_from(z);
         }
         (jac, tcp)
+    }
+
+    /// How the distance |a − b| from a point `a` (m) moving with chain frame `frame` (0 = base,
+    /// k = after joint k) to a fixed point `b` (m) changes per metre of TCP motion at a fixed
+    /// tool orientation, at joint angles `q`: the gradient ∂d/∂p (dimensionless, base frame).
+    /// The joints follow a TCP step as the IK steps them, Δq = J⁺ [Δp; 0] with the damped
+    /// pseudo-inverse J⁺ = Jᵀ (J Jᵀ + λ² I)⁻¹ (λ = `damping`, m), so Δd = uᵀ J_a Δq = g · Δp
+    /// with u = (a − b)/|a − b| and J_a the point's Jacobian. Zeros when a = b.
+    pub fn clearance_gradient(
+        &self,
+        q: &[f64],
+        frame: usize,
+        a: [f64; 3],
+        b: [f64; 3],
+        damping: f64,
+    ) -> [f64; 3] {
+        let (a, b) = (Vector3::from(a), Vector3::from(b));
+        let d = (a - b).norm();
+        if d < 1e-12 {
+            return [0.0; 3];
+        }
+        let u = (a - b) / d;
+        let (axes, tcp) = self.axes(q);
+        let p = tcp.translation.vector;
+        let mut jac = nalgebra::Matrix6xX::zeros(axes.len());
+        // ∂d/∂q_i: only the joints before the point's frame move it.
+        let mut w = nalgebra::DVector::zeros(axes.len());
+        for (i, (z, o)) in axes.iter().enumerate() {
+            jac.fixed_view_mut::<3, 1>(0, i)
+                .copy_from(&z.cross(&(p - o)));
+            jac.fixed_view_mut::<3, 1>(3, i).copy_from(z);
+            if i < frame {
+                w[i] = u.dot(&z.cross(&(a - o)));
+            }
+        }
+        let jjt: Matrix6<f64> = &jac * jac.transpose() + Matrix6::identity() * damping.powi(2);
+        let Some(chol) = jjt.cholesky() else {
+            return [0.0; 3];
+        };
+        let y = chol.solve(&(&jac * w));
+        [y[0], y[1], y[2]]
     }
 
     /// Clamps `q` into the joint limits, in place.

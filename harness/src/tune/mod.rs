@@ -890,18 +890,25 @@ fn write_best(
 ) -> Result<Option<String>, TuneError> {
     let sc = scenario::load(file, set)?;
     let abs = std::path::absolute(file).unwrap_or_else(|_| file.to_path_buf());
-    // Checkpoint paths resolve against the file being run: pinned, so that they hold from
-    // the study's folder.
+    // Checkpoint and warm-start paths resolve against the file being run: pinned, so that
+    // they hold from the study's folder.
+    let pin = |name: &str, field: &str, path: Option<PathBuf>| {
+        let p = std::path::absolute(path?).ok()?;
+        Some((
+            format!("agents.{name}.{field}"),
+            toml::Value::from(p.display().to_string()),
+        ))
+    };
     let pinned: Vec<(String, toml::Value)> = sc
         .agents
         .iter()
-        .filter_map(|a| {
-            let p = std::path::absolute(a.checkpoint_file(&abs)?).ok()?;
-            Some((
-                format!("agents.{}.checkpoint", a.name),
-                p.display().to_string().into(),
-            ))
+        .flat_map(|a| {
+            [
+                pin(&a.name, "checkpoint", a.checkpoint_file(&abs)),
+                pin(&a.name, "warm_start", a.warm_start_file(&abs)),
+            ]
         })
+        .flatten()
         .collect();
     let name = sc.name;
     let mut doc = toml::Table::new();

@@ -51,7 +51,7 @@ pub enum ShieldDirection {
     Gradient,
     /// Along the TCP → obstacle vector at rate 1 (the shield before the gradient): with the
     /// sensor head read as the arm's distance, where the gradient rests on a few noisy points,
-    /// it touched less often on the validation draws in physics mode (experiment 9).
+    /// it touched less often on the validation draws, kinematic and physics (experiment 9).
     ObstacleVector,
 }
 
@@ -105,8 +105,8 @@ impl Shielded {
     /// Wraps `inner` for observations of `layout`; `None` when the layout has no obstacle
     /// vector (the shield needs the obstacle's direction). `max_step_m`, `control_dt_s` and
     /// `workspace` are the environment's (`env.control`, `env.episode.workspace`); `inner`
-    /// reads the first `inner.len` entries of observations of `layout` (all but a clearance
-    /// gradient the shield asked for).
+    /// reads the first `inner_layout.len` entries of observations of `layout` (all but a
+    /// clearance gradient the shield asked for).
     pub fn new(
         (inner, inner_layout): (Box<dyn Policy>, &ObservationLayout),
         cfg: ShieldConfig,

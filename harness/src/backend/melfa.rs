@@ -669,6 +669,7 @@ impl MelfaBackend {
                 &self.model.shapes,
                 &self.link_poses,
                 self.env.absent_distance_m,
+                self.env.observation.clearance_gradient,
             )
         });
         let (head, head_nearest) = match (&self.head, &self.world) {

@@ -88,6 +88,7 @@ impl SimBackend {
                 &m.shapes,
                 self.arm.link_poses(),
                 self.cfg.absent_distance_m,
+                self.cfg.observation.clearance_gradient,
             )),
             head: self.world.head().map(|h| h.readings().to_vec()),
             head_nearest: self.world.head().and_then(|h| h.nearest()),

@@ -180,10 +180,8 @@ impl Shielded {
         }
         // The direction of TCP motion in which the clearance falls fastest (n) and how fast
         // it falls per metre along n (k): from the gradient where the observation has one
-        // (the arm's clearance, whichever link is nearest), else towards the obstacle point
-        // at rate 1 (a distance from the TCP).
-        // An environment that does not write the gradient (an observation without it) leaves
-        // the obstacle vector's direction.
+        // (the arm's clearance, whichever link is nearest), else — no gradient, or an
+        // observation too short to hold one — towards the obstacle point at rate 1.
         let g = self
             .gradient
             .as_ref()
@@ -196,7 +194,7 @@ impl Shielded {
         } else {
             (v.map(|x| x / norm), 1.0)
         };
-        // Clearance lost per unit of action (m) along n.
+        // Clearance lost when the TCP moves by u (first order; m for m, m/s for m/s).
         let dot = |u: [f64; 3]| k * (u[0] * n[0] + u[1] * n[1] + u[2] * n[2]);
         // Velocity (m/s): what the arm closed since the reading was taken.
         let vel = ObservationLayout::xyz(obs, &self.velocity).map(f64::from);

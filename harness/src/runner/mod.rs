@@ -557,12 +557,8 @@ pub fn build_controller(
     seed: u64,
 ) -> Result<Box<dyn Policy>, String> {
     let layout = spec.observation_for(&sc.env.observation).layout();
-    // Agents read the scenario's observation: without the clearance gradient a shield adds.
-    let agent_layout = if sc.env.observation.clearance_gradient {
-        layout.clone()
-    } else {
-        layout.without_clearance_gradient()
-    };
+    // Agents read the scenario's observation (without the clearance gradient a shield adds).
+    let agent_layout = sc.env.observation.layout();
     let obs_dim = agent_layout.len;
     let cwd = match file.parent() {
         Some(d) if !d.as_os_str().is_empty() => d,

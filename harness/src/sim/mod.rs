@@ -42,6 +42,7 @@ pub fn measure_pose(
         &model.shapes,
         &poses,
         absent_distance_m,
+        false,
     )
 }
 

@@ -347,7 +347,8 @@ pub struct Measurement {
     /// within `absent_distance_m`.
     pub obstacle_vec_m: [f64; 3],
     /// The arm–obstacle point pair of `min_link_dist_m` (for the clearance's gradient); `None`
-    /// when no obstacle is present within `absent_distance_m` or the two touch.
+    /// when not asked for, when no obstacle is present within `absent_distance_m` or when the
+    /// two touch.
     pub nearest_pair: Option<ArmPair>,
 }
 
@@ -529,13 +530,15 @@ impl Scene {
     }
 
     /// Measures `d_obs`, contact and the minimum link clearance for link shapes placed at
-    /// `link_poses` (one parry pose per entry of `links`).
+    /// `link_poses` (one parry pose per entry of `links`); the nearest arm–obstacle point pair
+    /// only `with_pair` (one more query, which only the clearance gradient needs).
     pub fn measure(
         &self,
         tcp: &Vector3<f64>,
         links: &[LinkShape],
         link_poses: &[parry3d::math::Pose],
         absent_distance_m: f64,
+        with_pair: bool,
     ) -> Measurement {
         let present = self.live.iter().filter(|(p, _)| *p).count();
         let nearest = self.nearest_point(tcp);
@@ -555,7 +558,7 @@ impl Scene {
         }
         let min_link = nearest_link.map_or(f64::INFINITY, |n| n.0);
         let nearest_pair = nearest_link
-            .filter(|n| n.0 > 0.0 && n.0 <= absent_distance_m)
+            .filter(|n| with_pair && n.0 > 0.0 && n.0 <= absent_distance_m)
             .and_then(|(_, i, (opose, oshape))| {
                 let far = absent_distance_m as f32 + 1.0;
                 match parry3d::query::closest_points(

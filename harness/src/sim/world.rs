@@ -129,16 +129,23 @@ impl World {
         }
     }
 
-    /// Ground truth at the arm state given (`absent_m` when no obstacle is present).
+    /// Ground truth at the arm state given (`absent_m` when no obstacle is present), with the
+    /// nearest arm–obstacle point pair when `with_pair`.
     pub fn measure(
         &self,
         tcp: &Isometry3<f64>,
         shapes: &[LinkShape],
         link_poses: &[parry3d::math::Pose],
         absent_m: f64,
+        with_pair: bool,
     ) -> Measurement {
-        self.scene
-            .measure(&tcp.translation.vector, shapes, link_poses, absent_m)
+        self.scene.measure(
+            &tcp.translation.vector,
+            shapes,
+            link_poses,
+            absent_m,
+            with_pair,
+        )
     }
 
     /// The head's held readings (empty without a head).

@@ -2,8 +2,9 @@
 """Across-seed statistics of agents evaluated side by side as separate controllers.
 
 A run of `scenarios/experiments/suite-seeds/` evaluates the five training seeds of one Agent#1
-as the controllers `two_agent:seed0,reach` … `two_agent:seed4,reach` (and their `shielded:`
-forms) on each suite. This reads the run's `summary.csv` (docs/results.md) and prints, per
+as the controllers `two_agent:seed0,reach` … `two_agent:seed4,reach`, or each with an Agent#2
+seed of its own, `two_agent:seed0,reach_suite0` … (a trailing number on Agent#2's name equal to
+the seed is that seed's, not part of the family), and their `shielded:` forms, on each suite. This reads the run's `summary.csv` (docs/results.md) and prints, per
 suite, cell (ground truth, sensor head, …) and controller family, each seed's contacts and clean success, and the mean ± 95 %
 interval over the seeds (Student t, n − 1 degrees of freedom) of clean success (%), contacts,
 mean e and max e (mm), then the pooled row over the suites per cell and family. Only the standard library.
@@ -23,7 +24,7 @@ from pathlib import Path
 # Two-sided 97.5 % quantiles of Student's t by degrees of freedom.
 T975 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306, 9: 2.262}
 
-PATTERN = re.compile(r"^(?P<prefix>(?:shielded:)?)two_agent:seed(?P<seed>\d+),(?P<reacher>.+)$")
+PATTERN = re.compile(r"^(?P<prefix>(?:shielded:)?)two_agent:seed(?P<seed>\d+),(?P<reacher>.+?)(?P=seed)?$")
 
 
 def mean_hw(xs):

@@ -4,7 +4,8 @@
 //! guards that change at a budget a test can pay, with the control that fails without it: the
 //! same learner, budget and episode filter on the standing cuboid. And the change behind the
 //! sensor head's Agent#1: the head read as the arm's distance (`head_distance = "arm"`), with the
-//! paper's reading (the smallest range) as the control.
+//! paper's reading (the smallest range) as the control. And the suites' Agent#2, chosen for
+//! settling at goals beside an obstacle, against the committed Agent#2 that circles them.
 
 mod common;
 use common::harness;
@@ -95,3 +96,95 @@ fn an_avoider_observing_the_head_as_the_arms_distance_arrives_and_one_observing_
 const THRESHOLD_CLEAN_ARM: f64 = 50.0;
 /// The highest clean success (%) the control may have.
 const THRESHOLD_CLEAN_RANGE: f64 = 35.0;
+
+/// Episodes per controller whose last ten steps circle the goal: Agent#2 acting, the TCP within
+/// 30 mm of the goal and moving more than 5 mm a step on average (a settled Agent#2 moves well
+/// under 1 mm).
+fn circling(run: &std::path::Path) -> std::collections::BTreeMap<String, (usize, usize)> {
+    use harness::report::read::{dirs_with, read_job};
+    let mut out = std::collections::BTreeMap::<String, (usize, usize)>::new();
+    for dir in dirs_with(run, "steps.parquet").unwrap() {
+        let job = read_job(&dir).unwrap();
+        for ep in &job.episodes {
+            let steps: Vec<_> = job
+                .steps
+                .iter()
+                .filter(|s| s.controller == ep.controller && s.episode == ep.episode)
+                .collect();
+            let last = &steps[steps.len().saturating_sub(11)..];
+            let dist = |a: [f64; 3], b: [f64; 3]| {
+                ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+            };
+            let moved: f64 = last
+                .windows(2)
+                .map(|w| dist(w[1].tcp_m, w[0].tcp_m))
+                .sum::<f64>()
+                / (last.len().max(2) - 1) as f64;
+            let near = last.iter().all(|s| dist(s.tcp_m, ep.goal_m) < 0.03);
+            let agent2 = last.iter().all(|s| s.acting == 2);
+            let entry = out.entry(ep.controller.clone()).or_default();
+            entry.0 += usize::from(near && agent2 && moved > 0.005);
+            entry.1 += 1;
+        }
+    }
+    out
+}
+
+/// Issue 18, experiment 11: the suites' Agent#2 (the committed Agent#2's recipe trained again and
+/// chosen on the validation draws) settles at goals that lie beside an obstacle, where the
+/// committed Agent#2 circles them in a period-2 cycle of 10–25 mm steps. Guards the committed
+/// checkpoint choice, with the committed Agent#2 as the control that fails.
+#[test]
+fn the_suites_agent2_settles_at_goals_beside_an_obstacle_where_the_committed_one_circles() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().to_str().unwrap();
+    let mut args = vec!["eval"];
+    let draws = [
+        "scenarios/validation/static.toml",
+        "scenarios/validation/sudden.toml",
+        "scenarios/validation/zoo-cylinder.toml",
+        "scenarios/validation/zoo-random.toml",
+        "scenarios/validation/zoo-two.toml",
+        "scenarios/validation/zoo-human.toml",
+    ];
+    args.extend(draws);
+    args.extend([
+        "--out",
+        out,
+        "--name",
+        "c",
+        "--no-figures",
+        "-s",
+        "regress=[]",
+        "-s",
+        r#"eval.controllers=["two_agent:avoid_suite,reach_suite","two_agent:avoid_suite,reach"]"#,
+        "-s",
+        "eval.without_obstacle=false",
+        "-s",
+        "eval.record_steps=true",
+        "-s",
+        r#"sweep.zip.source={"env.observation.d_obs_source"=["ground_truth"]}"#,
+    ]);
+    let (code, _, err) = harness(&args);
+    assert_eq!(code, 0, "{err}");
+    let counts = circling(&tmp.path().join("c"));
+    eprintln!("episodes circling the goal: {counts:?}");
+    let suite = counts["two_agent:avoid_suite,reach_suite"];
+    let committed = counts["two_agent:avoid_suite,reach"];
+    assert_eq!(suite.1, 600, "six validation draws of 100");
+    assert!(suite.0 <= CIRCLING_SUITE, "the suites' Agent#2: {suite:?}");
+    assert!(
+        committed.0 >= CIRCLING_COMMITTED,
+        "the committed Agent#2 settled too: {committed:?} (the test separates nothing)"
+    );
+}
+
+// Measured (2026-12-18, the six validation draws, ground truth, the suites' Agent#1): the
+// suites' Agent#2 circles in 0 of 600 episodes, the committed one in 16; the suites' Agent#2's
+// other training seeds in 1, 0, 1 and 34: a property of the seed, which the validation draws
+// selected, not of the recipe.
+
+/// The most circling episodes (of 600) the suites' Agent#2 may have.
+const CIRCLING_SUITE: usize = 3;
+/// The fewest circling episodes (of 600) the committed Agent#2 must have.
+const CIRCLING_COMMITTED: usize = 8;

@@ -1,7 +1,10 @@
 //! The paper's decision block (§2.3.2, Figure 4): a combinator of two policies switched on a
 //! scalar distance signal read from the observation. Below the threshold the first policy (the
 //! avoider, Agent#1) acts, otherwise the second (Agent#2). Optional hysteresis: once the avoider
-//! has taken over, it keeps control until the signal exceeds threshold + hysteresis.
+//! has taken over, it keeps control until the signal exceeds threshold + hysteresis. Optional
+//! stall release: once the first policy has acted for `stall_steps` steps without bringing the
+//! release distance (to the goal) below its best by `stall_progress`, the second policy acts for
+//! the rest of the episode.
 
 use serde::{Deserialize, Serialize};
 
@@ -18,6 +21,23 @@ pub struct DecisionConfig {
     /// The second policy acts whenever the release distance (see [`Release`]) is below this,
     /// whatever the signal says; 0 = never (the paper's block).
     pub release_below: f32,
+    /// Steps the first policy may act without progress before the second takes over for the
+    /// rest of the episode (see [`DecisionConfig::stall_progress`]); 0 = never (the paper's
+    /// block).
+    #[serde(skip_serializing_if = "is_zero_u32")]
+    pub stall_steps: u32,
+    /// Progress (m) that counts: the release distance falling below its best so far by at
+    /// least this much restarts the stall count.
+    #[serde(skip_serializing_if = "is_zero_f32")]
+    pub stall_progress: f32,
+}
+
+fn is_zero_u32(x: &u32) -> bool {
+    *x == 0
+}
+
+fn is_zero_f32(x: &f32) -> bool {
+    *x == 0.0
 }
 
 impl Default for DecisionConfig {
@@ -26,6 +46,8 @@ impl Default for DecisionConfig {
             threshold: 0.25,
             hysteresis: 0.0,
             release_below: 0.0,
+            stall_steps: 0,
+            stall_progress: 0.0,
         }
     }
 }
@@ -72,6 +94,18 @@ pub struct DecisionBlock<A, B> {
     first: A,
     second: B,
     last: Option<Choice>,
+    stall: Stall,
+}
+
+/// The stall release's state over one episode.
+#[derive(Debug, Clone, Copy, Default)]
+struct Stall {
+    /// Smallest release distance so far (m); none before the first step.
+    best: Option<f32>,
+    /// Steps the first policy acted since `best` last improved by the progress.
+    idle: u32,
+    /// The second policy has taken over for the rest of the episode.
+    released: bool,
 }
 
 impl<A: Policy, B: Policy> DecisionBlock<A, B> {
@@ -84,6 +118,7 @@ impl<A: Policy, B: Policy> DecisionBlock<A, B> {
             first,
             second,
             last: None,
+            stall: Stall::default(),
         }
     }
 
@@ -112,15 +147,42 @@ impl<A: Policy, B: Policy> DecisionBlock<A, B> {
         self.last = Some(c);
         c
     }
+
+    /// Updates the stall count with this step's release distance and says whether the second
+    /// policy has taken over: a first policy parked beside an obstacle (or pressing against
+    /// the workspace box) never arrives, so the goal-seeking policy gets the rest of the
+    /// episode.
+    fn stalled(&mut self, distance: Option<f32>) -> bool {
+        let (Some(d), true) = (distance, self.cfg.stall_steps > 0) else {
+            return false;
+        };
+        let s = &mut self.stall;
+        if s.released {
+            return true;
+        }
+        match s.best {
+            Some(b) if d > b - self.cfg.stall_progress => {
+                if self.last == Some(Choice::First) {
+                    s.idle += 1;
+                }
+            }
+            _ => {
+                s.best = Some(d);
+                s.idle = 0;
+            }
+        }
+        s.released = s.idle >= self.cfg.stall_steps;
+        s.released
+    }
 }
 
 impl<A: Policy, B: Policy> Policy for DecisionBlock<A, B> {
     fn act(&mut self, obs: &[f32], out: &mut [f32]) {
-        let released = self.cfg.release_below > 0.0
-            && self
-                .release
-                .is_some_and(|r| r.distance(obs) < self.cfg.release_below);
-        let choice = if released {
+        let distance = self.release.map(|r| r.distance(obs));
+        let released =
+            self.cfg.release_below > 0.0 && distance.is_some_and(|d| d < self.cfg.release_below);
+        let stalled = self.stalled(distance);
+        let choice = if released || stalled {
             self.last = Some(Choice::Second);
             Choice::Second
         } else {
@@ -134,6 +196,7 @@ impl<A: Policy, B: Policy> Policy for DecisionBlock<A, B> {
 
     fn reset(&mut self) {
         self.last = None;
+        self.stall = Stall::default();
         self.first.reset();
         self.second.reset();
     }
@@ -176,6 +239,49 @@ mod tests {
         assert_eq!((out[0], db.last_choice()), (2.0, Some(Choice::Second)));
         db.act(&[0.1, 0.5, 0.3], &mut out);
         assert_eq!(out[0], 1.0, "farther than the release distance");
+    }
+
+    #[test]
+    fn a_first_policy_without_progress_hands_the_rest_of_the_episode_to_the_second() {
+        // Signal always below the threshold (first policy); the release distance is
+        // |obs[1] − obs[2]|, the goal distance.
+        let cfg = DecisionConfig {
+            stall_steps: 3,
+            stall_progress: 0.01,
+            ..Default::default()
+        };
+        let r = Release { a: 1, b: 2, len: 1 };
+        let mut db = DecisionBlock::new(cfg, 0, Const(1.0), Const(2.0)).with_release(r);
+        let mut out = [0.0];
+        let mut run = |db: &mut DecisionBlock<Const, Const>, dists: &[f32]| -> Vec<f32> {
+            dists
+                .iter()
+                .map(|d| {
+                    db.act(&[0.1, *d, 0.0], &mut out);
+                    out[0]
+                })
+                .collect()
+        };
+        // Progress of 2 cm a step keeps the first policy; 5 mm a step does not count, so the
+        // third step without progress releases, and the second keeps control even when the
+        // distance falls again.
+        assert_eq!(run(&mut db, &[0.5, 0.48, 0.46, 0.44]), [1.0; 4]);
+        assert_eq!(
+            run(&mut db, &[0.436, 0.434, 0.432, 0.2, 0.1]),
+            [1.0, 1.0, 2.0, 2.0, 2.0]
+        );
+        db.reset();
+        assert_eq!(
+            run(&mut db, &[0.5]),
+            [1.0],
+            "a new episode starts unreleased"
+        );
+        db.cfg.stall_steps = 0;
+        assert_eq!(
+            run(&mut db, &[0.5, 0.5, 0.5, 0.5, 0.5]),
+            [1.0; 5],
+            "off at 0"
+        );
     }
 
     #[test]

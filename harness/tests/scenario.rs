@@ -168,6 +168,39 @@ fn shield_settings_and_shielded_controllers_are_validated_naming_the_field() {
 }
 
 #[test]
+fn decision_settings_are_validated_naming_the_field_and_the_stall_release_is_off_unless_set() {
+    let d = files("decision");
+    let load = |over: &[(&str, &str)]| load_with(&d, over);
+    for (field, bad) in [
+        ("decision.threshold", "0.0"),
+        ("decision.release_below", "-0.1"),
+        ("decision.hysteresis", "-0.1"),
+        ("decision.stall_progress", "-0.01"),
+    ] {
+        let e = load(&[(field, bad)]).unwrap_err();
+        assert_eq!(e.field, field, "{e}");
+    }
+    let e = load(&[("decision.stall_steps", "-3")]).unwrap_err();
+    assert!(e.field.contains("stall_steps"), "{e}");
+    let off = load(&[]).unwrap().decision;
+    assert_eq!(off.stall_steps, 0, "the paper's block has no stall release");
+    let frozen = toml::to_string(&off).unwrap();
+    assert!(
+        !frozen.contains("stall"),
+        "frozen configurations unchanged while off: {frozen}"
+    );
+    let on = load(&[
+        ("decision.stall_steps", "10"),
+        ("decision.stall_progress", "0.01"),
+    ])
+    .unwrap();
+    assert_eq!(
+        (on.decision.stall_steps, on.decision.stall_progress),
+        (10, 0.01)
+    );
+}
+
+#[test]
 fn a_warm_start_must_name_an_existing_file_and_an_agent_that_is_trained() {
     let f = files("warm");
     let load = |over: &[(&str, &str)]| load_with(&f, over);

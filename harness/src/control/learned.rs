@@ -9,7 +9,8 @@ use agents::policy::Policy;
 use crate::config::ObservationLayout;
 
 /// The paper's two-agent system: Agent#1 (avoider) below the decision threshold on `d_obs`,
-/// Agent#2 otherwise, and Agent#2 whenever the goal is nearer than `release_below`.
+/// Agent#2 otherwise, and Agent#2 whenever the goal is nearer than `release_below` (or, with
+/// `stall_steps`, for the rest of an episode in which Agent#1 stopped making progress).
 pub type TwoAgent = DecisionBlock<ActorPolicy, ActorPolicy>;
 
 /// Combines the avoider and the reacher actors for observations of `layout`.

@@ -838,6 +838,13 @@ fn validate_decision(d: &agents::decision::DecisionConfig) -> Result<(), Invalid
             d.hysteresis,
         ));
     }
+    if !(d.stall_progress >= 0.0 && d.stall_progress.is_finite()) {
+        return Err(invalid(
+            "decision.stall_progress",
+            "a non-negative distance to the goal (m)",
+            d.stall_progress,
+        ));
+    }
     Ok(())
 }
 

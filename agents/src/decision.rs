@@ -24,20 +24,17 @@ pub struct DecisionConfig {
     /// Steps the first policy may act without progress before the second takes over for the
     /// rest of the episode (see [`DecisionConfig::stall_progress`]); 0 = never (the paper's
     /// block).
-    #[serde(skip_serializing_if = "is_zero_u32")]
+    #[serde(skip_serializing_if = "is_default")]
     pub stall_steps: u32,
     /// Progress (m) that counts: the release distance falling below its best so far by at
     /// least this much restarts the stall count.
-    #[serde(skip_serializing_if = "is_zero_f32")]
+    #[serde(skip_serializing_if = "is_default")]
     pub stall_progress: f32,
 }
 
-fn is_zero_u32(x: &u32) -> bool {
-    *x == 0
-}
-
-fn is_zero_f32(x: &f32) -> bool {
-    *x == 0.0
+/// Whether a setting is at its off value (then not written into frozen configurations).
+fn is_default<T: Default + PartialEq>(x: &T) -> bool {
+    *x == T::default()
 }
 
 impl Default for DecisionConfig {
@@ -178,7 +175,11 @@ impl<A: Policy, B: Policy> DecisionBlock<A, B> {
 
 impl<A: Policy, B: Policy> Policy for DecisionBlock<A, B> {
     fn act(&mut self, obs: &[f32], out: &mut [f32]) {
-        let distance = self.release.map(|r| r.distance(obs));
+        // The goal distance only where a rule reads it: the paper's block never does.
+        let distance = self
+            .release
+            .filter(|_| self.cfg.release_below > 0.0 || self.cfg.stall_steps > 0)
+            .map(|r| r.distance(obs));
         let released =
             self.cfg.release_below > 0.0 && distance.is_some_and(|d| d < self.cfg.release_below);
         let stalled = self.stalled(distance);

@@ -947,3 +947,56 @@ fn the_clearance_gradient_in_the_observation_predicts_the_next_steps_change_of_d
         );
     }
 }
+
+#[test]
+fn the_obstacle_extent_is_the_box_of_the_obstacle_nearest_the_arm_relative_to_the_tcp() {
+    let mut cfg = EnvConfig::paper();
+    cfg.observation.obstacle_distance = harness::config::ObstacleDistance::Arm;
+    cfg.observation.obstacle_vector = true;
+    cfg.observation.obstacle_extent = true;
+    cfg.observation.clearance_gradient = true;
+    let layout = cfg.observation.layout();
+    let at = layout.obstacle_extent.clone().expect("enabled");
+    assert_eq!(
+        (at.clone(), layout.clearance_gradient.clone(), layout.len),
+        (14..20, Some(20..23), 23),
+        "the extent comes before the gradient, which stays last"
+    );
+    let mut e = ReachAvoidEnv::new(cfg, 42).unwrap();
+    // Without an obstacle: zeros.
+    let o = e.reset_to(free_episode()).unwrap().observation;
+    assert_eq!(&o[at.clone()], &[0.0; 6]);
+    // The near box beside the path and a far one: the near box's corners, less the TCP.
+    let near = cuboid_at([0.9, 0.0, 0.6]);
+    let far = cuboid_at([1.0, 0.4, 0.6]);
+    let (lo, hi) = near.shape.local_bounds();
+    let o = e
+        .reset_to(EpisodeSpec {
+            obstacles: vec![far, near.clone()],
+            ..free_episode()
+        })
+        .unwrap()
+        .observation;
+    let tcp = [o[0], o[1], o[2]].map(f64::from);
+    for i in 0..3 {
+        let want_lo = near.position_m[i] + lo[i] - tcp[i];
+        let want_hi = near.position_m[i] + hi[i] - tcp[i];
+        assert!(
+            (f64::from(o[at.start + i]) - want_lo).abs() < 1e-4,
+            "min {i}: {} against {want_lo}",
+            o[at.start + i]
+        );
+        assert!(
+            (f64::from(o[at.start + 3 + i]) - want_hi).abs() < 1e-4,
+            "max {i}: {} against {want_hi}",
+            o[at.start + 3 + i]
+        );
+    }
+    // It moves with the TCP: one step along +x shifts both corners by −5 cm in x.
+    let o2 = e.step(&[1.0, 0.0, 0.0]).unwrap().obs.observation;
+    let dx = f64::from(o2[0] - o[0]);
+    assert!(dx > 0.04, "the TCP moved {dx} m");
+    for c in [at.start, at.start + 3] {
+        assert!((f64::from(o2[c] - o[c]) + dx).abs() < 1e-4);
+    }
+}

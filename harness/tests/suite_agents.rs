@@ -5,7 +5,9 @@
 //! same learner, budget and episode filter on the standing cuboid. And the change behind the
 //! sensor head's Agent#1: the head read as the arm's distance (`head_distance = "arm"`), with the
 //! paper's reading (the smallest range) as the control. And the suites' Agent#2, chosen for
-//! settling at goals beside an obstacle, against the committed Agent#2 that circles them.
+//! settling at goals beside an obstacle, against the committed Agent#2 that circles them. And the
+//! observation change behind the suites' ground-truth Agent#1 (the obstacle's extent): an agent
+//! trained without it drives the same beside one that reads it.
 
 mod common;
 use common::harness;
@@ -182,9 +184,49 @@ fn the_suites_agent2_settles_at_goals_beside_an_obstacle_where_the_committed_one
 // Measured (2026-12-18, the six validation draws, ground truth, the suites' Agent#1): the
 // suites' Agent#2 circles in 0 of 600 episodes, the committed one in 16; the suites' Agent#2's
 // other training seeds in 1, 0, 1 and 34: a property of the seed, which the validation draws
-// selected, not of the recipe.
+// selected, not of the recipe. With the Agent#1 that observes the obstacle's extent
+// (experiment 13, the scenarios' `avoid_suite` since 2026-12-20): 0 and 17.
 
 /// The most circling episodes (of 600) the suites' Agent#2 may have.
 const CIRCLING_SUITE: usize = 3;
 /// The fewest circling episodes (of 600) the committed Agent#2 must have.
 const CIRCLING_COMMITTED: usize = 8;
+
+#[test]
+fn an_agent_trained_without_the_obstacle_extent_drives_the_same_beside_one_that_reads_it() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().to_str().unwrap();
+    let eval = |name: &str, extra: &str| {
+        harness(&[
+            "eval",
+            "scenarios/validation/static.toml",
+            "--out",
+            out,
+            "--name",
+            name,
+            "--no-figures",
+            "-s",
+            "regress=[]",
+            "-s",
+            r#"eval.controllers=["agent:reach_suite"]"#,
+            "-s",
+            "eval.without_obstacle=false",
+            "-s",
+            r#"sweep.zip.source={"env.observation.d_obs_source"=["ground_truth"]}"#,
+            "-s",
+            extra,
+        ])
+    };
+    let (code, _, err) = eval("off", "env.observation.obstacle_extent=false");
+    assert_eq!(code, 0, "{err}");
+    let (code, _, err) = eval("on", "env.observation.obstacle_extent=true");
+    assert_eq!(code, 0, "{err}");
+    let off = common::episodes(&tmp.path().join("off"));
+    let on = common::episodes(&tmp.path().join("on"));
+    assert_eq!(off.len(), 1);
+    assert_eq!(off, on, "Agent#2 reads the observation without the extent");
+    // Control: any other extra is not stripped; the actor's input count is refused by name.
+    let (code, _, err) = eval("approach", "env.observation.obstacle_approach=true");
+    assert_ne!(code, 0);
+    assert!(err.contains("takes 17 inputs"), "{err}");
+}

@@ -197,6 +197,7 @@ impl ProcessBackend {
                 present: t.present,
                 obstacle_vec_m: t.obstacle_vec_m,
                 nearest_pair: None,
+                nearest_box_m: None,
             }),
             head,
             head_nearest,

@@ -526,6 +526,13 @@ pub struct ObservationConfig {
     /// and a pillar look alike without it. 0 at reset and when no obstacle is in range at
     /// either end of the period.
     pub obstacle_approach: bool,
+    /// Append the extent of the obstacle nearest to the arm: its axis-aligned bounding box's
+    /// min and max corners relative to the TCP (m, base frame, 6 values: min x, y, z, then max
+    /// x, y, z; zeros when no obstacle is in range). With the sensor head, the box around the
+    /// points this step's valid readings imply. The nearest point alone does not say which way
+    /// around an obstacle is shorter or leaves room inside the workspace.
+    #[serde(skip_serializing_if = "is_false")]
+    pub obstacle_extent: bool,
     /// Append the gradient of `d_obs` with respect to the TCP position at the fixed tool
     /// orientation (∂d_obs/∂p, dimensionless, 3 values): where `d_obs` is the arm's clearance
     /// (`obstacle_distance = "arm"`, or the head read as the arm's distance) it comes from the
@@ -555,6 +562,7 @@ impl ObservationConfig {
         let goal_delta = take(self.goal_delta, 3);
         let obstacle_vector = take(self.obstacle_vector, 3);
         let obstacle_approach = take(self.obstacle_approach, 1).map(|r| r.start);
+        let obstacle_extent = take(self.obstacle_extent, 6);
         let clearance_gradient = take(self.clearance_gradient, 3);
         ObservationLayout {
             tcp: 0..3,
@@ -565,13 +573,14 @@ impl ObservationConfig {
             goal_delta,
             obstacle_vector,
             obstacle_approach,
+            obstacle_extent,
             clearance_gradient,
             len: next,
         }
     }
 
     /// Length of the observation: the paper's 11 values, then the goal delta, the obstacle
-    /// vector, the approach speed and the clearance gradient when enabled (in that order, as
+    /// vector, the approach speed, the obstacle's extent and the clearance gradient when enabled (in that order, as
     /// `ReachAvoidEnv` writes them).
     pub fn obs_dim(&self) -> usize {
         self.layout().len
@@ -599,6 +608,9 @@ pub struct ObservationLayout {
     pub obstacle_vector: Option<std::ops::Range<usize>>,
     /// The nearest obstacle point's approach speed (m/s), when enabled.
     pub obstacle_approach: Option<usize>,
+    /// The nearest obstacle's bounding box corners relative to the TCP (m, min then max),
+    /// when enabled.
+    pub obstacle_extent: Option<std::ops::Range<usize>>,
     /// ∂d_obs/∂p (dimensionless), when enabled; always last.
     pub clearance_gradient: Option<std::ops::Range<usize>>,
     /// Number of entries.

@@ -82,6 +82,9 @@ pub fn named_layout(l: &ObservationLayout) -> BTreeMap<String, [usize; 2]> {
     if let Some(i) = l.obstacle_approach {
         put("obstacle_approach", &(i..i + 1));
     }
+    if let Some(r) = &l.obstacle_extent {
+        put("obstacle_extent", r);
+    }
     if let Some(r) = &l.clearance_gradient {
         put("clearance_gradient", r);
     }

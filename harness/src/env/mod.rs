@@ -148,6 +148,7 @@ impl<B: Backend> ReachAvoidEnv<B> {
                 present: 0,
                 obstacle_vec_m: [0.0; 3],
                 nearest_pair: None,
+                nearest_box_m: None,
             },
             ik_err_m: 0.0,
             speed_limited: false,
@@ -297,6 +298,7 @@ impl<B: Backend> ReachAvoidEnv<B> {
             present: 0,
             obstacle_vec_m: [0.0; 3],
             nearest_pair: None,
+            nearest_box_m: None,
         });
         if st.truth.is_some() && self.cfg.observation.obstacle_distance == ObstacleDistance::Arm {
             m.d_obs_m = m.min_link_dist_m.clamp(0.0, absent);
@@ -315,8 +317,16 @@ impl<B: Backend> ReachAvoidEnv<B> {
                         self.backend.name()
                     )));
                 }
-                // The head's own point pair, never the scene's.
+                // The head's own point pair and extent, never the scene's.
                 m.nearest_pair = None;
+                let max = self.cfg.sensor_head.max_range_m;
+                m.nearest_box_m = points_box(
+                    st.head
+                        .iter()
+                        .flatten()
+                        .filter(|r| r.usable(max))
+                        .map(|r| r.point_m()),
+                );
                 let nearest = match self.cfg.observation.head_distance {
                     HeadDistance::Range => st.head_nearest,
                     HeadDistance::Arm => {
@@ -440,6 +450,15 @@ impl<B: Backend> ReachAvoidEnv<B> {
         if o.obstacle_approach {
             observation.push(self.record.obstacle_approach_mps as f32);
         }
+        if o.obstacle_extent {
+            match m.nearest_box_m {
+                Some(b) if m.d_obs_m < self.cfg.absent_distance_m => observation.extend(
+                    b.iter()
+                        .flat_map(|c| (0..3).map(|i| (c[i] - self.record.tcp_m[i]) as f32)),
+                ),
+                _ => observation.extend([0.0; 6]),
+            }
+        }
         if o.clearance_gradient {
             observation.extend(self.record.clearance_grad.map(|g| g as f32));
         }
@@ -454,6 +473,18 @@ impl<B: Backend> ReachAvoidEnv<B> {
             desired_goal: g.to_vec(),
         }
     }
+}
+
+/// The axis-aligned box (min, max corners, m) around `points`, `None` without points: the
+/// extent a ring of range sensors sees of an obstacle in one step.
+fn points_box(points: impl Iterator<Item = [f64; 3]>) -> Option<[[f64; 3]; 2]> {
+    points.fold(None, |b, p| {
+        let [lo, hi] = b.unwrap_or([p, p]);
+        Some([
+            [0, 1, 2].map(|i| lo[i].min(p[i])),
+            [0, 1, 2].map(|i| hi[i].max(p[i])),
+        ])
+    })
 }
 
 /// Batch lengths for goal dimension 3 and [`INFO_DIM`] info columns (no allocation: this runs

@@ -581,15 +581,21 @@ pub fn build_controller(
             .and_then(|a| a.checkpoint_file(file))
             .unwrap_or_else(|| checkpoint_path(dir, name));
         let actor = control::process::load_actor(&path)?;
-        if actor.input_dim() != obs_dim {
-            return Err(format!(
-                "{}: the actor takes {} inputs but env.observation gives {obs_dim}; \
+        let inputs = actor.input_dim();
+        let policy = agents::policy::ActorPolicy::new(actor);
+        // An agent trained without the obstacle's extent (Agent#2, which does not look at
+        // obstacles) reads the observation without it.
+        match &agent_layout.obstacle_extent {
+            _ if inputs == obs_dim => Ok(Box::new(policy)),
+            Some(r) if inputs + r.len() == obs_dim => {
+                Ok(Box::new(control::learned::Without::new(policy, r.clone())))
+            }
+            _ => Err(format!(
+                "{}: the actor takes {inputs} inputs but env.observation gives {obs_dim}; \
                  evaluate it with the env.observation it was trained with",
                 path.display(),
-                actor.input_dim()
-            ));
+            )),
         }
-        Ok(Box::new(agents::policy::ActorPolicy::new(actor)))
     };
     let ctx = control::BuildContext {
         layout: layout.clone(),

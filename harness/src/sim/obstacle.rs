@@ -350,6 +350,10 @@ pub struct Measurement {
     /// when not asked for, when no obstacle is present within `absent_distance_m` or when the
     /// two touch.
     pub nearest_pair: Option<ArmPair>,
+    /// Axis-aligned bounding box (min, max corners, m, base frame) of the present obstacle
+    /// nearest to the arm (for `observation.obstacle_extent`: which side of it leaves room);
+    /// `None` when none is present within `absent_distance_m`.
+    pub nearest_box_m: Option<[[f64; 3]; 2]>,
 }
 
 /// The closest points of an arm collider and an obstacle (m, base frame).
@@ -549,13 +553,18 @@ impl Scene {
             _ => [0.0; 3],
         };
         let mut nearest_link: Option<(f64, usize, &(parry3d::math::Pose, SharedShape))> = None;
+        let mut nearest_parts: &[(parry3d::math::Pose, SharedShape)] = &[];
         for (_, parts) in self.live.iter().filter(|(present, _)| *present) {
             if let Some((d, i, k)) = Self::nearest_link(links, link_poses, parts) {
                 if nearest_link.is_none_or(|b| d < b.0) {
                     nearest_link = Some((d, i, &parts[k]));
+                    nearest_parts = parts;
                 }
             }
         }
+        let nearest_box_m = nearest_link
+            .filter(|n| n.0 <= absent_distance_m)
+            .map(|_| bounding_box(nearest_parts));
         let min_link = nearest_link.map_or(f64::INFINITY, |n| n.0);
         let nearest_pair = nearest_link
             .filter(|n| with_pair && n.0 > 0.0 && n.0 <= absent_distance_m)
@@ -587,6 +596,19 @@ impl Scene {
             present,
             obstacle_vec_m,
             nearest_pair,
+            nearest_box_m,
         }
     }
+}
+
+/// The axis-aligned box (min, max corners, m) around world `parts`.
+fn bounding_box(parts: &[(parry3d::math::Pose, SharedShape)]) -> [[f64; 3]; 2] {
+    let mut lo = [f64::INFINITY; 3];
+    let mut hi = [f64::NEG_INFINITY; 3];
+    for (pose, shape) in parts {
+        let bb = shape.compute_aabb(pose);
+        lo = [0, 1, 2].map(|i| lo[i].min(f64::from(bb.mins[i])));
+        hi = [0, 1, 2].map(|i| hi[i].max(f64::from(bb.maxs[i])));
+    }
+    [lo, hi]
 }

@@ -580,8 +580,8 @@ impl ObservationConfig {
     }
 
     /// Length of the observation: the paper's 11 values, then the goal delta, the obstacle
-    /// vector, the approach speed, the obstacle's extent and the clearance gradient when enabled (in that order, as
-    /// `ReachAvoidEnv` writes them).
+    /// vector, the approach speed, the obstacle's extent and the clearance gradient when
+    /// enabled (in that order, as `ReachAvoidEnv` writes them).
     pub fn obs_dim(&self) -> usize {
         self.layout().len
     }

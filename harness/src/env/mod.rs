@@ -320,17 +320,23 @@ impl<B: Backend> ReachAvoidEnv<B> {
                 // The head's own point pair and extent, never the scene's.
                 m.nearest_pair = None;
                 let max = self.cfg.sensor_head.max_range_m;
-                m.nearest_box_m = points_box(
-                    st.head
-                        .iter()
-                        .flatten()
-                        .filter(|r| r.usable(max))
-                        .map(|r| r.point_m()),
-                );
+                m.nearest_box_m = self
+                    .cfg
+                    .observation
+                    .obstacle_extent
+                    .then(|| {
+                        points_box(
+                            st.head
+                                .iter()
+                                .flatten()
+                                .filter(|r| r.usable(max))
+                                .map(|r| r.point_m()),
+                        )
+                    })
+                    .flatten();
                 let nearest = match self.cfg.observation.head_distance {
                     HeadDistance::Range => st.head_nearest,
                     HeadDistance::Arm => {
-                        let max = self.cfg.sensor_head.max_range_m;
                         let points = st
                             .head
                             .iter()

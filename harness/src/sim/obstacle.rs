@@ -169,15 +169,8 @@ impl ShapeSpec {
     /// Half extents (m) of the axis-aligned box around the shape at zero yaw, relative to its
     /// reference point: (min corner, max corner).
     pub fn local_bounds(&self) -> ([f64; 3], [f64; 3]) {
-        let mut lo = [f64::INFINITY; 3];
-        let mut hi = [f64::NEG_INFINITY; 3];
-        for (pose, shape) in self.parts() {
-            let bb = shape.compute_aabb(&to_parry(&pose));
-            for i in 0..3 {
-                lo[i] = lo[i].min(f64::from(bb.mins[i]));
-                hi[i] = hi[i].max(f64::from(bb.maxs[i]));
-            }
-        }
+        let parts = self.parts();
+        let [lo, hi] = bounding_box(parts.iter().map(|(pose, shape)| (to_parry(pose), shape)));
         (lo, hi)
     }
 
@@ -564,7 +557,7 @@ impl Scene {
         }
         let nearest_box_m = nearest_link
             .filter(|n| n.0 <= absent_distance_m)
-            .map(|_| bounding_box(nearest_parts));
+            .map(|_| bounding_box(nearest_parts.iter().map(|(pose, shape)| (*pose, shape))));
         let min_link = nearest_link.map_or(f64::INFINITY, |n| n.0);
         let nearest_pair = nearest_link
             .filter(|n| with_pair && n.0 > 0.0 && n.0 <= absent_distance_m)
@@ -601,12 +594,14 @@ impl Scene {
     }
 }
 
-/// The axis-aligned box (min, max corners, m) around world `parts`.
-fn bounding_box(parts: &[(parry3d::math::Pose, SharedShape)]) -> [[f64; 3]; 2] {
+/// The axis-aligned box (min, max corners, m) around `parts` posed in one frame.
+fn bounding_box<'a>(
+    parts: impl IntoIterator<Item = (parry3d::math::Pose, &'a SharedShape)>,
+) -> [[f64; 3]; 2] {
     let mut lo = [f64::INFINITY; 3];
     let mut hi = [f64::NEG_INFINITY; 3];
     for (pose, shape) in parts {
-        let bb = shape.compute_aabb(pose);
+        let bb = shape.compute_aabb(&pose);
         lo = [0, 1, 2].map(|i| lo[i].min(f64::from(bb.mins[i])));
         hi = [0, 1, 2].map(|i| hi[i].max(f64::from(bb.maxs[i])));
     }

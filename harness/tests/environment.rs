@@ -344,7 +344,7 @@ fn rewards_match_hand_computed_values() {
     };
     let a = [1.0f32, 0.0, 0.0];
     let g = [1.0f32, 0.3, 0.4]; // ‖a − g‖ = 0.5
-    let info = |d: f32, c: f32, s: [f32; 3]| [d, c, s[0], s[1], s[2]];
+    let info = |d: f32, c: f32, s: [f32; 3]| [d, c, s[0], s[1], s[2], 0.0];
     let mut r = [0.0f32];
     reward::compute_reward(&dobs, &a, &g, &info(0.2, 0.0, [0.0; 3]), &mut r);
     assert!((r[0] - -0.5).abs() < 1e-6, "beyond d_robs: {}", r[0]);
@@ -371,6 +371,41 @@ fn rewards_match_hand_computed_values() {
     reward::compute_reward(&both, &a, &g, &info(0.05, 0.0, [1.0, 0.3, 0.0]), &mut r);
     let want = -0.5 + (0.05f32 + 1e-5).ln() * 0.5 - 20.0 * 0.3;
     assert!((r[0] - want).abs() < 1e-5, "{} vs {want}", r[0]);
+}
+
+#[test]
+fn the_approach_look_ahead_charges_an_approaching_obstacle_and_not_a_standing_or_receding_one() {
+    let lead = RewardConfig {
+        d_robs_m: 0.01,
+        approach_lead_s: 0.1,
+        ..Default::default()
+    };
+    let a = [1.0f32, 0.0, 0.0];
+    let g = [1.0f32, 0.3, 0.4]; // ‖a − g‖ = 0.5
+    let info = |d: f32, v: f32| [d, 0.0, 0.0, 0.0, 0.0, v];
+    let mut r = [0.0f32];
+    // 50 mm from a person closing at 0.8 m/s: 80 mm closer in 0.1 s, so the clearance counts as 0.
+    reward::compute_reward(&lead, &a, &g, &info(0.05, 0.8), &mut r);
+    let want = -0.5 + (1e-5f32).ln() * 0.5;
+    assert!((r[0] - want).abs() < 1e-5, "{} vs {want}", r[0]);
+    // Closing at 0.3 m/s: 30 mm closer, 20 mm left, still beyond d_robs.
+    reward::compute_reward(&lead, &a, &g, &info(0.05, 0.3), &mut r);
+    assert!((r[0] - -0.5).abs() < 1e-6, "{}", r[0]);
+    // Standing or receding: the paper's R_obs on d_obs itself.
+    for v in [0.0, -0.8] {
+        reward::compute_reward(&lead, &a, &g, &info(0.05, v), &mut r);
+        assert!((r[0] - -0.5).abs() < 1e-6, "v {v}: {}", r[0]);
+        reward::compute_reward(&lead, &a, &g, &info(0.005, v), &mut r);
+        let want = -0.5 + (0.005f32 + 1e-5).ln() * 0.5;
+        assert!((r[0] - want).abs() < 1e-5, "v {v}: {} vs {want}", r[0]);
+    }
+    // Control: without the look-ahead the approaching person at 50 mm costs nothing.
+    let paper = RewardConfig {
+        approach_lead_s: 0.0,
+        ..lead
+    };
+    reward::compute_reward(&paper, &a, &g, &info(0.05, 0.8), &mut r);
+    assert!((r[0] - -0.5).abs() < 1e-6, "{}", r[0]);
 }
 
 #[test]
@@ -889,12 +924,15 @@ fn approach_speed_reads_a_walking_obstacle_and_not_a_standing_one_whatever_the_a
         })
         .unwrap();
     assert_eq!(o0.observation[14], 0.0, "no rate before the first period");
-    let o = e.step(&[0.0, 0.0, 0.0]).unwrap().obs.observation;
+    let s = e.step(&[0.0, 0.0, 0.0]).unwrap();
+    let o = s.obs.observation;
     assert!(
         (o[14] - 0.8).abs() < 0.05,
         "walking box reads {} m/s",
         o[14]
     );
+    // The reward's look-ahead (`reward.approach_lead_s`) reads the same speed from the info.
+    assert_eq!(s.info[reward::INFO_APPROACH], o[14]);
     // Backing away at the box's speed leaves the same approach speed: the arm's motion cancels.
     let o = e.step(&[0.0, -1.0, 0.0]).unwrap().obs.observation;
     assert!(

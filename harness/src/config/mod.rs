@@ -428,6 +428,17 @@ pub struct RewardConfig {
     /// on the robot), so that an agent that sees only the head learns to keep the whole arm clear.
     #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub privileged_d_obs: bool,
+    /// Look-ahead for a moving obstacle (s; 0 = the paper's `R_obs`): `R_obs` is evaluated on
+    /// `d_obs − approach_lead_s · max(0, v_a)`, `v_a` the obstacle's own approach speed towards
+    /// the TCP (m/s, info column `obstacle_approach`), the clearance it would leave this much
+    /// later if it kept coming, so a narrow margin `d_robs_m` still gives a walking person room
+    /// in proportion to its speed, and a standing obstacle none.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub approach_lead_s: f64,
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
 }
 
 impl Default for RewardConfig {
@@ -440,6 +451,7 @@ impl Default for RewardConfig {
             w_dtr: 20.0,
             w_contact: 0.0,
             privileged_d_obs: false,
+            approach_lead_s: 0.0,
         }
     }
 }
@@ -834,6 +846,7 @@ impl EnvConfig {
         pos("reward.log_eps_m", w.log_eps_m)?;
         nonneg("reward.w_dtr", w.w_dtr)?;
         nonneg("reward.w_contact", w.w_contact)?;
+        nonneg("reward.approach_lead_s", w.approach_lead_s)?;
         if let Some(s) = self.termination.success_m {
             pos("termination.success_m", s)?;
         }

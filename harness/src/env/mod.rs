@@ -422,6 +422,7 @@ impl<B: Backend> ReachAvoidEnv<B> {
             ep.start_f32[0],
             ep.start_f32[1],
             ep.start_f32[2],
+            self.record.obstacle_approach_mps as f32,
         ]
     }
 

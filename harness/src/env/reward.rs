@@ -6,13 +6,23 @@
 use crate::config::{RewardConfig, RewardKind, TerminationConfig};
 
 /// Names of the info columns, in order.
-pub const INFO_NAMES: [&str; 5] = ["d_obs", "contact", "start_x", "start_y", "start_z"];
+pub const INFO_NAMES: [&str; 6] = [
+    "d_obs",
+    "contact",
+    "start_x",
+    "start_y",
+    "start_z",
+    "obstacle_approach",
+];
 /// Column of `d_obs` (m).
 pub const INFO_D_OBS: usize = 0;
 /// Column of the contact flag `c` (0 or 1).
 pub const INFO_CONTACT: usize = 1;
 /// First of the three columns holding the episode's start TCP position (m).
 pub const INFO_START: usize = 2;
+/// Column of the nearest obstacle's own approach speed towards the TCP (m/s, positive closing
+/// in; 0 for a standing obstacle whatever the arm does).
+pub const INFO_APPROACH: usize = 5;
 /// Number of info columns.
 pub const INFO_DIM: usize = INFO_NAMES.len();
 
@@ -42,9 +52,12 @@ pub fn d_tr(s: &[f32], g: &[f32], a: &[f32]) -> f32 {
     (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt() / nu
 }
 
-/// `R_obs` of the paper: 0 beyond `d_robs`, else `clip(log(d_obs + ε) · w_obs, −∞, 0)`.
+/// `R_obs` of the paper: 0 beyond `d_robs`, else `clip(log(d_obs + ε) · w_obs, −∞, 0)`, with
+/// `d_obs` first reduced by the distance an approaching obstacle closes in `approach_lead_s`
+/// (`approach_mps`, m/s; 0 with the paper's look-ahead of 0), floored at 0.
 #[inline]
-pub fn r_obs(cfg: &RewardConfig, d_obs: f32) -> f32 {
+pub fn r_obs(cfg: &RewardConfig, d_obs: f32, approach_mps: f32) -> f32 {
+    let d_obs = (d_obs - cfg.approach_lead_s as f32 * approach_mps.max(0.0)).max(0.0);
     if d_obs > cfg.d_robs_m as f32 {
         0.0
     } else {
@@ -67,9 +80,9 @@ pub fn compute_reward(
         let mut v = -dist3(a, g);
         let line = || -(cfg.w_dtr as f32) * d_tr(&inf[INFO_START..INFO_START + 3], g, a);
         v += match cfg.kind {
-            RewardKind::Dobs => r_obs(cfg, inf[INFO_D_OBS]),
+            RewardKind::Dobs => r_obs(cfg, inf[INFO_D_OBS], inf[INFO_APPROACH]),
             RewardKind::Dtr => line(),
-            RewardKind::Combined => r_obs(cfg, inf[INFO_D_OBS]) + line(),
+            RewardKind::Combined => r_obs(cfg, inf[INFO_D_OBS], inf[INFO_APPROACH]) + line(),
         };
         v -= cfg.w_contact as f32 * inf[INFO_CONTACT];
         *r = v;

@@ -57,7 +57,11 @@ pub fn d_tr(s: &[f32], g: &[f32], a: &[f32]) -> f32 {
 /// (`approach_mps`, m/s; 0 with the paper's look-ahead of 0), floored at 0.
 #[inline]
 pub fn r_obs(cfg: &RewardConfig, d_obs: f32, approach_mps: f32) -> f32 {
-    let d_obs = (d_obs - cfg.approach_lead_s as f32 * approach_mps.max(0.0)).max(0.0);
+    let d_obs = if cfg.approach_lead_s > 0.0 {
+        (d_obs - cfg.approach_lead_s as f32 * approach_mps.max(0.0)).max(0.0)
+    } else {
+        d_obs // the paper's R_obs exactly, whatever the info column holds
+    };
     if d_obs > cfg.d_robs_m as f32 {
         0.0
     } else {

@@ -9,7 +9,7 @@ NARROW (the same episodes with only `rrt_connect`, run at a smaller `rrt_connect
 and prints a Markdown table: per episode class (the oracle succeeds; only the narrow-margin
 planner succeeds; neither), the number of episodes and, per controller, its failures (not
 e < 10 mm without contact) and stuck episodes (e > 50 mm). Episodes are matched by scenario,
-cell and episode index; only the obstacle variant (`with_obstacle` or `as_given`). With
+cell, seed and episode index; only the obstacle variant (`with_obstacle` or `as_given`). With
 `--oracle ORACLE_RUN` the default-margin oracle's rows come from that run instead (the same
 episodes; RUN's other episodes are left out), so the controllers of RUN need not have been run
 beside it. Standard library only.
@@ -29,7 +29,7 @@ STUCK_M = 0.050
 
 
 def episodes(run):
-    """(scenario, cell, episode) → controller → row, over every episodes.csv under `run`."""
+    """(scenario, cell, seed, episode) → controller → row, over every episodes.csv under `run`."""
     found = defaultdict(dict)
     files = sorted(Path(run).glob("*/cell-*/seed-*/episodes.csv"))
     if not files:
@@ -62,8 +62,9 @@ def main():
             rows[ORACLE] = oracle[key][ORACLE]
     narrow = episodes(args.narrow) if args.narrow else {}
 
-    classes = ["oracle succeeds", "only the narrow-margin planner succeeds", "neither succeeds"]
-    if not args.narrow:
+    if args.narrow:
+        classes = ["oracle succeeds", "only the narrow-margin planner succeeds", "neither succeeds"]
+    else:
         classes = ["oracle succeeds", "oracle fails"]
     count = defaultdict(int)
     fails = defaultdict(int)

@@ -6,8 +6,8 @@
 //! sensor head's Agent#1: the head read as the arm's distance (`head_distance = "arm"`), with the
 //! paper's reading (the smallest range) as the control. And the suites' Agent#2, chosen for
 //! settling at goals beside an obstacle, against the committed Agent#2 that circles them. And the
-//! observation change behind the suites' ground-truth Agent#1 (the obstacle's extent): an agent
-//! trained without it drives the same beside one that reads it.
+//! observation change behind the suites' ground-truth Agent#1 (the obstacle's extent, and the
+//! approach speed): an agent trained without them drives the same beside one that reads them.
 
 mod common;
 use common::harness;
@@ -193,11 +193,12 @@ const CIRCLING_SUITE: usize = 3;
 const CIRCLING_COMMITTED: usize = 8;
 
 #[test]
-fn an_agent_trained_without_the_obstacle_extent_drives_the_same_beside_one_that_reads_it() {
+fn an_agent_trained_without_the_obstacle_extent_or_approach_drives_the_same_beside_one_that_reads_them(
+) {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().to_str().unwrap();
-    let eval = |name: &str, extra: &str| {
-        harness(&[
+    let eval = |name: &str, extras: &[&str]| {
+        let mut args = vec![
             "eval",
             "scenarios/validation/static.toml",
             "--out",
@@ -213,20 +214,40 @@ fn an_agent_trained_without_the_obstacle_extent_drives_the_same_beside_one_that_
             "eval.without_obstacle=false",
             "-s",
             r#"sweep.zip.source={"env.observation.d_obs_source"=["ground_truth"]}"#,
-            "-s",
-            extra,
-        ])
+        ];
+        for e in extras {
+            args.extend(["-s", *e]);
+        }
+        harness(&args)
     };
-    let (code, _, err) = eval("off", "env.observation.obstacle_extent=false");
-    assert_eq!(code, 0, "{err}");
-    let (code, _, err) = eval("on", "env.observation.obstacle_extent=true");
+    let off = [
+        "env.observation.obstacle_extent=false",
+        "env.observation.obstacle_approach=false",
+    ];
+    let (code, _, err) = eval("off", &off);
     assert_eq!(code, 0, "{err}");
     let off = common::episodes(&tmp.path().join("off"));
-    let on = common::episodes(&tmp.path().join("on"));
     assert_eq!(off.len(), 1);
-    assert_eq!(off, on, "Agent#2 reads the observation without the extent");
+    for (name, extent, approach) in [
+        ("extent", true, false),
+        ("approach", false, true),
+        ("both", true, true),
+    ] {
+        let e = format!("env.observation.obstacle_extent={extent}");
+        let a = format!("env.observation.obstacle_approach={approach}");
+        let (code, _, err) = eval(name, &[&e, &a]);
+        assert_eq!(code, 0, "{name}: {err}");
+        let on = common::episodes(&tmp.path().join(name));
+        assert_eq!(off, on, "Agent#2 reads the observation without the {name}");
+    }
     // Control: any other extra is not stripped; the actor's input count is refused by name.
-    let (code, _, err) = eval("approach", "env.observation.obstacle_approach=true");
+    let (code, _, err) = eval(
+        "gradient",
+        &[
+            "env.observation.obstacle_extent=false",
+            "env.observation.clearance_gradient=true",
+        ],
+    );
     assert_ne!(code, 0);
     assert!(err.contains("takes 17 inputs"), "{err}");
 }

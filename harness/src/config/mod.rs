@@ -640,6 +640,21 @@ impl ObservationLayout {
         l
     }
 
+    /// The entries an agent trained without them can be fed an observation without, each a
+    /// contiguous range: the approach speed with the obstacle's extent after it, the extent
+    /// alone, the approach speed alone (whichever are enabled). Agent#2 trained on the paper's
+    /// observation thus drives beside an Agent#1 that reads them.
+    pub fn droppable_extras(&self) -> Vec<std::ops::Range<usize>> {
+        let approach = self.obstacle_approach.map(|i| i..i + 1);
+        let mut out = Vec::new();
+        if let (Some(a), Some(e)) = (&approach, &self.obstacle_extent) {
+            out.push(a.start..e.end);
+        }
+        out.extend(self.obstacle_extent.clone());
+        out.extend(approach);
+        out
+    }
+
     /// The three values of `part` in `obs`.
     pub fn xyz(obs: &[f32], part: &std::ops::Range<usize>) -> [f32; 3] {
         [obs[part.start], obs[part.start + 1], obs[part.start + 2]]

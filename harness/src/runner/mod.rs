@@ -583,14 +583,18 @@ pub fn build_controller(
         let actor = control::process::load_actor(&path)?;
         let inputs = actor.input_dim();
         let policy = agents::policy::ActorPolicy::new(actor);
-        // An agent trained without the obstacle's extent (Agent#2, which does not look at
-        // obstacles) reads the observation without it.
-        match &agent_layout.obstacle_extent {
-            _ if inputs == obs_dim => Ok(Box::new(policy)),
-            Some(r) if inputs + r.len() == obs_dim => {
-                Ok(Box::new(control::learned::Without::new(policy, r.clone())))
-            }
-            _ => Err(format!(
+        // An agent trained without the obstacle's extent or approach speed (Agent#2, which
+        // does not look at obstacles) reads the observation without them.
+        if inputs == obs_dim {
+            return Ok(Box::new(policy));
+        }
+        match agent_layout
+            .droppable_extras()
+            .into_iter()
+            .find(|r| inputs + r.len() == obs_dim)
+        {
+            Some(r) => Ok(Box::new(control::learned::Without::new(policy, r))),
+            None => Err(format!(
                 "{}: the actor takes {inputs} inputs but env.observation gives {obs_dim}; \
                  evaluate it with the env.observation it was trained with",
                 path.display(),

@@ -642,8 +642,8 @@ impl ObservationLayout {
 
     /// The entries an agent trained without them can be fed an observation without, each a
     /// contiguous range: the approach speed with the obstacle's extent after it, the extent
-    /// alone, the approach speed alone (whichever are enabled). Agent#2 trained on the paper's
-    /// observation thus drives beside an Agent#1 that reads them.
+    /// alone, the approach speed alone (whichever are enabled). An Agent#2 trained without them
+    /// thus drives beside an Agent#1 that reads them.
     pub fn droppable_extras(&self) -> Vec<std::ops::Range<usize>> {
         let approach = self.obstacle_approach.map(|i| i..i + 1);
         let mut out = Vec::new();

@@ -8,6 +8,8 @@
 //! settling at goals beside an obstacle, against the committed Agent#2 that circles them. And the
 //! observation change behind the suites' ground-truth Agent#1 (the obstacle's extent, and the
 //! approach speed): an agent trained without them drives the same beside one that reads them.
+//! And its training change: R_obs charged on the clearance an approaching obstacle leaves a
+//! moment later, with the margin charged on the clearance now as the control.
 
 mod common;
 use common::harness;
@@ -191,6 +193,40 @@ fn the_suites_agent2_settles_at_goals_beside_an_obstacle_where_the_committed_one
 const CIRCLING_SUITE: usize = 3;
 /// The fewest circling episodes (of 600) the committed Agent#2 must have.
 const CIRCLING_COMMITTED: usize = 8;
+
+#[test]
+fn an_avoider_charged_on_the_clearance_ahead_keeps_clear_of_the_walking_person_and_one_charged_on_the_clearance_now_does_not(
+) {
+    let stats = sweep("scenarios/experiments/lead-learning.toml");
+    let contacts = |c: &str| {
+        let g = stats
+            .iter()
+            .find(|g| g.key.controller == c)
+            .unwrap_or_else(|| panic!("no {c} in the summary"));
+        (g.collisions, g.episodes)
+    };
+    let lead = contacts("two_agent:avoid_lead,reach");
+    let control = contacts("two_agent:avoid_narrow,reach");
+    eprintln!("contacts: clearance 0.1 s ahead {lead:?}, clearance now {control:?}");
+    assert!(
+        lead.0 * 1000 <= lead.1 * THRESHOLD_LEAD_PERMILLE,
+        "charged on the clearance ahead: {lead:?}"
+    );
+    assert!(
+        control.0 * 1000 >= control.1 * THRESHOLD_NOW_PERMILLE,
+        "the control kept clear too: {control:?} (the test separates nothing)"
+    );
+}
+
+// Measured (scenarios/experiments/lead-learning.toml, two training seeds pooled, 2026-12-21):
+// 0 of 200 with the look-ahead, 10 of 200 (8 and 2) without; seeds 2 and 3 gave 0 against 1,
+// and without the approach speed observed the look-ahead separated nothing (the file's
+// header). The bounds leave room for another CPU's floating-point path.
+
+/// The most contacts (‰ of episodes) the look-ahead avoider may have.
+const THRESHOLD_LEAD_PERMILLE: usize = 10;
+/// The fewest contacts (‰ of episodes) the control must have.
+const THRESHOLD_NOW_PERMILLE: usize = 25;
 
 #[test]
 fn an_agent_trained_without_the_obstacle_extent_or_approach_drives_the_same_beside_one_that_reads_them(

@@ -32,10 +32,9 @@ fn sweep(scenario: &str) -> Vec<GroupStats> {
     harness::report::summarize(&tmp.path().join("s")).unwrap()
 }
 
-#[test]
-fn an_avoider_trained_on_the_walking_person_keeps_clear_of_it_and_one_trained_on_a_standing_box_does_not(
-) {
-    let stats = sweep("scenarios/experiments/walking-learning.toml");
+/// Asserts that the learned system touches in at most its bound (‰ of its episodes) and the
+/// control in at least its bound, so the change, not the test's setting, keeps the arm clear.
+fn assert_separates(stats: &[GroupStats], learned: (&str, usize), control: (&str, usize)) {
     let contacts = |c: &str| {
         let g = stats
             .iter()
@@ -43,16 +42,24 @@ fn an_avoider_trained_on_the_walking_person_keeps_clear_of_it_and_one_trained_on
             .unwrap_or_else(|| panic!("no {c} in the summary"));
         (g.collisions, g.episodes)
     };
-    let walk = contacts("two_agent:avoid_walk,reach");
-    let control = contacts("two_agent:avoid_static,reach");
-    eprintln!("contacts: walking-trained {walk:?}, standing-box-trained {control:?}");
+    let (l, c) = (contacts(learned.0), contacts(control.0));
+    eprintln!("contacts: {} {l:?}, control {} {c:?}", learned.0, control.0);
+    assert!(l.0 * 1000 <= l.1 * learned.1, "{}: {l:?}", learned.0);
     assert!(
-        walk.0 * 100 <= walk.1 * THRESHOLD_WALK,
-        "trained on the walking person: {walk:?}"
+        c.0 * 1000 >= c.1 * control.1,
+        "the control {} kept clear too: {c:?} (the test separates nothing)",
+        control.0
     );
-    assert!(
-        control.0 * 100 >= control.1 * THRESHOLD_CONTROL,
-        "the control kept clear too: {control:?} (the test separates nothing)"
+}
+
+#[test]
+fn an_avoider_trained_on_the_walking_person_keeps_clear_of_it_and_one_trained_on_a_standing_box_does_not(
+) {
+    let stats = sweep("scenarios/experiments/walking-learning.toml");
+    assert_separates(
+        &stats,
+        ("two_agent:avoid_walk,reach", THRESHOLD_WALK_PERMILLE),
+        ("two_agent:avoid_static,reach", THRESHOLD_CONTROL_PERMILLE),
     );
 }
 
@@ -60,10 +67,10 @@ fn an_avoider_trained_on_the_walking_person_keeps_clear_of_it_and_one_trained_on
 // person in training, 15 of 100 without; the committed avoider (5 × 10⁴ steps on the cuboid)
 // touches in 68. The bounds leave room for another CPU's floating-point path.
 
-/// The most contacts (% of episodes) the walking-trained avoider may have.
-const THRESHOLD_WALK: usize = 6;
-/// The fewest contacts (% of episodes) the control must have.
-const THRESHOLD_CONTROL: usize = 10;
+/// The most contacts (‰ of episodes) the walking-trained avoider may have.
+const THRESHOLD_WALK_PERMILLE: usize = 60;
+/// The fewest contacts (‰ of episodes) the control must have.
+const THRESHOLD_CONTROL_PERMILLE: usize = 100;
 
 #[test]
 fn an_avoider_observing_the_head_as_the_arms_distance_arrives_and_one_observing_the_range_does_not()
@@ -198,23 +205,10 @@ const CIRCLING_COMMITTED: usize = 8;
 fn an_avoider_charged_on_the_clearance_ahead_keeps_clear_of_the_walking_person_and_one_charged_on_the_clearance_now_does_not(
 ) {
     let stats = sweep("scenarios/experiments/lead-learning.toml");
-    let contacts = |c: &str| {
-        let g = stats
-            .iter()
-            .find(|g| g.key.controller == c)
-            .unwrap_or_else(|| panic!("no {c} in the summary"));
-        (g.collisions, g.episodes)
-    };
-    let lead = contacts("two_agent:avoid_lead,reach");
-    let control = contacts("two_agent:avoid_narrow,reach");
-    eprintln!("contacts: clearance 0.1 s ahead {lead:?}, clearance now {control:?}");
-    assert!(
-        lead.0 * 1000 <= lead.1 * THRESHOLD_LEAD_PERMILLE,
-        "charged on the clearance ahead: {lead:?}"
-    );
-    assert!(
-        control.0 * 1000 >= control.1 * THRESHOLD_NOW_PERMILLE,
-        "the control kept clear too: {control:?} (the test separates nothing)"
+    assert_separates(
+        &stats,
+        ("two_agent:avoid_lead,reach", THRESHOLD_LEAD_PERMILLE),
+        ("two_agent:avoid_narrow,reach", THRESHOLD_NOW_PERMILLE),
     );
 }
 

@@ -650,6 +650,50 @@ fn the_head_as_arm_distance_reads_the_arms_clearance_of_the_points_the_readings_
 }
 
 #[test]
+fn the_head_memory_keeps_the_points_seen_within_its_time_and_reads_the_arms_distance_to_them() {
+    let mut cfg = EnvConfig::paper();
+    cfg.observation.d_obs_source = DObsSource::SensorHead;
+    cfg.sensor_head = exact_head();
+    cfg.observation.head_distance = HeadDistance::Arm;
+    cfg.observation.head_memory_s = 0.3;
+    let dt = cfg.control.control_dt_s;
+    let mut env = ReachAvoidEnv::new(cfg.clone(), 1).unwrap();
+    let model = load_robot(&RobotConfig::default()).unwrap();
+    let mut obs = env.reset_to(passing_the_pillar()).unwrap();
+    let mut seen: Vec<(u32, [f64; 3])> = Vec::new();
+    let mut remembered = 0;
+    for _ in 0..30 {
+        let r = env.record();
+        let now: Vec<[f64; 3]> = r
+            .head
+            .iter()
+            .filter(|h| h.usable(1.5))
+            .map(|h| h.point_m())
+            .collect();
+        seen.retain(|(t, _)| f64::from(r.t) * dt - f64::from(*t) * dt <= 0.3);
+        seen.extend(now.iter().map(|p| (r.t, *p)));
+        let expected = arm_distance_to_points(&model, &r.q, seen.iter().map(|(_, p)| *p))
+            .map_or(1.5, |(d, _)| d.min(1.5));
+        assert!(
+            (f64::from(obs.observation[9]) - expected).abs() < 1e-6,
+            "step {}: {} against {expected}",
+            r.t,
+            obs.observation[9]
+        );
+        let now_d = arm_distance_to_points(&model, &r.q, now.iter().copied()).map_or(1.5, |n| n.0);
+        remembered += usize::from(expected < now_d - 1e-3);
+        obs = env.step(&[0.0, 1.0, 0.0]).unwrap().obs;
+    }
+    assert!(
+        remembered > 0,
+        "a point seen earlier is closer to the arm than any seen now"
+    );
+    cfg.observation.head_memory_s = -0.1;
+    let e = ReachAvoidEnv::new(cfg, 1).err().unwrap().to_string();
+    assert!(e.contains("observation.head_memory_s"), "{e}");
+}
+
+#[test]
 fn the_distance_of_points_to_the_arm_is_measured_to_the_nearest_collider() {
     let model = load_robot(&RobotConfig::default()).unwrap();
     let q = [0.0; 6];

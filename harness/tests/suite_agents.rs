@@ -9,7 +9,9 @@
 //! observation change behind the suites' ground-truth Agent#1 (the obstacle's extent, and the
 //! approach speed): an agent trained without them drives the same beside one that reads them.
 //! And its training change: R_obs charged on the clearance an approaching obstacle leaves a
-//! moment later, with the margin charged on the clearance now as the control.
+//! moment later, with the margin charged on the clearance now as the control. And the host change
+//! behind the head's cell: the points the head saw in the last 0.3 s kept (`head_memory_s`),
+//! against this frame's points only.
 
 mod common;
 use common::harness;
@@ -280,4 +282,49 @@ fn an_agent_trained_without_the_obstacle_extent_or_approach_drives_the_same_besi
     );
     assert_ne!(code, 0);
     assert!(err.contains("takes 17 inputs"), "{err}");
+}
+
+#[test]
+fn the_head_remembering_what_it_saw_keeps_the_committed_head_agent_off_shapes_it_touches_without() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().to_str().unwrap();
+    let eval = |name: &str, memory_s: &str| {
+        let memory = format!("env.observation.head_memory_s={memory_s}");
+        let (code, _, err) = harness(&[
+            "eval",
+            "scenarios/validation/zoo-random-large.toml",
+            "--out",
+            out,
+            "--name",
+            name,
+            "--no-figures",
+            "-s",
+            "regress=[]",
+            "-s",
+            r#"eval.controllers=["two_agent:avoid_suite,reach_suite"]"#,
+            "-s",
+            "eval.without_obstacle=false",
+            "-s",
+            r#"sweep.zip.source={"env.observation.d_obs_source"=["sensor_head"],"env.observation.head_distance"=["arm"],"agents.avoid_suite.checkpoint"=["../../agents/pretrained/avoid-suite-head-arm.safetensors"]}"#,
+            "-s",
+            &memory,
+        ]);
+        assert_eq!(code, 0, "{name}: {err}");
+        harness::report::summarize(&tmp.path().join(name)).unwrap()
+    };
+    // Measured on these 500 episodes: 27 contacts with 0.3 s of memory, 57 without.
+    let (with, without) = (eval("memory", "0.3"), eval("now", "0"));
+    let contacts = |s: &[GroupStats]| (s[0].collisions, s[0].episodes);
+    eprintln!(
+        "contacts: 0.3 s memory {:?}, this frame only {:?}",
+        contacts(&with),
+        contacts(&without)
+    );
+    assert_eq!(with.len(), 1);
+    assert!(contacts(&with).0 <= 35, "{:?}", contacts(&with));
+    assert!(
+        contacts(&without).0 >= 45,
+        "without memory the head kept clear too: {:?} (the test separates nothing)",
+        contacts(&without)
+    );
 }

@@ -523,6 +523,13 @@ pub struct ObservationConfig {
     /// the smallest range, as the paper); ignored with ground truth.
     #[serde(skip_serializing_if = "is_range")]
     pub head_distance: HeadDistance,
+    /// How long the host keeps the points the head's readings imply (s, base frame; default 0:
+    /// this step's readings only), with `head_distance = "arm"` (ignored otherwise): `d_obs` is
+    /// then the arm's distance to every point seen within this time. A radial ring stops
+    /// seeing a surface once the wrist is beside it, which is when the wrist touches; a point
+    /// seen a moment earlier is still there unless the obstacle moves.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub head_memory_s: f64,
     /// Append `(goal − TCP) / control.max_step_m` (3 values, in steps): goal-relative inputs
     /// resolve millimetres that the raw coordinates (~1 m) bury.
     pub goal_delta: bool,
@@ -786,6 +793,7 @@ impl EnvConfig {
         pos("robot.ik.tol_rot_rad", r.ik.tol_rot_rad)?;
         nonneg("robot.ik.damping", r.ik.damping)?;
         nonneg("robot.ik.rot_weight_m", r.ik.rot_weight_m)?;
+        nonneg("observation.head_memory_s", self.observation.head_memory_s)?;
         let e = &self.episode;
         if e.max_steps == 0 {
             return Err(ConfigError::new("episode.max_steps", "at least 1", 0));

@@ -76,6 +76,9 @@ pub struct ReachAvoidEnv<B: Backend = SimBackend> {
     rng: ChaCha8Rng,
     ep: Option<Running>,
     record: StepRecord,
+    /// Points the head's readings implied this episode (time seen in s, point in m, base
+    /// frame), for `observation.head_memory_s`.
+    head_points: Vec<(f64, [f64; 3])>,
     backend: B,
 }
 
@@ -165,6 +168,7 @@ impl<B: Backend> ReachAvoidEnv<B> {
             rng: ChaCha8Rng::seed_from_u64(seed),
             ep: None,
             record,
+            head_points: Vec::new(),
             backend,
         })
     }
@@ -278,6 +282,7 @@ impl<B: Backend> ReachAvoidEnv<B> {
             done: false,
         });
         let tcp_m: [f64; 3] = st.tcp.translation.vector.into();
+        self.head_points.clear();
         self.record = self.record_of(0, st, tcp_m)?;
         Ok(self.observe())
     }
@@ -285,7 +290,7 @@ impl<B: Backend> ReachAvoidEnv<B> {
     /// The step record of backend state `st`: `d_obs` and the obstacle vector from the
     /// configured source, ground truth kept beside it.
     fn record_of(
-        &self,
+        &mut self,
         t: u32,
         st: BackendState,
         target_m: [f64; 3],
@@ -337,12 +342,18 @@ impl<B: Backend> ReachAvoidEnv<B> {
                 let nearest = match self.cfg.observation.head_distance {
                     HeadDistance::Range => st.head_nearest,
                     HeadDistance::Arm => {
-                        let points = st
-                            .head
-                            .iter()
-                            .flatten()
-                            .filter(|r| r.usable(max))
-                            .map(|r| r.point_m());
+                        let now_s = f64::from(t) * self.cfg.control.control_dt_s;
+                        let memory_s = self.cfg.observation.head_memory_s;
+                        self.head_points
+                            .retain(|(seen_s, _)| now_s - seen_s <= memory_s);
+                        self.head_points.extend(
+                            st.head
+                                .iter()
+                                .flatten()
+                                .filter(|r| r.usable(max))
+                                .map(|r| (now_s, r.point_m())),
+                        );
+                        let points = self.head_points.iter().map(|(_, p)| *p);
                         let tcp = st.tcp.translation.vector;
                         let nearest = arm_pair_to_points(&self.model, &st.q, points);
                         m.nearest_pair = nearest.filter(|n| n.0 > 0.0).map(|n| n.1);

@@ -34,6 +34,44 @@ fn sweep(scenario: &str) -> Vec<GroupStats> {
     harness::report::summarize(&tmp.path().join("s")).unwrap()
 }
 
+/// Evaluates `controller` alone on the validation draw `draw` (`scenarios/validation/<draw>.toml`)
+/// with the obstacle only, the cells given by `zip` and further overrides `extras`, into
+/// `out/name`; the CLI's exit code, stdout and stderr.
+fn eval_validation(
+    out: &std::path::Path,
+    name: &str,
+    draw: &str,
+    controller: &str,
+    zip: &str,
+    extras: &[&str],
+) -> (i32, String, String) {
+    let scenario = format!("scenarios/validation/{draw}.toml");
+    let controllers = format!(r#"eval.controllers=["{controller}"]"#);
+    let zip = format!("sweep.zip.source={zip}");
+    let out = out.to_str().unwrap();
+    let mut args = vec![
+        "eval",
+        &scenario,
+        "--out",
+        out,
+        "--name",
+        name,
+        "--no-figures",
+        "-s",
+        "regress=[]",
+        "-s",
+        &controllers,
+        "-s",
+        "eval.without_obstacle=false",
+        "-s",
+        &zip,
+    ];
+    for e in extras {
+        args.extend(["-s", *e]);
+    }
+    harness(&args)
+}
+
 /// Asserts that the learned system touches in at most its bound (‰ of its episodes) and the
 /// control in at least its bound, so the change, not the test's setting, keeps the arm clear.
 fn assert_separates(stats: &[GroupStats], learned: (&str, usize), control: (&str, usize)) {
@@ -228,29 +266,15 @@ const THRESHOLD_NOW_PERMILLE: usize = 25;
 fn an_agent_trained_without_the_obstacle_extent_or_approach_drives_the_same_beside_one_that_reads_them(
 ) {
     let tmp = tempfile::tempdir().unwrap();
-    let out = tmp.path().to_str().unwrap();
     let eval = |name: &str, extras: &[&str]| {
-        let mut args = vec![
-            "eval",
-            "scenarios/validation/static.toml",
-            "--out",
-            out,
-            "--name",
+        eval_validation(
+            tmp.path(),
             name,
-            "--no-figures",
-            "-s",
-            "regress=[]",
-            "-s",
-            r#"eval.controllers=["agent:reach_suite"]"#,
-            "-s",
-            "eval.without_obstacle=false",
-            "-s",
-            r#"sweep.zip.source={"env.observation.d_obs_source"=["ground_truth"]}"#,
-        ];
-        for e in extras {
-            args.extend(["-s", *e]);
-        }
-        harness(&args)
+            "static",
+            "agent:reach_suite",
+            r#"{"env.observation.d_obs_source"=["ground_truth"]}"#,
+            extras,
+        )
     };
     let off = [
         "env.observation.obstacle_extent=false",
@@ -287,28 +311,16 @@ fn an_agent_trained_without_the_obstacle_extent_or_approach_drives_the_same_besi
 #[test]
 fn the_head_remembering_what_it_saw_keeps_the_committed_head_agent_off_shapes_it_touches_without() {
     let tmp = tempfile::tempdir().unwrap();
-    let out = tmp.path().to_str().unwrap();
     let eval = |name: &str, memory_s: &str| {
         let memory = format!("env.observation.head_memory_s={memory_s}");
-        let (code, _, err) = harness(&[
-            "eval",
-            "scenarios/validation/zoo-random-large.toml",
-            "--out",
-            out,
-            "--name",
+        let (code, _, err) = eval_validation(
+            tmp.path(),
             name,
-            "--no-figures",
-            "-s",
-            "regress=[]",
-            "-s",
-            r#"eval.controllers=["two_agent:avoid_suite,reach_suite"]"#,
-            "-s",
-            "eval.without_obstacle=false",
-            "-s",
-            r#"sweep.zip.source={"env.observation.d_obs_source"=["sensor_head"],"env.observation.head_distance"=["arm"],"agents.avoid_suite.checkpoint"=["../../agents/pretrained/avoid-suite-head-arm.safetensors"]}"#,
-            "-s",
-            &memory,
-        ]);
+            "zoo-random-large",
+            "two_agent:avoid_suite,reach_suite",
+            r#"{"env.observation.d_obs_source"=["sensor_head"],"env.observation.head_distance"=["arm"],"agents.avoid_suite.checkpoint"=["../../agents/pretrained/avoid-suite-head-arm.safetensors"]}"#,
+            &[&memory],
+        );
         assert_eq!(code, 0, "{name}: {err}");
         harness::report::summarize(&tmp.path().join(name)).unwrap()
     };

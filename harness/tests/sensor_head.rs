@@ -613,12 +613,18 @@ fn a_ring_on_an_unknown_link_or_without_the_arm_is_refused_naming_the_ring() {
     assert!(e.contains("sensor_head.rings[0].link"), "{e}");
 }
 
-#[test]
-fn the_head_as_arm_distance_reads_the_arms_clearance_of_the_points_the_readings_imply() {
+/// The paper's environment with the exact head read as the arm's distance.
+fn head_as_arm_distance() -> EnvConfig {
     let mut cfg = EnvConfig::paper();
     cfg.observation.d_obs_source = DObsSource::SensorHead;
     cfg.sensor_head = exact_head();
     cfg.observation.head_distance = HeadDistance::Arm;
+    cfg
+}
+
+#[test]
+fn the_head_as_arm_distance_reads_the_arms_clearance_of_the_points_the_readings_imply() {
+    let cfg = head_as_arm_distance();
     let episode = passing_the_pillar();
     let mut env = ReachAvoidEnv::new(cfg, 1).unwrap();
     let model = load_robot(&RobotConfig::default()).unwrap();
@@ -651,10 +657,7 @@ fn the_head_as_arm_distance_reads_the_arms_clearance_of_the_points_the_readings_
 
 #[test]
 fn the_head_memory_keeps_the_points_seen_within_its_time_and_reads_the_arms_distance_to_them() {
-    let mut cfg = EnvConfig::paper();
-    cfg.observation.d_obs_source = DObsSource::SensorHead;
-    cfg.sensor_head = exact_head();
-    cfg.observation.head_distance = HeadDistance::Arm;
+    let mut cfg = head_as_arm_distance();
     cfg.observation.head_memory_s = 0.3;
     let dt = cfg.control.control_dt_s;
     let mut env = ReachAvoidEnv::new(cfg.clone(), 1).unwrap();

@@ -30,6 +30,11 @@ pub struct DecisionConfig {
     /// least this much restarts the stall count.
     #[serde(skip_serializing_if = "is_default")]
     pub stall_progress: f32,
+    /// The stall release fires only while the release distance is below this (m); 0 =
+    /// anywhere. A first policy parked past the obstacle, near the goal, leaves the second a
+    /// clear way; one parked in front of it does not.
+    #[serde(skip_serializing_if = "is_default")]
+    pub stall_within: f32,
 }
 
 /// Whether a setting is at its off value (then not written into frozen configurations).
@@ -45,6 +50,7 @@ impl Default for DecisionConfig {
             release_below: 0.0,
             stall_steps: 0,
             stall_progress: 0.0,
+            stall_within: 0.0,
         }
     }
 }
@@ -168,7 +174,8 @@ impl<A: Policy, B: Policy> DecisionBlock<A, B> {
                 s.idle = 0;
             }
         }
-        s.released = s.idle >= self.cfg.stall_steps;
+        let near = self.cfg.stall_within <= 0.0 || d < self.cfg.stall_within;
+        s.released = s.idle >= self.cfg.stall_steps && near;
         s.released
     }
 }
@@ -282,6 +289,36 @@ mod tests {
             run(&mut db, &[0.5, 0.5, 0.5, 0.5, 0.5]),
             [1.0; 5],
             "off at 0"
+        );
+    }
+
+    #[test]
+    fn a_stalled_first_policy_is_released_only_within_the_stall_distance_of_the_goal() {
+        let cfg = DecisionConfig {
+            stall_steps: 2,
+            stall_progress: 0.01,
+            stall_within: 0.2,
+            ..Default::default()
+        };
+        let r = Release { a: 1, b: 2, len: 1 };
+        let mut db = DecisionBlock::new(cfg, 0, Const(1.0), Const(2.0)).with_release(r);
+        let mut out = [0.0];
+        let mut run = |db: &mut DecisionBlock<Const, Const>, dists: &[f32]| -> Vec<f32> {
+            dists
+                .iter()
+                .map(|d| {
+                    db.act(&[0.1, *d, 0.0], &mut out);
+                    out[0]
+                })
+                .collect()
+        };
+        // Parked 0.4 m from the goal: stalled, but not released.
+        assert_eq!(run(&mut db, &[0.4, 0.4, 0.4, 0.4, 0.4]), [1.0; 5]);
+        db.reset();
+        // Parked 0.15 m from the goal: the second policy takes over after two idle steps.
+        assert_eq!(
+            run(&mut db, &[0.15, 0.15, 0.15, 0.15]),
+            [1.0, 1.0, 2.0, 2.0]
         );
     }
 

@@ -176,6 +176,7 @@ fn decision_settings_are_validated_naming_the_field_and_the_stall_release_is_off
         ("decision.release_below", "-0.1"),
         ("decision.hysteresis", "-0.1"),
         ("decision.stall_progress", "-0.01"),
+        ("decision.stall_within", "-0.2"),
     ] {
         let e = load(&[(field, bad)]).unwrap_err();
         assert_eq!(e.field, field, "{e}");

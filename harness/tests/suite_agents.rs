@@ -11,7 +11,8 @@
 //! And its training change: R_obs charged on the clearance an approaching obstacle leaves a
 //! moment later, with the margin charged on the clearance now as the control. And the host change
 //! behind the head's cell: the points the head saw in the last 0.3 s kept (`head_memory_s`),
-//! against this frame's points only.
+//! against this frame's points only. And the decision rule behind the benchmark's block: a stalled
+//! Agent#1 near the goal handed to Agent#2 (`decision.stall_within`), against the block without it.
 
 mod common;
 use common::harness;
@@ -338,5 +339,45 @@ fn the_head_remembering_what_it_saw_keeps_the_committed_head_agent_off_shapes_it
         contacts(&without).0 >= 45,
         "without memory the head kept clear too: {:?} (the test separates nothing)",
         contacts(&without)
+    );
+}
+
+#[test]
+fn a_stalled_avoider_near_the_goal_hands_over_and_arrives_where_the_block_without_the_release_parks(
+) {
+    let tmp = tempfile::tempdir().unwrap();
+    // Stuck episodes (e > 50 mm) and contacts on the static and zoo-random validation draws (200
+    // episodes), the benchmark's ground-truth system, with the block's stall release or without.
+    let eval = |name: &str, steps: &str| {
+        let steps = format!("decision.stall_steps={steps}");
+        ["static", "zoo-random"]
+            .iter()
+            .map(|draw| {
+                let name = format!("{name}-{draw}");
+                let (code, _, err) = eval_validation(
+                    tmp.path(),
+                    &name,
+                    draw,
+                    "two_agent:avoid_suite,reach_suite",
+                    r#"{"env.observation.d_obs_source"=["ground_truth"]}"#,
+                    &[&steps],
+                );
+                assert_eq!(code, 0, "{name}: {err}");
+                let s = harness::report::summarize(&tmp.path().join(&name)).unwrap();
+                assert_eq!(s.len(), 1);
+                let stuck = s[0].stuck_rate.unwrap() * s[0].episodes as f64;
+                (stuck.round() as usize, s[0].collisions)
+            })
+            .fold((0, 0), |a, b| (a.0 + b.0, a.1 + b.1))
+    };
+    // Measured: with the release 2 stuck (zoo-random 4 and 71 park 0.58 and 0.67 m away, in
+    // front of the obstacle), 0 contacts; without it 4 stuck (static 74 and zoo-random 0 also
+    // park, past the obstacle, 0.12 and 0.17 m from the goal), 0 contacts.
+    let (with, without) = (eval("release", "10"), eval("off", "0"));
+    eprintln!("stuck, contacts: with the stall release {with:?}, without {without:?}");
+    assert!(with.0 <= 2 && with.1 <= without.1, "{with:?}");
+    assert!(
+        without.0 >= 4,
+        "without the release the avoider arrived too: {without:?} (the test separates nothing)"
     );
 }

@@ -845,6 +845,13 @@ fn validate_decision(d: &agents::decision::DecisionConfig) -> Result<(), Invalid
             d.stall_progress,
         ));
     }
+    if !(d.stall_within >= 0.0 && d.stall_within.is_finite()) {
+        return Err(invalid(
+            "decision.stall_within",
+            "a non-negative distance to the goal (m; 0 = anywhere)",
+            d.stall_within,
+        ));
+    }
     Ok(())
 }
 

@@ -13,6 +13,8 @@
 //! behind the head's cell: the points the head saw in the last 0.3 s kept (`head_memory_s`),
 //! against this frame's points only. And the decision rule behind the benchmark's block: a stalled
 //! Agent#1 near the goal handed to Agent#2 (`decision.stall_within`), against the block without it.
+//! And the head layout behind the benchmark's cell 3: a second ring tilted towards the tool,
+//! against the radial ring alone.
 
 mod common;
 use common::harness;
@@ -379,5 +381,39 @@ fn a_stalled_avoider_near_the_goal_hands_over_and_arrives_where_the_block_withou
     assert!(
         without.0 >= 4,
         "without the release the avoider arrived too: {without:?} (the test separates nothing)"
+    );
+}
+
+#[test]
+fn a_second_ring_tilted_towards_the_tool_keeps_the_head_agent_off_low_shapes_the_radial_ring_misses(
+) {
+    let tmp = tempfile::tempdir().unwrap();
+    let eval = |name: &str, rings: &str| {
+        let rings = format!("env.sensor_head.rings={rings}");
+        let (code, _, err) = eval_validation(
+            tmp.path(),
+            name,
+            "zoo-random-large",
+            "two_agent:avoid_suite,reach_suite",
+            r#"{"env.observation.d_obs_source"=["sensor_head"],"env.observation.head_distance"=["arm"],"agents.avoid_suite.checkpoint"=["../../agents/pretrained/avoid-suite-head-arm.safetensors"]}"#,
+            &["env.observation.head_memory_s=0.3", &rings],
+        );
+        assert_eq!(code, 0, "{name}: {err}");
+        let s = harness::report::summarize(&tmp.path().join(name)).unwrap();
+        assert_eq!(s.len(), 1);
+        (s[0].collisions, s[0].episodes)
+    };
+    // Measured on these 500 episodes: 10 contacts with the tilted ring, 27 with the radial ring
+    // alone (the tool coming down on the top of a shape lower than the wrist).
+    let tilted = eval(
+        "tilted",
+        r#"[{link="tcp",count=10,radius_m=0.045,offset_m=-0.05,first_azimuth_deg=18,tilt_deg=60}]"#,
+    );
+    let radial = eval("radial", "[]");
+    eprintln!("contacts: with the tilted ring {tilted:?}, the radial ring alone {radial:?}");
+    assert!(tilted.0 <= 16, "{tilted:?}");
+    assert!(
+        radial.0 >= 22,
+        "the radial ring alone kept clear too: {radial:?} (the test separates nothing)"
     );
 }

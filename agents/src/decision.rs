@@ -249,27 +249,36 @@ mod tests {
         assert_eq!(out[0], 1.0, "farther than the release distance");
     }
 
+    /// A block whose signal is always below the threshold (the first policy acts unless
+    /// released) and whose release distance is `|obs[1] − obs[2]|`, the goal distance.
+    fn stalling_block(cfg: DecisionConfig) -> DecisionBlock<Const, Const> {
+        DecisionBlock::new(cfg, 0, Const(1.0), Const(2.0)).with_release(Release {
+            a: 1,
+            b: 2,
+            len: 1,
+        })
+    }
+
+    /// The policy that acted (1 or 2) at each of the goal distances `dists`.
+    fn run(db: &mut DecisionBlock<Const, Const>, dists: &[f32]) -> Vec<f32> {
+        let mut out = [0.0];
+        dists
+            .iter()
+            .map(|d| {
+                db.act(&[0.1, *d, 0.0], &mut out);
+                out[0]
+            })
+            .collect()
+    }
+
     #[test]
     fn a_first_policy_without_progress_hands_the_rest_of_the_episode_to_the_second() {
-        // Signal always below the threshold (first policy); the release distance is
-        // |obs[1] − obs[2]|, the goal distance.
         let cfg = DecisionConfig {
             stall_steps: 3,
             stall_progress: 0.01,
             ..Default::default()
         };
-        let r = Release { a: 1, b: 2, len: 1 };
-        let mut db = DecisionBlock::new(cfg, 0, Const(1.0), Const(2.0)).with_release(r);
-        let mut out = [0.0];
-        let mut run = |db: &mut DecisionBlock<Const, Const>, dists: &[f32]| -> Vec<f32> {
-            dists
-                .iter()
-                .map(|d| {
-                    db.act(&[0.1, *d, 0.0], &mut out);
-                    out[0]
-                })
-                .collect()
-        };
+        let mut db = stalling_block(cfg);
         // Progress of 2 cm a step keeps the first policy; 5 mm a step does not count, so the
         // third step without progress releases, and the second keeps control even when the
         // distance falls again.
@@ -300,18 +309,7 @@ mod tests {
             stall_within: 0.2,
             ..Default::default()
         };
-        let r = Release { a: 1, b: 2, len: 1 };
-        let mut db = DecisionBlock::new(cfg, 0, Const(1.0), Const(2.0)).with_release(r);
-        let mut out = [0.0];
-        let mut run = |db: &mut DecisionBlock<Const, Const>, dists: &[f32]| -> Vec<f32> {
-            dists
-                .iter()
-                .map(|d| {
-                    db.act(&[0.1, *d, 0.0], &mut out);
-                    out[0]
-                })
-                .collect()
-        };
+        let mut db = stalling_block(cfg);
         // Parked 0.4 m from the goal: stalled, but not released.
         assert_eq!(run(&mut db, &[0.4, 0.4, 0.4, 0.4, 0.4]), [1.0; 5]);
         db.reset();

@@ -75,6 +75,26 @@ fn eval_validation(
     harness(&args)
 }
 
+/// The committed head agent (`avoid-suite-head-arm`, the head read as the arm's distance) on
+/// the 500 large random-shape validation episodes with the overrides `extras`; the run's
+/// statistics.
+fn eval_head_on_large_random_shapes(
+    out: &std::path::Path,
+    name: &str,
+    extras: &[&str],
+) -> Vec<GroupStats> {
+    let (code, _, err) = eval_validation(
+        out,
+        name,
+        "zoo-random-large",
+        "two_agent:avoid_suite,reach_suite",
+        r#"{"env.observation.d_obs_source"=["sensor_head"],"env.observation.head_distance"=["arm"],"agents.avoid_suite.checkpoint"=["../../agents/pretrained/avoid-suite-head-arm.safetensors"]}"#,
+        extras,
+    );
+    assert_eq!(code, 0, "{name}: {err}");
+    harness::report::summarize(&out.join(name)).unwrap()
+}
+
 /// Asserts that the learned system touches in at most its bound (‰ of its episodes) and the
 /// control in at least its bound, so the change, not the test's setting, keeps the arm clear.
 fn assert_separates(stats: &[GroupStats], learned: (&str, usize), control: (&str, usize)) {
@@ -316,16 +336,7 @@ fn the_head_remembering_what_it_saw_keeps_the_committed_head_agent_off_shapes_it
     let tmp = tempfile::tempdir().unwrap();
     let eval = |name: &str, memory_s: &str| {
         let memory = format!("env.observation.head_memory_s={memory_s}");
-        let (code, _, err) = eval_validation(
-            tmp.path(),
-            name,
-            "zoo-random-large",
-            "two_agent:avoid_suite,reach_suite",
-            r#"{"env.observation.d_obs_source"=["sensor_head"],"env.observation.head_distance"=["arm"],"agents.avoid_suite.checkpoint"=["../../agents/pretrained/avoid-suite-head-arm.safetensors"]}"#,
-            &[&memory],
-        );
-        assert_eq!(code, 0, "{name}: {err}");
-        harness::report::summarize(&tmp.path().join(name)).unwrap()
+        eval_head_on_large_random_shapes(tmp.path(), name, &[&memory])
     };
     // Measured on these 500 episodes: 27 contacts with 0.3 s of memory, 57 without.
     let (with, without) = (eval("memory", "0.3"), eval("now", "0"));
@@ -390,16 +401,11 @@ fn a_second_ring_tilted_towards_the_tool_keeps_the_head_agent_off_low_shapes_the
     let tmp = tempfile::tempdir().unwrap();
     let eval = |name: &str, rings: &str| {
         let rings = format!("env.sensor_head.rings={rings}");
-        let (code, _, err) = eval_validation(
+        let s = eval_head_on_large_random_shapes(
             tmp.path(),
             name,
-            "zoo-random-large",
-            "two_agent:avoid_suite,reach_suite",
-            r#"{"env.observation.d_obs_source"=["sensor_head"],"env.observation.head_distance"=["arm"],"agents.avoid_suite.checkpoint"=["../../agents/pretrained/avoid-suite-head-arm.safetensors"]}"#,
             &["env.observation.head_memory_s=0.3", &rings],
         );
-        assert_eq!(code, 0, "{name}: {err}");
-        let s = harness::report::summarize(&tmp.path().join(name)).unwrap();
         assert_eq!(s.len(), 1);
         (s[0].collisions, s[0].episodes)
     };

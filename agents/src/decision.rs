@@ -3,8 +3,8 @@
 //! avoider, Agent#1) acts, otherwise the second (Agent#2). Optional hysteresis: once the avoider
 //! has taken over, it keeps control until the signal exceeds threshold + hysteresis. Optional
 //! stall release: once the first policy has acted for `stall_steps` steps without bringing the
-//! release distance (to the goal) below its best by `stall_progress`, the second policy acts for
-//! the rest of the episode.
+//! release distance (to the goal) below its best by `stall_progress` — and, with `stall_within`,
+//! while that distance is below it — the second policy acts for the rest of the episode.
 
 use serde::{Deserialize, Serialize};
 

@@ -10,7 +10,8 @@ use crate::config::ObservationLayout;
 
 /// The paper's two-agent system: Agent#1 (avoider) below the decision threshold on `d_obs`,
 /// Agent#2 otherwise, and Agent#2 whenever the goal is nearer than `release_below` (or, with
-/// `stall_steps`, for the rest of an episode in which Agent#1 stopped making progress).
+/// `stall_steps`, for the rest of an episode in which Agent#1 stopped making progress, with
+/// `stall_within` only near the goal).
 pub type TwoAgent = DecisionBlock<ActorPolicy, ActorPolicy>;
 
 /// A policy that reads the observation without the entries `skip` (e.g. an agent trained

@@ -14,7 +14,7 @@
 //! against this frame's points only. And the decision rule behind the benchmark's block: a stalled
 //! Agent#1 near the goal handed to Agent#2 (`decision.stall_within`), against the block without it.
 //! And the head layout behind the benchmark's cell 3: a second ring tilted towards the tool,
-//! against the radial ring alone.
+//! against the radial ring alone, and a third tilted away from it, against the first two.
 
 mod common;
 use common::harness;
@@ -76,17 +76,18 @@ fn eval_validation(
 }
 
 /// The committed head agent (`avoid-suite-head-arm`, the head read as the arm's distance) on
-/// the 500 large random-shape validation episodes with the overrides `extras`; the run's
-/// statistics.
-fn eval_head_on_large_random_shapes(
+/// the 500 episodes of the large validation draw `draw` (`zoo-random-large`, `zoo-human-large`)
+/// with the overrides `extras`; the run's statistics.
+fn eval_head_on_large_draw(
     out: &std::path::Path,
     name: &str,
+    draw: &str,
     extras: &[&str],
 ) -> Vec<GroupStats> {
     let (code, _, err) = eval_validation(
         out,
         name,
-        "zoo-random-large",
+        draw,
         "two_agent:avoid_suite,reach_suite",
         r#"{"env.observation.d_obs_source"=["sensor_head"],"env.observation.head_distance"=["arm"],"agents.avoid_suite.checkpoint"=["../../agents/pretrained/avoid-suite-head-arm.safetensors"]}"#,
         extras,
@@ -336,7 +337,7 @@ fn the_head_remembering_what_it_saw_keeps_the_committed_head_agent_off_shapes_it
     let tmp = tempfile::tempdir().unwrap();
     let eval = |name: &str, memory_s: &str| {
         let memory = format!("env.observation.head_memory_s={memory_s}");
-        eval_head_on_large_random_shapes(tmp.path(), name, &[&memory])
+        eval_head_on_large_draw(tmp.path(), name, "zoo-random-large", &[&memory])
     };
     // Measured on these 500 episodes: 27 contacts with 0.3 s of memory, 57 without.
     let (with, without) = (eval("memory", "0.3"), eval("now", "0"));
@@ -401,9 +402,10 @@ fn a_second_ring_tilted_towards_the_tool_keeps_the_head_agent_off_low_shapes_the
     let tmp = tempfile::tempdir().unwrap();
     let eval = |name: &str, rings: &str| {
         let rings = format!("env.sensor_head.rings={rings}");
-        let s = eval_head_on_large_random_shapes(
+        let s = eval_head_on_large_draw(
             tmp.path(),
             name,
+            "zoo-random-large",
             &["env.observation.head_memory_s=0.3", &rings],
         );
         assert_eq!(s.len(), 1);
@@ -421,5 +423,36 @@ fn a_second_ring_tilted_towards_the_tool_keeps_the_head_agent_off_low_shapes_the
     assert!(
         radial.0 >= 22,
         "the radial ring alone kept clear too: {radial:?} (the test separates nothing)"
+    );
+}
+
+#[test]
+fn a_third_ring_tilted_away_from_the_tool_keeps_the_head_agent_off_the_walking_persons_torso() {
+    let tmp = tempfile::tempdir().unwrap();
+    let down =
+        r#"{link="tcp",count=10,radius_m=0.045,offset_m=-0.05,first_azimuth_deg=18,tilt_deg=60}"#;
+    let up =
+        r#"{link="tcp",count=10,radius_m=0.045,offset_m=-0.05,first_azimuth_deg=0,tilt_deg=-45}"#;
+    let eval = |name: &str, rings: &str| {
+        let rings = format!("env.sensor_head.rings={rings}");
+        let s = eval_head_on_large_draw(
+            tmp.path(),
+            name,
+            "zoo-human-large",
+            &["env.observation.head_memory_s=0.3", &rings],
+        );
+        assert_eq!(s.len(), 1);
+        (s[0].collisions, s[0].episodes)
+    };
+    // Measured on these 500 episodes: 3 contacts with the ring tilted away from the tool beside
+    // the one tilted towards it, 14 with the latter alone (the person's torso above the wrist,
+    // which rings at or below the wrist's plane look under).
+    let three = eval("three", &format!("[{down},{up}]"));
+    let two = eval("two", &format!("[{down}]"));
+    eprintln!("contacts: three rings {three:?}, without the one tilted away {two:?}");
+    assert!(three.0 <= 7, "{three:?}");
+    assert!(
+        two.0 >= 10,
+        "without the ring tilted away the head kept clear too: {two:?} (the test separates nothing)"
     );
 }

@@ -96,6 +96,25 @@ fn eval_head_on_large_draw(
     harness::report::summarize(&out.join(name)).unwrap()
 }
 
+/// The committed head agent with the host's 0.3 s memory and the head's further `rings` (a TOML
+/// array) on the 500 episodes of the large validation draw `draw`; its contacts and episodes.
+fn head_contacts_with_rings(
+    out: &std::path::Path,
+    name: &str,
+    draw: &str,
+    rings: &str,
+) -> (usize, usize) {
+    let rings = format!("env.sensor_head.rings={rings}");
+    let s = eval_head_on_large_draw(
+        out,
+        name,
+        draw,
+        &["env.observation.head_memory_s=0.3", &rings],
+    );
+    assert_eq!(s.len(), 1);
+    (s[0].collisions, s[0].episodes)
+}
+
 /// Asserts that the learned system touches in at most its bound (‰ of its episodes) and the
 /// control in at least its bound, so the change, not the test's setting, keeps the arm clear.
 fn assert_separates(stats: &[GroupStats], learned: (&str, usize), control: (&str, usize)) {
@@ -401,15 +420,7 @@ fn a_second_ring_tilted_towards_the_tool_keeps_the_head_agent_off_low_shapes_the
 ) {
     let tmp = tempfile::tempdir().unwrap();
     let eval = |name: &str, rings: &str| {
-        let rings = format!("env.sensor_head.rings={rings}");
-        let s = eval_head_on_large_draw(
-            tmp.path(),
-            name,
-            "zoo-random-large",
-            &["env.observation.head_memory_s=0.3", &rings],
-        );
-        assert_eq!(s.len(), 1);
-        (s[0].collisions, s[0].episodes)
+        head_contacts_with_rings(tmp.path(), name, "zoo-random-large", rings)
     };
     // Measured on these 500 episodes: 10 contacts with the tilted ring, 27 with the radial ring
     // alone (the tool coming down on the top of a shape lower than the wrist).
@@ -434,15 +445,7 @@ fn a_third_ring_tilted_away_from_the_tool_keeps_the_head_agent_off_the_walking_p
     let up =
         r#"{link="tcp",count=10,radius_m=0.045,offset_m=-0.05,first_azimuth_deg=0,tilt_deg=-45}"#;
     let eval = |name: &str, rings: &str| {
-        let rings = format!("env.sensor_head.rings={rings}");
-        let s = eval_head_on_large_draw(
-            tmp.path(),
-            name,
-            "zoo-human-large",
-            &["env.observation.head_memory_s=0.3", &rings],
-        );
-        assert_eq!(s.len(), 1);
-        (s[0].collisions, s[0].episodes)
+        head_contacts_with_rings(tmp.path(), name, "zoo-human-large", rings)
     };
     // Measured on these 500 episodes: 3 contacts with the ring tilted away from the tool beside
     // the one tilted towards it, 14 with the latter alone (the person's torso above the wrist,

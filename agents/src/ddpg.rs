@@ -139,6 +139,13 @@ impl Ddpg {
         (actor, critic)
     }
 
+    /// Sets both optimizers' learning rates to `scale` times the configured ones (a schedule;
+    /// 1 restores them exactly).
+    pub fn set_lr_scale(&mut self, scale: f32) {
+        self.actor_opt.cfg.lr = self.cfg.actor_adam.lr * scale;
+        self.critic_opt.cfg.lr = self.cfg.critic_adam.lr * scale;
+    }
+
     /// Wraps given networks (e.g. from a checkpoint); targets start as copies.
     pub fn from_networks(cfg: DdpgConfig, actor: Mlp, critic: Mlp) -> Self {
         let obs_dim = actor.input_dim();

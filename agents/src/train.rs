@@ -40,6 +40,15 @@ pub struct TrainConfig {
     pub her: HerConfig,
     /// Exploration noise.
     pub noise: NoiseConfig,
+    /// Both learning rates at the last step as a share of `ddpg.*_adam.lr`, reached linearly
+    /// from the first update (1 = constant, the paper's; 0 = decayed to nothing): a run that
+    /// settles instead of wandering between policies to its last step.
+    #[serde(skip_serializing_if = "is_one")]
+    pub lr_final_share: f32,
+}
+
+fn is_one(x: &f32) -> bool {
+    *x == 1.0
 }
 
 impl Default for TrainConfig {
@@ -56,6 +65,7 @@ impl Default for TrainConfig {
             ddpg: DdpgConfig::default(),
             her: HerConfig::default(),
             noise: NoiseConfig::default(),
+            lr_final_share: 1.0,
         }
     }
 }
@@ -196,6 +206,8 @@ pub struct TrainProgress<'a> {
     /// The deterministic evaluation run at this step (every `eval_every` steps), if any: what
     /// a pruner reads as the run's intermediate value.
     pub eval: Option<&'a EvalMetrics>,
+    /// The learner as it stands after `step` steps: what a checkpoint of this step would hold.
+    pub learner: &'a Ddpg,
 }
 
 /// What a [`train_observed`] observer wants next.
@@ -292,6 +304,12 @@ pub fn train_from<E: GoalEnv + ?Sized, V: GoalEnv + ?Sized>(
             what: "must be at least 1".into(),
         });
     }
+    if !(0.0..=1.0).contains(&cfg.lr_final_share) {
+        return Err(TrainError::Config {
+            field: "lr_final_share",
+            what: format!("must be in [0, 1], not {}", cfg.lr_final_share),
+        });
+    }
     let spec = env.spec();
     let s = seed.to_string();
     let mut init_rng = ChaCha8Rng::seed_from_u64(derive_seed(&[&s, "init"]));
@@ -355,6 +373,9 @@ pub fn train_from<E: GoalEnv + ?Sized, V: GoalEnv + ?Sized>(
         }
         // Lines 25–35: update from HER-relabelled minibatches (lines 21–24 happen at sample time).
         if step > cfg.learning_starts && step % cfg.train_freq == 0 && buffer.sampleable() > 0 {
+            let done = (step - cfg.learning_starts) as f32
+                / (cfg.total_steps - cfg.learning_starts).max(1) as f32;
+            ddpg.set_lr_scale(1.0 - (1.0 - cfg.lr_final_share) * done);
             for _ in 0..cfg.gradient_steps {
                 buffer.sample(cfg.batch_size, &*env, &mut sample_rng, &mut batch)?;
                 let UpdateStats {
@@ -410,6 +431,7 @@ pub fn train_from<E: GoalEnv + ?Sized, V: GoalEnv + ?Sized>(
                 last_finals: &last_finals,
                 interval_closed: closed,
                 eval: evals.last().filter(|_| evaluated),
+                learner: &ddpg,
             });
             if flow == Flow::Stop && step < cfg.total_steps {
                 return Ok(TrainResult {

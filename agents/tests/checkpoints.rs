@@ -235,3 +235,50 @@ fn a_warm_start_begins_from_the_given_networks_and_refuses_other_widths() {
         "{err}"
     );
 }
+
+#[test]
+fn learning_rates_decayed_to_nothing_move_the_last_steps_networks_less_and_a_share_outside_0_1_is_refused(
+) {
+    use agents::train::{train_observed, Flow};
+    // How far the actor moves over the last 100 steps of a run with `share`.
+    let drift = |share: f32| {
+        let cfg = TrainConfig {
+            lr_final_share: share,
+            ..small()
+        };
+        let mut at_500 = Vec::new();
+        let r = train_observed(
+            &mut PointEnv::new(1),
+            &mut PointEnv::new(2),
+            &cfg,
+            11,
+            &mut |p| {
+                if p.step == 500 {
+                    at_500 = p.learner.actor.params.clone();
+                }
+                Flow::Continue
+            },
+        )
+        .unwrap();
+        let sq: f32 = at_500
+            .iter()
+            .zip(&r.ddpg.actor.params)
+            .map(|(a, b)| (a - b) * (a - b))
+            .sum();
+        sq.sqrt()
+    };
+    let (constant, decayed) = (drift(1.0), drift(0.0));
+    assert!(constant > 0.0, "the constant rate still learns");
+    assert!(
+        decayed < 0.3 * constant,
+        "rates at 17 % down to 0 over the last 100 steps: {decayed} against {constant}"
+    );
+    for bad in [-0.1, 1.5, f32::NAN] {
+        let cfg = TrainConfig {
+            lr_final_share: bad,
+            ..small()
+        };
+        let e = train(&mut PointEnv::new(1), &mut PointEnv::new(2), &cfg, 11).unwrap_err();
+        assert!(e.to_string().contains("lr_final_share"), "{e}");
+    }
+}

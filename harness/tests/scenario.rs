@@ -224,3 +224,16 @@ fn a_warm_start_must_name_an_existing_file_and_an_agent_that_is_trained() {
     .unwrap_err();
     assert_eq!(e.field, "agents[0].warm_start", "{e}");
 }
+
+#[test]
+fn a_learning_rate_share_outside_0_1_is_refused_naming_the_agent_s_field() {
+    let f = files("lr-share");
+    assert!(load_with(&f, &[("agents.a.train.lr_final_share", "0.0")]).is_ok());
+    for bad in ["1.5", "-0.1"] {
+        let e = load_with(&f, &[("agents.a.train.lr_final_share", bad)]).unwrap_err();
+        assert!(
+            e.field.contains("agents[0].train.lr_final_share"),
+            "{bad}: {e}"
+        );
+    }
+}

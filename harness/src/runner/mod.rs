@@ -407,6 +407,50 @@ enum Trained {
     Pruned,
 }
 
+/// Where [`AgentSpec::keep_checkpoints`](scenario::AgentSpec::keep_checkpoints) puts the
+/// networks of `agent` after `step` training steps.
+pub fn intermediate_checkpoint_path(dir: &Path, agent: &str, step: u64) -> PathBuf {
+    dir.join("checkpoints")
+        .join(format!("agent-{agent}-step-{step}.safetensors"))
+}
+
+/// Writes `ddpg`'s actor and critic to `path` with the manifest of `job`'s agent `spec`.
+fn save_checkpoint(
+    path: &Path,
+    job: &Job,
+    spec: &scenario::AgentSpec,
+    train_seed: u64,
+    ddpg: &agents::ddpg::Ddpg,
+    steps: u64,
+    metrics: serde_json::Value,
+) -> Result<(), String> {
+    let manifest = agents::checkpoint::Manifest {
+        format_version: agents::checkpoint::FORMAT_VERSION,
+        networks: vec![
+            ("actor".into(), ddpg.actor.spec().clone()),
+            ("critic".into(), ddpg.critic.spec().clone()),
+        ],
+        config: serde_json::json!({
+            "scenario": job.scenario.name,
+            "cell": job.cell.label,
+            "agent": spec.name,
+            "env": spec.env,
+            "train": spec.train,
+            "train_episodes": spec.train_episodes,
+            "git_commit": provenance::provenance().git_commit,
+        }),
+        seed: train_seed,
+        steps,
+        metrics,
+    };
+    agents::checkpoint::save(
+        path,
+        &[("actor", &ddpg.actor), ("critic", &ddpg.critic)],
+        &manifest,
+    )
+    .map_err(|e| e.to_string())
+}
+
 fn run_train(job: &Job, agent: &str, progress: &dyn Progress) -> Result<Trained, String> {
     let spec = job
         .scenario
@@ -442,6 +486,7 @@ fn run_train(job: &Job, agent: &str, progress: &dyn Progress) -> Result<Trained,
     let mut last_row = (0u64, 0.0f64);
     let mut rows: Vec<ProgressRow> = Vec::new();
     let mut write_error = None;
+    let mut checkpoint_error = None;
     let name = job.name();
     let mut observe = |p: &agents::train::TrainProgress| {
         let wall_s = t0.elapsed().as_secs_f64();
@@ -449,6 +494,18 @@ fn run_train(job: &Job, agent: &str, progress: &dyn Progress) -> Result<Trained,
             Some(e) if progress.prune(job, agent, e) => agents::train::Flow::Stop,
             _ => agents::train::Flow::Continue,
         };
+        if let (true, Some(e), None) = (spec.keep_checkpoints, p.eval, &checkpoint_error) {
+            checkpoint_error = save_checkpoint(
+                &intermediate_checkpoint_path(&job.dir, agent, p.step),
+                job,
+                spec,
+                train_seed,
+                p.learner,
+                p.step,
+                serde_json::json!({ "eval": e }),
+            )
+            .err();
+        }
         if let (true, Some(iv)) = (p.interval_closed, p.last_interval) {
             let steps_per_s = (iv.step - last_row.0) as f64 / (wall_s - last_row.1).max(1e-9);
             last_row = (iv.step, wall_s);
@@ -491,6 +548,9 @@ fn run_train(job: &Job, agent: &str, progress: &dyn Progress) -> Result<Trained,
     if let Some(e) = write_error {
         return Err(e.to_string());
     }
+    if let Some(e) = checkpoint_error {
+        return Err(e);
+    }
     let mut metrics = serde_json::json!({ "intervals": r.intervals, "evals": r.evals });
     if r.stopped {
         metrics["pruned_at_step"] = r.steps.into();
@@ -498,31 +558,15 @@ fn run_train(job: &Job, agent: &str, progress: &dyn Progress) -> Result<Trained,
             .map_err(|e| e.to_string())?;
         return Ok(Trained::Pruned);
     }
-    let manifest = agents::checkpoint::Manifest {
-        format_version: agents::checkpoint::FORMAT_VERSION,
-        networks: vec![
-            ("actor".into(), r.ddpg.actor.spec().clone()),
-            ("critic".into(), r.ddpg.critic.spec().clone()),
-        ],
-        config: serde_json::json!({
-            "scenario": job.scenario.name,
-            "cell": job.cell.label,
-            "agent": agent,
-            "env": spec.env,
-            "train": spec.train,
-            "train_episodes": spec.train_episodes,
-            "git_commit": provenance::provenance().git_commit,
-        }),
-        seed: train_seed,
-        steps: r.steps,
-        metrics: metrics.clone(),
-    };
-    agents::checkpoint::save(
+    save_checkpoint(
         &checkpoint_path(&job.dir, agent),
-        &[("actor", &r.ddpg.actor), ("critic", &r.ddpg.critic)],
-        &manifest,
-    )
-    .map_err(|e| e.to_string())?;
+        job,
+        spec,
+        train_seed,
+        &r.ddpg,
+        r.steps,
+        metrics.clone(),
+    )?;
     write_json(&job.dir.join(format!("train-{agent}.json")), &metrics)
         .map_err(|e| e.to_string())?;
     Ok(Trained::Done)
@@ -1078,5 +1122,70 @@ mod tests {
         let events = events.into_inner().unwrap_or_default();
         let want: Vec<_> = (0..3).flat_map(|k| [("start", k), ("end", k)]).collect();
         assert_eq!(events, want, "one job at a time on one thread");
+    }
+
+    /// A sweep display that shows nothing.
+    struct Quiet;
+    impl Progress for Quiet {
+        fn job_done(&self, _: usize, _: usize, _: &str, _: &str) {}
+        fn job_status(&self, _: &str, _: &str) {}
+        fn status_every(&self) -> std::time::Duration {
+            std::time::Duration::from_secs(3600)
+        }
+    }
+
+    /// Trains the tiny agent of `file` for `steps` steps into `out/name`; its job folder.
+    fn train_tiny(file: &Path, out: &Path, name: &str, steps: i64) -> PathBuf {
+        let over = [(
+            "agents.reach.train.total_steps".to_string(),
+            toml::Value::Integer(steps),
+        )];
+        let jobs = plan(&[file.to_path_buf()], &over, out, name).expect("plan");
+        run(&jobs, 1, &Quiet).expect("run");
+        let train = jobs
+            .iter()
+            .find(|j| matches!(j.kind, JobKind::Train { .. }));
+        train.expect("a train job").dir.clone()
+    }
+
+    #[test]
+    fn a_checkpoint_kept_at_an_evaluation_holds_the_networks_a_run_stopped_there_ends_with() {
+        let tmp = tempfile::tempdir().expect("temp dir");
+        let file = tmp.path().join("keep.toml");
+        std::fs::write(
+            &file,
+            r#"schema = 1
+name = "keep"
+[testset]
+generate = { n = 1, seed = 1 }
+[[agents]]
+name = "reach"
+keep_checkpoints = true
+env = { reward = { kind = "dtr" }, episode = { p_obs = 0.0 } }
+train = { learning_starts = 20, batch_size = 8, eval_every = 60, eval_episodes = 1, log_every = 60, ddpg = { actor_hidden = [8], critic_hidden = [8] } }
+[eval]
+controllers = ["agent:reach"]
+"#,
+        )
+        .expect("write scenario");
+        let nets = |p: &Path| agents::checkpoint::load(p).expect("checkpoint").1;
+        let long = train_tiny(&file, tmp.path(), "long", 180);
+        let short = train_tiny(&file, tmp.path(), "short", 120);
+        let kept = nets(&intermediate_checkpoint_path(&long, "reach", 120));
+        assert_eq!(
+            kept,
+            nets(&checkpoint_path(&short, "reach")),
+            "step 120 of 180 = 120 of 120"
+        );
+        assert_ne!(
+            kept,
+            nets(&checkpoint_path(&long, "reach")),
+            "learning went on after it"
+        );
+        assert!(intermediate_checkpoint_path(&long, "reach", 60).exists());
+        assert!(
+            !intermediate_checkpoint_path(&long, "reach", 180).exists(),
+            "the last step's networks are the final checkpoint, not kept twice"
+        );
     }
 }

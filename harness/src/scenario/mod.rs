@@ -124,6 +124,15 @@ pub struct AgentSpec {
     /// file's folder; `harness` means this executable. No train job is planned for it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub process: Option<Vec<String>>,
+    /// Also write the networks at every periodic evaluation of training (`train.eval_every`)
+    /// to `checkpoints/agent-<name>-step-<N>.safetensors` in the job's folder, to choose a
+    /// checkpoint on validation draws afterwards. Changes no draw of the run.
+    #[serde(default, skip_serializing_if = "is_false")]
+    pub keep_checkpoints: bool,
+}
+
+fn is_false(b: &bool) -> bool {
+    !*b
 }
 
 /// `path` as named in the scenario file `file`: absolute, or relative to the file's folder.
@@ -728,6 +737,13 @@ impl Scenario {
                     format!("agents[{i}].train"),
                     "batch_size and train_freq of at least 1",
                     &format!("{} and {}", t.batch_size, t.train_freq),
+                );
+            }
+            if !(0.0..=1.0).contains(&t.lr_final_share) {
+                return err(
+                    format!("agents[{i}].train.lr_final_share"),
+                    "a share in [0, 1]",
+                    &t.lr_final_share,
                 );
             }
             if t.her.buffer_size <= a.env.episode.max_steps as usize {

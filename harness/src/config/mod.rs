@@ -564,7 +564,8 @@ pub struct ObservationConfig {
     pub clearance_gradient: bool,
 }
 
-fn is_false(b: &bool) -> bool {
+/// Whether a flag is off (serde's `skip_serializing_if` for flags that default to off).
+pub(crate) fn is_false(b: &bool) -> bool {
     !*b
 }
 

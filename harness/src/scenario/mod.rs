@@ -127,12 +127,8 @@ pub struct AgentSpec {
     /// Also write the networks at every periodic evaluation of training (`train.eval_every`)
     /// to `checkpoints/agent-<name>-step-<N>.safetensors` in the job's folder, to choose a
     /// checkpoint on validation draws afterwards. Changes no draw of the run.
-    #[serde(default, skip_serializing_if = "is_false")]
+    #[serde(default, skip_serializing_if = "crate::config::is_false")]
     pub keep_checkpoints: bool,
-}
-
-fn is_false(b: &bool) -> bool {
-    !*b
 }
 
 /// `path` as named in the scenario file `file`: absolute, or relative to the file's folder.

@@ -69,3 +69,76 @@ impl Policy for ActorPolicy {
         out.copy_from_slice(self.tape.output());
     }
 }
+
+/// The mean of several policies' actions: an ensemble of actors (e.g. one recipe's seeds),
+/// whose independent mistakes average out where the members disagree.
+pub struct MeanPolicy<P> {
+    members: Vec<P>,
+    buf: Vec<f32>,
+}
+
+impl<P: Policy> MeanPolicy<P> {
+    /// The ensemble of `members`; `None` when there are none.
+    pub fn new(members: Vec<P>) -> Option<Self> {
+        (!members.is_empty()).then(|| Self {
+            members,
+            buf: Vec::new(),
+        })
+    }
+}
+
+impl<P: Policy> Policy for MeanPolicy<P> {
+    fn act(&mut self, obs: &[f32], out: &mut [f32]) {
+        out.fill(0.0);
+        self.buf.resize(out.len(), 0.0);
+        for m in &mut self.members {
+            m.act(obs, &mut self.buf);
+            out.iter_mut().zip(&self.buf).for_each(|(o, b)| *o += b);
+        }
+        let n = self.members.len() as f32;
+        out.iter_mut().for_each(|o| *o /= n);
+    }
+
+    fn reset(&mut self) {
+        self.members.iter_mut().for_each(Policy::reset);
+    }
+
+    fn fault(&self) -> Option<String> {
+        self.members.iter().find_map(Policy::fault)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Acts with a constant, and counts its resets.
+    struct Constant(f32, usize);
+
+    impl Policy for Constant {
+        fn act(&mut self, _obs: &[f32], out: &mut [f32]) {
+            out.fill(self.0);
+        }
+        fn reset(&mut self) {
+            self.1 += 1;
+        }
+    }
+
+    #[test]
+    fn an_ensemble_acts_with_the_mean_of_its_members_actions_and_resets_each() {
+        let mut e = MeanPolicy::new(vec![Constant(1.0, 0), Constant(-0.5, 0), Constant(0.1, 0)])
+            .expect("three members");
+        let mut out = [9.0f32; 3];
+        e.act(&[0.0; 4], &mut out);
+        for o in out {
+            assert!((o - 0.2).abs() < 1e-6, "{o}");
+        }
+        e.reset();
+        assert!(e.members.iter().all(|m| m.1 == 1));
+        // Control: one member acts as itself.
+        let mut one = MeanPolicy::new(vec![Constant(-0.5, 0)]).expect("one member");
+        one.act(&[0.0; 4], &mut out);
+        assert_eq!(out, [-0.5; 3]);
+        assert!(MeanPolicy::<Constant>::new(vec![]).is_none());
+    }
+}

@@ -237,3 +237,33 @@ fn a_learning_rate_share_outside_0_1_is_refused_naming_the_agent_s_field() {
         );
     }
 }
+
+#[test]
+fn an_ensemble_needs_a_checkpoint_beside_it_and_names_the_member_that_is_missing() {
+    let f = files("ensemble");
+    let load = |over: &[(&str, &str)]| load_with(&f, over);
+    std::fs::write(f.with_file_name("c.safetensors"), b"x").unwrap();
+    std::fs::write(f.with_file_name("m.safetensors"), b"x").unwrap();
+    let ok = load(&[
+        ("agents.a.checkpoint", r#""c.safetensors""#),
+        ("agents.a.ensemble", r#"["m.safetensors"]"#),
+    ])
+    .unwrap();
+    assert_eq!(
+        ok.agents[0].ensemble_files(&f),
+        vec![f.with_file_name("m.safetensors")],
+        "resolved against the scenario file"
+    );
+    let e = load(&[("agents.a.ensemble", r#"["m.safetensors"]"#)]).unwrap_err();
+    assert_eq!(e.field, "agents[0].ensemble", "{e}");
+    let e = load(&[
+        ("agents.a.checkpoint", r#""c.safetensors""#),
+        (
+            "agents.a.ensemble",
+            r#"["m.safetensors", "gone.safetensors"]"#,
+        ),
+    ])
+    .unwrap_err();
+    assert_eq!(e.field, "agents[0].ensemble[1]", "{e}");
+    assert!(e.to_string().contains("gone.safetensors"), "{e}");
+}

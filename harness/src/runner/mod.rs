@@ -603,7 +603,6 @@ pub fn build_controller(
     let layout = spec.observation_for(&sc.env.observation).layout();
     // Agents read the scenario's observation (without the clearance gradient a shield adds).
     let agent_layout = sc.env.observation.layout();
-    let obs_dim = agent_layout.len;
     let cwd = match file.parent() {
         Some(d) if !d.as_os_str().is_empty() => d,
         _ => Path::new("."),
@@ -624,26 +623,17 @@ pub fn build_controller(
         let path = spec
             .and_then(|a| a.checkpoint_file(file))
             .unwrap_or_else(|| checkpoint_path(dir, name));
-        let actor = control::process::load_actor(&path)?;
-        let inputs = actor.input_dim();
-        let policy = agents::policy::ActorPolicy::new(actor);
-        // An agent trained without the obstacle's extent or approach speed (Agent#2, which
-        // does not look at obstacles) reads the observation without them.
-        if inputs == obs_dim {
-            return Ok(Box::new(policy));
+        let members = spec.map(|a| a.ensemble_files(file)).unwrap_or_default();
+        if members.is_empty() {
+            return actor_policy(&path, &agent_layout);
         }
-        match agent_layout
-            .droppable_extras()
-            .into_iter()
-            .find(|r| inputs + r.len() == obs_dim)
-        {
-            Some(r) => Ok(Box::new(control::learned::Without::new(policy, r))),
-            None => Err(format!(
-                "{}: the actor takes {inputs} inputs but env.observation gives {obs_dim}; \
-                 evaluate it with the env.observation it was trained with",
-                path.display(),
-            )),
-        }
+        let policies = std::iter::once(path)
+            .chain(members)
+            .map(|p| actor_policy(&p, &agent_layout))
+            .collect::<Result<Vec<_>, _>>()?;
+        let ensemble = agents::policy::MeanPolicy::new(policies)
+            .ok_or_else(|| format!("agent {name}: an ensemble without members"))?;
+        Ok(Box::new(ensemble))
     };
     let ctx = control::BuildContext {
         layout: layout.clone(),
@@ -661,6 +651,34 @@ pub fn build_controller(
         cwd,
     };
     control::build(spec, &ctx)
+}
+
+/// The actor of the checkpoint `path` as a policy reading observations of `layout`.
+fn actor_policy(
+    path: &Path,
+    layout: &crate::config::ObservationLayout,
+) -> Result<Box<dyn Policy>, String> {
+    let obs_dim = layout.len;
+    let actor = control::process::load_actor(path)?;
+    let inputs = actor.input_dim();
+    let policy = agents::policy::ActorPolicy::new(actor);
+    // An agent trained without the obstacle's extent or approach speed (Agent#2, which
+    // does not look at obstacles) reads the observation without them.
+    if inputs == obs_dim {
+        return Ok(Box::new(policy));
+    }
+    match layout
+        .droppable_extras()
+        .into_iter()
+        .find(|r| inputs + r.len() == obs_dim)
+    {
+        Some(r) => Ok(Box::new(control::learned::Without::new(policy, r))),
+        None => Err(format!(
+            "{}: the actor takes {inputs} inputs but env.observation gives {obs_dim}; \
+             evaluate it with the env.observation it was trained with",
+            path.display(),
+        )),
+    }
 }
 
 /// One line on the learned system with the obstacle (two-agent, else shielded, else an agent,
@@ -1134,6 +1152,19 @@ mod tests {
         }
     }
 
+    /// A scenario with one tiny Agent#2 (`reach`), trained in well under a second.
+    const TINY_REACH: &str = r#"schema = 1
+name = "keep"
+[testset]
+generate = { n = 1, seed = 1 }
+[[agents]]
+name = "reach"
+env = { reward = { kind = "dtr" }, episode = { p_obs = 0.0 } }
+train = { learning_starts = 20, batch_size = 8, eval_every = 60, eval_episodes = 1, log_every = 60, ddpg = { actor_hidden = [8], critic_hidden = [8] } }
+[eval]
+controllers = ["agent:reach"]
+"#;
+
     /// Trains the tiny agent of `file` for `steps` steps into `out/name`; its job folder.
     fn train_tiny(file: &Path, out: &Path, name: &str, steps: i64) -> PathBuf {
         let over = [(
@@ -1152,22 +1183,11 @@ mod tests {
     fn a_checkpoint_kept_at_an_evaluation_holds_the_networks_a_run_stopped_there_ends_with() {
         let tmp = tempfile::tempdir().expect("temp dir");
         let file = tmp.path().join("keep.toml");
-        std::fs::write(
-            &file,
-            r#"schema = 1
-name = "keep"
-[testset]
-generate = { n = 1, seed = 1 }
-[[agents]]
-name = "reach"
-keep_checkpoints = true
-env = { reward = { kind = "dtr" }, episode = { p_obs = 0.0 } }
-train = { learning_starts = 20, batch_size = 8, eval_every = 60, eval_episodes = 1, log_every = 60, ddpg = { actor_hidden = [8], critic_hidden = [8] } }
-[eval]
-controllers = ["agent:reach"]
-"#,
-        )
-        .expect("write scenario");
+        let keep = TINY_REACH.replace(
+            "name = \"reach\"\n",
+            "name = \"reach\"\nkeep_checkpoints = true\n",
+        );
+        std::fs::write(&file, keep).expect("write scenario");
         let nets = |p: &Path| agents::checkpoint::load(p).expect("checkpoint").1;
         let long = train_tiny(&file, tmp.path(), "long", 180);
         let short = train_tiny(&file, tmp.path(), "short", 120);
@@ -1187,5 +1207,49 @@ controllers = ["agent:reach"]
             !intermediate_checkpoint_path(&long, "reach", 180).exists(),
             "the last step's networks are the final checkpoint, not kept twice"
         );
+    }
+
+    #[test]
+    fn an_agent_with_an_ensemble_acts_with_the_mean_of_its_members_actors() {
+        let tmp = tempfile::tempdir().expect("temp dir");
+        let file = tmp.path().join("keep.toml");
+        std::fs::write(&file, TINY_REACH).expect("write scenario");
+        let a = checkpoint_path(&train_tiny(&file, tmp.path(), "a", 60), "reach");
+        let b = checkpoint_path(&train_tiny(&file, tmp.path(), "b", 120), "reach");
+        let q = |p: &Path| format!("{:?}", p.display().to_string());
+        let over = [
+            (
+                "agents.reach.checkpoint".to_string(),
+                scenario::parse_value(&q(&a)),
+            ),
+            (
+                "agents.reach.ensemble".to_string(),
+                scenario::parse_value(&format!("[{}]", q(&b))),
+            ),
+        ];
+        let sc = scenario::load(&file, &over).expect("scenario with an ensemble");
+        let spec: ControllerSpec = "agent:reach".parse().expect("spec");
+        let feed = Default::default();
+        let mut both = build_controller(&sc, &file, tmp.path(), &spec, &feed, 0).expect("built");
+        let obs: Vec<f32> = (0..sc.env.observation.layout().len)
+            .map(|i| (i as f32 * 0.37).sin())
+            .collect();
+        let act = |p: &Path| {
+            let mut pol =
+                agents::policy::ActorPolicy::new(control::process::load_actor(p).expect("actor"));
+            let mut out = [0.0f32; 3];
+            pol.act(&obs, &mut out);
+            out
+        };
+        let (xa, xb) = (act(&a), act(&b));
+        let mut out = [0.0f32; 3];
+        both.act(&obs, &mut out);
+        let mean: Vec<f32> = xa.iter().zip(&xb).map(|(p, q)| 0.5 * (p + q)).collect();
+        for (o, m) in out.iter().zip(&mean) {
+            assert!((o - m).abs() < 1e-6, "{out:?} against the mean {mean:?}");
+        }
+        // Control: the members disagree, so the mean is neither of them.
+        assert_ne!(xa, xb);
+        assert_ne!(out, xa);
     }
 }

@@ -129,6 +129,12 @@ pub struct AgentSpec {
     /// checkpoint on validation draws afterwards. Changes no draw of the run.
     #[serde(default, skip_serializing_if = "crate::config::is_false")]
     pub keep_checkpoints: bool,
+    /// More checkpoints (paths relative to the scenario file) whose actors act beside
+    /// `checkpoint`'s: the agent's action is the mean of all their actions (an ensemble, e.g.
+    /// of one recipe's seeds). Only for an agent given by `checkpoint`; every member must take
+    /// the same observation.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub ensemble: Vec<PathBuf>,
 }
 
 /// `path` as named in the scenario file `file`: absolute, or relative to the file's folder.
@@ -149,6 +155,11 @@ impl AgentSpec {
     /// The checkpoint file named by `checkpoint`, resolved against the scenario file `file`.
     pub fn checkpoint_file(&self, file: &Path) -> Option<PathBuf> {
         self.checkpoint.as_ref().map(|c| relative_to(file, c))
+    }
+
+    /// The files named by `ensemble`, resolved against the scenario file `file`.
+    pub fn ensemble_files(&self, file: &Path) -> Vec<PathBuf> {
+        self.ensemble.iter().map(|c| relative_to(file, c)).collect()
     }
 
     /// The checkpoint file named by `warm_start`, resolved against the scenario file `file`.
@@ -676,6 +687,22 @@ impl Scenario {
                 if !c.is_file() {
                     return err(
                         format!("agents[{i}].checkpoint"),
+                        "an existing checkpoint file (relative to the scenario file)",
+                        &c.display(),
+                    );
+                }
+            }
+            if !a.ensemble.is_empty() && a.checkpoint.is_none() {
+                return err(
+                    format!("agents[{i}].ensemble"),
+                    "checkpoint set too (the ensemble's members act beside the checkpoint's actor)",
+                    &format!("{:?}", a.ensemble),
+                );
+            }
+            for (j, c) in a.ensemble_files(file).iter().enumerate() {
+                if !c.is_file() {
+                    return err(
+                        format!("agents[{i}].ensemble[{j}]"),
                         "an existing checkpoint file (relative to the scenario file)",
                         &c.display(),
                     );

@@ -890,8 +890,8 @@ fn write_best(
 ) -> Result<Option<String>, TuneError> {
     let sc = scenario::load(file, set)?;
     let abs = std::path::absolute(file).unwrap_or_else(|_| file.to_path_buf());
-    // Checkpoint and warm-start paths resolve against the file being run: pinned, so that
-    // they hold from the study's folder.
+    // Checkpoint, warm-start and ensemble paths resolve against the file being run: pinned,
+    // so that they hold from the study's folder.
     let pin = |name: &str, field: &str, path: Option<PathBuf>| {
         let p = std::path::absolute(path?).ok()?;
         Some((
@@ -899,17 +899,26 @@ fn write_best(
             toml::Value::from(p.display().to_string()),
         ))
     };
-    let pinned: Vec<(String, toml::Value)> = sc
-        .agents
-        .iter()
-        .flat_map(|a| {
-            [
-                pin(&a.name, "checkpoint", a.checkpoint_file(&abs)),
-                pin(&a.name, "warm_start", a.warm_start_file(&abs)),
-            ]
-        })
-        .flatten()
-        .collect();
+    let pin_all = |a: &scenario::AgentSpec| {
+        let members: Option<Vec<toml::Value>> = a
+            .ensemble_files(&abs)
+            .into_iter()
+            .map(|p| {
+                Some(toml::Value::from(
+                    std::path::absolute(p).ok()?.display().to_string(),
+                ))
+            })
+            .collect();
+        let ensemble = members
+            .filter(|m| !m.is_empty())
+            .map(|m| (format!("agents.{}.ensemble", a.name), toml::Value::Array(m)));
+        [
+            pin(&a.name, "checkpoint", a.checkpoint_file(&abs)),
+            pin(&a.name, "warm_start", a.warm_start_file(&abs)),
+            ensemble,
+        ]
+    };
+    let pinned: Vec<(String, toml::Value)> = sc.agents.iter().flat_map(pin_all).flatten().collect();
     let name = sc.name;
     let mut doc = toml::Table::new();
     doc.insert("schema".into(), 1.into());
@@ -1086,5 +1095,45 @@ mod tests {
             0,
             2000
         ));
+    }
+
+    #[test]
+    fn best_toml_pins_an_agents_checkpoint_and_ensemble_so_they_hold_from_the_study_folder() {
+        let tmp = tempfile::tempdir().expect("temp dir");
+        let src = tmp.path().join("src");
+        let study = tmp.path().join("study");
+        std::fs::create_dir_all(&src).expect("src");
+        std::fs::create_dir_all(&study).expect("study");
+        for f in ["c.safetensors", "m.safetensors"] {
+            std::fs::write(src.join(f), b"x").expect("member");
+        }
+        let file = src.join("s.toml");
+        std::fs::write(
+            &file,
+            "schema = 1\nname = \"s\"\n[testset]\ngenerate = { n = 1, seed = 1 }\n[[agents]]\nname = \"a\"\ncheckpoint = \"c.safetensors\"\nensemble = [\"m.safetensors\"]\n",
+        )
+        .expect("scenario");
+        let t = Trial {
+            number: 3,
+            state: TrialState::Complete,
+            value: Some(1.0),
+            params: BTreeMap::new(),
+            intermediate: BTreeMap::new(),
+            user_attrs: Default::default(),
+            datetime_start: None,
+            datetime_complete: None,
+        };
+        let note = write_best(&file, &[], &t, &study).expect("written");
+        assert_eq!(note, None, "best.toml loads from the study's folder");
+        // Control: the same file copied to the study's folder without pinning does not load.
+        let copy = study.join("copy.toml");
+        std::fs::copy(&file, &copy).expect("copy");
+        let e = scenario::load(&copy, &[]).expect_err("relative members do not hold there");
+        assert_eq!(e.field, "agents[0].checkpoint", "{e}");
+        let best = scenario::load(&study.join("best.toml"), &[]).expect("best.toml");
+        assert_eq!(
+            best.agents[0].ensemble_files(&study.join("best.toml")),
+            vec![src.join("m.safetensors")]
+        );
     }
 }

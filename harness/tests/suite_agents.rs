@@ -14,7 +14,8 @@
 //! against this frame's points only. And the decision rule behind the benchmark's block: a stalled
 //! Agent#1 near the goal handed to Agent#2 (`decision.stall_within`), against the block without it.
 //! And the head layout behind the benchmark's cell 3: a second ring tilted towards the tool,
-//! against the radial ring alone, and a third tilted away from it, against the first two.
+//! against the radial ring alone, and a third tilted away from it, against the first two. And the
+//! head's Agent#1 of the benchmark's cell 4: its seeds as one ensemble, against each seed alone.
 
 mod common;
 use common::harness;
@@ -457,5 +458,45 @@ fn a_third_ring_tilted_away_from_the_tool_keeps_the_head_agent_off_the_walking_p
     assert!(
         two.0 >= 10,
         "without the ring tilted away the head kept clear too: {two:?} (the test separates nothing)"
+    );
+}
+
+#[test]
+fn an_ensemble_of_head_agent_seeds_touches_the_walking_person_less_than_each_of_its_members() {
+    let tmp = tempfile::tempdir().unwrap();
+    let seed = |k: usize| {
+        format!("../../agents/pretrained/suite-seeds/avoid-suite-head-arm-seed{k}.safetensors")
+    };
+    let rings = r#"env.sensor_head.rings=[{link="tcp",count=10,radius_m=0.045,offset_m=-0.05,first_azimuth_deg=18,tilt_deg=60},{link="tcp",count=10,radius_m=0.045,offset_m=-0.05,first_azimuth_deg=0,tilt_deg=-45}]"#;
+    // The benchmark's cell 3 head: the host's 0.3 s memory and the three rings.
+    let eval = |name: &str, first: usize, members: &[usize]| {
+        let zip = format!(
+            r#"{{"env.observation.d_obs_source"=["sensor_head"],"env.observation.head_distance"=["arm"],"agents.avoid_suite.checkpoint"=["{}"]}}"#,
+            seed(first)
+        );
+        let list: Vec<String> = members.iter().map(|&k| format!("{:?}", seed(k))).collect();
+        let ensemble = format!("agents.avoid_suite.ensemble=[{}]", list.join(","));
+        let (code, _, err) = eval_validation(
+            tmp.path(),
+            name,
+            "zoo-human-large",
+            "two_agent:avoid_suite,reach_suite",
+            &zip,
+            &["env.observation.head_memory_s=0.3", rings, &ensemble],
+        );
+        assert_eq!(code, 0, "{name}: {err}");
+        let s = harness::report::summarize(&tmp.path().join(name)).unwrap();
+        assert_eq!(s.len(), 1);
+        s[0].collisions
+    };
+    // Measured on these 500 walking-person episodes: 19 contacts with seeds 0–2 as one
+    // ensemble, 25, 39 and 78 with each alone (each seed's mistakes are its own).
+    let together = eval("ensemble", 0, &[1, 2]);
+    let alone: Vec<usize> = (0..3).map(|k| eval(&format!("seed{k}"), k, &[])).collect();
+    eprintln!("contacts: seeds 0-2 as an ensemble {together}, each alone {alone:?}");
+    assert!(together <= 22, "{together}");
+    assert!(
+        alone.iter().all(|&c| c >= 23),
+        "a seed alone kept clear as well as the ensemble: {alone:?} (the test separates nothing)"
     );
 }

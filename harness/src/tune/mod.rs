@@ -892,30 +892,25 @@ fn write_best(
     let abs = std::path::absolute(file).unwrap_or_else(|_| file.to_path_buf());
     // Checkpoint, warm-start and ensemble paths resolve against the file being run: pinned,
     // so that they hold from the study's folder.
-    let pin = |name: &str, field: &str, path: Option<PathBuf>| {
-        let p = std::path::absolute(path?).ok()?;
-        Some((
-            format!("agents.{name}.{field}"),
-            toml::Value::from(p.display().to_string()),
+    let absolute = |p: PathBuf| {
+        Some(toml::Value::from(
+            std::path::absolute(p).ok()?.display().to_string(),
         ))
     };
     let pin_all = |a: &scenario::AgentSpec| {
-        let members: Option<Vec<toml::Value>> = a
-            .ensemble_files(&abs)
-            .into_iter()
-            .map(|p| {
-                Some(toml::Value::from(
-                    std::path::absolute(p).ok()?.display().to_string(),
-                ))
-            })
-            .collect();
-        let ensemble = members
-            .filter(|m| !m.is_empty())
-            .map(|m| (format!("agents.{}.ensemble", a.name), toml::Value::Array(m)));
+        let key = |field: &str| format!("agents.{}.{field}", a.name);
+        let members: Option<Vec<toml::Value>> =
+            a.ensemble_files(&abs).into_iter().map(absolute).collect();
         [
-            pin(&a.name, "checkpoint", a.checkpoint_file(&abs)),
-            pin(&a.name, "warm_start", a.warm_start_file(&abs)),
-            ensemble,
+            a.checkpoint_file(&abs)
+                .and_then(absolute)
+                .map(|v| (key("checkpoint"), v)),
+            a.warm_start_file(&abs)
+                .and_then(absolute)
+                .map(|v| (key("warm_start"), v)),
+            members
+                .filter(|m| !m.is_empty())
+                .map(|m| (key("ensemble"), toml::Value::Array(m))),
         ]
     };
     let pinned: Vec<(String, toml::Value)> = sc.agents.iter().flat_map(pin_all).flatten().collect();

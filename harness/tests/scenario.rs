@@ -1,7 +1,7 @@
 //! Scenario resolution: `extends`, overrides and their precedence, sweep-cell expansion.
 
 use harness::runner::cells;
-use harness::scenario::{self, parse_value};
+use harness::scenario::{self, parse_value, EnsembleVote};
 
 fn tmp(name: &str) -> std::path::PathBuf {
     let d = std::env::temp_dir().join(format!("harness-scn-{}-{name}", std::process::id()));
@@ -266,4 +266,42 @@ fn an_ensemble_needs_a_checkpoint_beside_it_and_names_the_member_that_is_missing
     .unwrap_err();
     assert_eq!(e.field, "agents[0].ensemble[1]", "{e}");
     assert!(e.to_string().contains("gone.safetensors"), "{e}");
+}
+
+#[test]
+fn a_critic_vote_needs_an_ensemble_and_one_of_the_named_rules() {
+    let f = files("vote");
+    let load = |over: &[(&str, &str)]| load_with(&f, over);
+    std::fs::write(f.with_file_name("c.safetensors"), b"x").unwrap();
+    std::fs::write(f.with_file_name("m.safetensors"), b"x").unwrap();
+    let ok = load(&[
+        ("agents.a.checkpoint", r#""c.safetensors""#),
+        ("agents.a.ensemble", r#"["m.safetensors"]"#),
+        ("agents.a.ensemble_vote", r#""critics_min""#),
+    ])
+    .unwrap();
+    assert_eq!(ok.agents[0].ensemble_vote, EnsembleVote::CriticsMin);
+    let e = load(&[
+        ("agents.a.checkpoint", r#""c.safetensors""#),
+        ("agents.a.ensemble_vote", r#""critics_mean""#),
+    ])
+    .unwrap_err();
+    assert_eq!(e.field, "agents[0].ensemble_vote", "{e}");
+    let e = load(&[
+        ("agents.a.checkpoint", r#""c.safetensors""#),
+        ("agents.a.ensemble", r#"["m.safetensors"]"#),
+        ("agents.a.ensemble_vote", r#""median""#),
+    ])
+    .unwrap_err();
+    assert!(e.to_string().contains("ensemble_vote"), "{e}");
+    let e = load(&[
+        ("agents.a.checkpoint", r#""c.safetensors""#),
+        ("agents.a.ensemble", r#"["m.safetensors"]"#),
+        ("agents.a.ensemble_vote_margin", "0.1"),
+    ])
+    .unwrap_err();
+    assert_eq!(
+        e.field, "agents[0].ensemble_vote_margin",
+        "a margin for the mean {e}"
+    );
 }

@@ -627,6 +627,19 @@ pub fn build_controller(
         if members.is_empty() {
             return actor_policy(&path, &agent_layout);
         }
+        let vote = spec.map(|a| a.ensemble_vote).unwrap_or_default();
+        if vote != scenario::EnsembleVote::Mean {
+            let nets = std::iter::once(path.as_path())
+                .chain(members.iter().map(PathBuf::as_path))
+                .map(actor_and_critic)
+                .collect::<Result<Vec<_>, _>>()?;
+            let inputs = nets[0].0.input_dim();
+            let pessimistic = vote == scenario::EnsembleVote::CriticsMin;
+            let margin = spec.map(|a| a.ensemble_vote_margin).unwrap_or_default();
+            let ensemble = agents::policy::CriticVotePolicy::new(nets, pessimistic, margin)
+                .map_err(|e| format!("agent {name}: {e}"))?;
+            return fit_to_layout(ensemble, inputs, &agent_layout, &path);
+        }
         let policies = std::iter::once(path)
             .chain(members)
             .map(|p| actor_policy(&p, &agent_layout))
@@ -653,15 +666,42 @@ pub fn build_controller(
     control::build(spec, &ctx)
 }
 
+/// The actor and the critic of the checkpoint `path`, for a critic vote.
+fn actor_and_critic(path: &Path) -> Result<(agents::nn::Mlp, agents::nn::Mlp), String> {
+    let (_, nets) = agents::checkpoint::load(path).map_err(|e| e.to_string())?;
+    let take = |name: &str| {
+        nets.iter()
+            .find(|(n, _)| n == name)
+            .map(|(_, m)| m.clone())
+            .ok_or_else(|| format!("{}: checkpoint has no {name}", path.display()))
+    };
+    Ok((take("actor")?, take("critic")?))
+}
+
 /// The actor of the checkpoint `path` as a policy reading observations of `layout`.
 fn actor_policy(
     path: &Path,
     layout: &crate::config::ObservationLayout,
 ) -> Result<Box<dyn Policy>, String> {
-    let obs_dim = layout.len;
     let actor = control::process::load_actor(path)?;
     let inputs = actor.input_dim();
-    let policy = agents::policy::ActorPolicy::new(actor);
+    fit_to_layout(
+        agents::policy::ActorPolicy::new(actor),
+        inputs,
+        layout,
+        path,
+    )
+}
+
+/// `policy`, which takes `inputs` observation values, reading observations of `layout`; `path`
+/// names its checkpoint in the error.
+fn fit_to_layout(
+    policy: impl Policy + 'static,
+    inputs: usize,
+    layout: &crate::config::ObservationLayout,
+    path: &Path,
+) -> Result<Box<dyn Policy>, String> {
+    let obs_dim = layout.len;
     // An agent trained without the obstacle's extent or approach speed (Agent#2, which
     // does not look at obstacles) reads the observation without them.
     if inputs == obs_dim {
@@ -1251,5 +1291,57 @@ controllers = ["agent:reach"]
         // Control: the members disagree, so the mean is neither of them.
         assert_ne!(xa, xb);
         assert_ne!(out, xa);
+    }
+
+    #[test]
+    fn an_agent_with_a_critic_vote_acts_with_the_proposal_its_critics_value_most_at_worst() {
+        let tmp = tempfile::tempdir().expect("temp dir");
+        let file = tmp.path().join("vote.toml");
+        std::fs::write(&file, TINY_REACH).expect("write scenario");
+        let a = checkpoint_path(&train_tiny(&file, tmp.path(), "a", 60), "reach");
+        let b = checkpoint_path(&train_tiny(&file, tmp.path(), "b", 120), "reach");
+        let q = |p: &Path| format!("{:?}", p.display().to_string());
+        let over = [
+            ("agents.reach.checkpoint", q(&a)),
+            ("agents.reach.ensemble", format!("[{}]", q(&b))),
+            ("agents.reach.ensemble_vote", "\"critics_min\"".to_string()),
+        ]
+        .map(|(k, v)| (k.to_string(), scenario::parse_value(&v)));
+        let sc = scenario::load(&file, &over).expect("scenario with a critic vote");
+        let spec: ControllerSpec = "agent:reach".parse().expect("spec");
+        let feed = Default::default();
+        let mut vote = build_controller(&sc, &file, tmp.path(), &spec, &feed, 0).expect("built");
+        let obs: Vec<f32> = (0..sc.env.observation.layout().len)
+            .map(|i| (i as f32 * 0.37).cos())
+            .collect();
+        let nets = [
+            actor_and_critic(&a).expect("a"),
+            actor_and_critic(&b).expect("b"),
+        ];
+        let mut tape = agents::nn::Tape::default();
+        let mut propose = |actor: &agents::nn::Mlp| {
+            actor.forward(&obs, 1, &mut tape);
+            tape.output().to_vec()
+        };
+        let (xa, xb) = (propose(&nets[0].0), propose(&nets[1].0));
+        let mean: Vec<f32> = xa.iter().zip(&xb).map(|(p, q)| 0.5 * (p + q)).collect();
+        let worst = |x: &[f32], tape: &mut agents::nn::Tape| {
+            let input = [obs.as_slice(), x].concat();
+            nets.iter()
+                .map(|(_, critic)| {
+                    critic.forward(&input, 1, tape);
+                    tape.output()[0]
+                })
+                .fold(f32::INFINITY, f32::min)
+        };
+        let candidates = [xa.clone(), xb.clone(), mean.clone()];
+        let scores: Vec<f32> = candidates.iter().map(|x| worst(x, &mut tape)).collect();
+        let best = (0..3).fold(0, |b, i| if scores[i] > scores[b] { i } else { b });
+        let mut out = [0.0f32; 3];
+        vote.act(&obs, &mut out);
+        assert_eq!(out.to_vec(), candidates[best], "scores {scores:?}");
+        // Control: the proposals differ, so picking the wrong one would show.
+        assert_ne!(xa, xb);
+        assert_ne!(mean, xa);
     }
 }

@@ -135,6 +135,40 @@ pub struct AgentSpec {
     /// the same observation.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub ensemble: Vec<PathBuf>,
+    /// How the ensemble's members agree on one action: `"mean"` (default) the mean of their
+    /// actions; `"critics_mean"` / `"critics_min"` the proposal (a member's action or the
+    /// mean) that the members' critics value most on average / at their most pessimistic.
+    /// Only with `ensemble`; the critic votes need every actor to read the scenario's
+    /// observation as it is.
+    #[serde(default, skip_serializing_if = "EnsembleVote::is_mean")]
+    pub ensemble_vote: EnsembleVote,
+    /// For a critic vote: the mean action stays unless another proposal's value exceeds its
+    /// own by more than this (the critics' return units; 0 = the best proposal always wins).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub ensemble_vote_margin: f32,
+}
+
+/// How an ensemble's members agree on one action (`agents.<name>.ensemble_vote`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EnsembleVote {
+    /// The mean of the members' actions.
+    #[default]
+    Mean,
+    /// The proposal with the highest mean of the members' Q(s, a).
+    CriticsMean,
+    /// The proposal with the highest smallest Q(s, a) over the members.
+    CriticsMin,
+}
+
+fn is_zero(x: &f32) -> bool {
+    *x == 0.0
+}
+
+impl EnsembleVote {
+    fn is_mean(&self) -> bool {
+        *self == EnsembleVote::Mean
+    }
 }
 
 /// `path` as named in the scenario file `file`: absolute, or relative to the file's folder.
@@ -697,6 +731,21 @@ impl Scenario {
                     format!("agents[{i}].ensemble"),
                     "checkpoint set too (the ensemble's members act beside the checkpoint's actor)",
                     &format!("{:?}", a.ensemble),
+                );
+            }
+            if a.ensemble.is_empty() && a.ensemble_vote != EnsembleVote::Mean {
+                return err(
+                    format!("agents[{i}].ensemble_vote"),
+                    "an ensemble to vote (set ensemble, or leave ensemble_vote at \"mean\")",
+                    &format!("{:?}", a.ensemble_vote),
+                );
+            }
+            let m = a.ensemble_vote_margin;
+            if !(m.is_finite() && m >= 0.0) || (m > 0.0 && a.ensemble_vote == EnsembleVote::Mean) {
+                return err(
+                    format!("agents[{i}].ensemble_vote_margin"),
+                    "a finite value ≥ 0, and above 0 only with a critic vote (ensemble_vote = \"critics_mean\" or \"critics_min\")",
+                    &m,
                 );
             }
             for (j, c) in a.ensemble_files(file).iter().enumerate() {

@@ -130,20 +130,20 @@ pub struct AgentSpec {
     #[serde(default, skip_serializing_if = "crate::config::is_false")]
     pub keep_checkpoints: bool,
     /// More checkpoints (paths relative to the scenario file) whose actors act beside
-    /// `checkpoint`'s: the agent's action is the mean of all their actions (an ensemble, e.g.
-    /// of one recipe's seeds). Only for an agent given by `checkpoint`; every member must take
-    /// the same observation.
+    /// `checkpoint`'s: the agent's action is the mean of all their actions, or the one their
+    /// critics pick (`ensemble_vote`); an ensemble, e.g. of one recipe's seeds. Only for an
+    /// agent given by `checkpoint`; every member must take the same observation.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub ensemble: Vec<PathBuf>,
     /// How the ensemble's members agree on one action: `"mean"` (default) the mean of their
     /// actions; `"critics_mean"` / `"critics_min"` the proposal (a member's action or the
     /// mean) that the members' critics value most on average / at their most pessimistic.
-    /// Only with `ensemble`; the critic votes need every actor to read the scenario's
-    /// observation as it is.
+    /// Only with `ensemble`.
     #[serde(default, skip_serializing_if = "EnsembleVote::is_mean")]
     pub ensemble_vote: EnsembleVote,
-    /// For a critic vote: the mean action stays unless another proposal's value exceeds its
-    /// own by more than this (the critics' return units; 0 = the best proposal always wins).
+    /// For a critic vote: the last step's winner (the mean at an episode's start) stays
+    /// unless another proposal's value exceeds its own by more than this (the critics' return
+    /// units, dimensionless; 0 = the best proposal always wins).
     #[serde(default, skip_serializing_if = "is_zero")]
     pub ensemble_vote_margin: f32,
 }

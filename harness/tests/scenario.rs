@@ -238,12 +238,19 @@ fn a_learning_rate_share_outside_0_1_is_refused_naming_the_agent_s_field() {
     }
 }
 
-#[test]
-fn an_ensemble_needs_a_checkpoint_beside_it_and_names_the_member_that_is_missing() {
-    let f = files("ensemble");
-    let load = |over: &[(&str, &str)]| load_with(&f, over);
+/// The scenario file of `files(tag)` with two files beside it, `c.safetensors` and
+/// `m.safetensors`, for fields that only check that a checkpoint exists.
+fn with_two_checkpoints(tag: &str) -> std::path::PathBuf {
+    let f = files(tag);
     std::fs::write(f.with_file_name("c.safetensors"), b"x").unwrap();
     std::fs::write(f.with_file_name("m.safetensors"), b"x").unwrap();
+    f
+}
+
+#[test]
+fn an_ensemble_needs_a_checkpoint_beside_it_and_names_the_member_that_is_missing() {
+    let f = with_two_checkpoints("ensemble");
+    let load = |over: &[(&str, &str)]| load_with(&f, over);
     let ok = load(&[
         ("agents.a.checkpoint", r#""c.safetensors""#),
         ("agents.a.ensemble", r#"["m.safetensors"]"#),
@@ -270,10 +277,8 @@ fn an_ensemble_needs_a_checkpoint_beside_it_and_names_the_member_that_is_missing
 
 #[test]
 fn a_critic_vote_needs_an_ensemble_and_one_of_the_named_rules() {
-    let f = files("vote");
+    let f = with_two_checkpoints("vote");
     let load = |over: &[(&str, &str)]| load_with(&f, over);
-    std::fs::write(f.with_file_name("c.safetensors"), b"x").unwrap();
-    std::fs::write(f.with_file_name("m.safetensors"), b"x").unwrap();
     let ok = load(&[
         ("agents.a.checkpoint", r#""c.safetensors""#),
         ("agents.a.ensemble", r#"["m.safetensors"]"#),

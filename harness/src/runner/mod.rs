@@ -1249,13 +1249,20 @@ controllers = ["agent:reach"]
         );
     }
 
+    /// `TINY_REACH` written to `dir` and two checkpoints of it trained for 60 and 120 steps
+    /// (so that their actors differ): (scenario file, first, second).
+    fn two_tiny_members(dir: &Path) -> (PathBuf, PathBuf, PathBuf) {
+        let file = dir.join("tiny.toml");
+        std::fs::write(&file, TINY_REACH).expect("write scenario");
+        let a = checkpoint_path(&train_tiny(&file, dir, "a", 60), "reach");
+        let b = checkpoint_path(&train_tiny(&file, dir, "b", 120), "reach");
+        (file, a, b)
+    }
+
     #[test]
     fn an_agent_with_an_ensemble_acts_with_the_mean_of_its_members_actors() {
         let tmp = tempfile::tempdir().expect("temp dir");
-        let file = tmp.path().join("keep.toml");
-        std::fs::write(&file, TINY_REACH).expect("write scenario");
-        let a = checkpoint_path(&train_tiny(&file, tmp.path(), "a", 60), "reach");
-        let b = checkpoint_path(&train_tiny(&file, tmp.path(), "b", 120), "reach");
+        let (file, a, b) = two_tiny_members(tmp.path());
         let q = |p: &Path| format!("{:?}", p.display().to_string());
         let over = [
             (
@@ -1296,10 +1303,7 @@ controllers = ["agent:reach"]
     #[test]
     fn an_agent_with_a_critic_vote_acts_with_the_proposal_its_critics_value_most_at_worst() {
         let tmp = tempfile::tempdir().expect("temp dir");
-        let file = tmp.path().join("vote.toml");
-        std::fs::write(&file, TINY_REACH).expect("write scenario");
-        let a = checkpoint_path(&train_tiny(&file, tmp.path(), "a", 60), "reach");
-        let b = checkpoint_path(&train_tiny(&file, tmp.path(), "b", 120), "reach");
+        let (file, a, b) = two_tiny_members(tmp.path());
         let q = |p: &Path| format!("{:?}", p.display().to_string());
         let over = [
             ("agents.reach.checkpoint", q(&a)),

@@ -574,18 +574,8 @@ fn run_train(job: &Job, agent: &str, progress: &dyn Progress) -> Result<Trained,
 
 /// The actor and critic of the checkpoint at `path`, for a warm start.
 fn load_warm_start(path: &Path) -> Result<agents::train::WarmStart, String> {
-    let (_, nets) = agents::checkpoint::load(path)
-        .map_err(|e| format!("warm_start {}: {e}", path.display()))?;
-    let take = |name: &str| {
-        nets.iter()
-            .find(|(n, _)| n == name)
-            .map(|(_, m)| m.clone())
-            .ok_or_else(|| format!("warm_start {}: no network named {name}", path.display()))
-    };
-    Ok(agents::train::WarmStart {
-        actor: take("actor")?,
-        critic: take("critic")?,
-    })
+    let (actor, critic) = actor_and_critic(path).map_err(|e| format!("warm_start {e}"))?;
+    Ok(agents::train::WarmStart { actor, critic })
 }
 
 /// The controller `spec` (an entry of `eval.controllers`) for scenario `sc` loaded from
@@ -666,14 +656,15 @@ pub fn build_controller(
     control::build(spec, &ctx)
 }
 
-/// The actor and the critic of the checkpoint `path`, for a critic vote.
+/// The actor and the critic of the checkpoint `path` (a warm start, a critic vote).
 fn actor_and_critic(path: &Path) -> Result<(agents::nn::Mlp, agents::nn::Mlp), String> {
-    let (_, nets) = agents::checkpoint::load(path).map_err(|e| e.to_string())?;
+    let (_, nets) =
+        agents::checkpoint::load(path).map_err(|e| format!("{}: {e}", path.display()))?;
     let take = |name: &str| {
         nets.iter()
             .find(|(n, _)| n == name)
             .map(|(_, m)| m.clone())
-            .ok_or_else(|| format!("{}: checkpoint has no {name}", path.display()))
+            .ok_or_else(|| format!("{}: no network named {name}", path.display()))
     };
     Ok((take("actor")?, take("critic")?))
 }

@@ -981,3 +981,108 @@ fn a_training_job_reports_step_reward_and_speed_while_it_runs_and_logs_progress_
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!err.contains(": step "), "{err}");
 }
+
+/// A straight-line scenario of `n` generated episodes, in `pool` where given.
+fn pool_member(name: &str, n: usize, seed: u64, pool: Option<&str>) -> String {
+    let report = pool.map_or(String::new(), |p| format!("[report]\npool = \"{p}\"\n"));
+    format!(
+        "schema = 1\nname = \"{name}\"\n{report}[testset]\ngenerate = {{ n = {n}, seed = {seed}, appear_step = 2 }}\n\
+         [eval]\ncontrollers = [\"straight_line\"]\nwithout_obstacle = false\n"
+    )
+}
+
+#[test]
+fn scenarios_that_name_one_pool_are_reported_together_and_a_renamed_pool_redoes_no_job() {
+    let d = tmpdir("pools");
+    let dir = d.join("scenarios");
+    std::fs::create_dir_all(&dir).unwrap();
+    let write = |name: &str, n: usize, seed: u64, pool: Option<&str>| {
+        std::fs::write(
+            dir.join(format!("{name}.toml")),
+            pool_member(name, n, seed, pool),
+        )
+        .unwrap()
+    };
+    write("a", 4, 1, Some("suites"));
+    write("b", 6, 2, Some("suites"));
+    write("c", 3, 3, None);
+    let eval = || {
+        let out = harness()
+            .arg("eval")
+            .arg(&dir)
+            .args(["--json", "--no-figures", "--name", "pools", "--out"])
+            .arg(d.join("runs"))
+            .output()
+            .unwrap();
+        assert_success(&out);
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON on stdout");
+        (v, String::from_utf8_lossy(&out.stderr).to_string())
+    };
+    let (v, _) = eval();
+    let groups = v.as_array().unwrap();
+    let of = |s: &str| groups.iter().find(|g| g["scenario"] == s).cloned();
+    let (a, b) = (of("a").unwrap(), of("b").unwrap());
+    let pooled = of("pooled:suites").expect("a pooled group");
+    assert_eq!(pooled["episodes"].as_u64(), Some(10), "{pooled}");
+    assert_eq!(pooled["pooled_scenarios"].as_u64(), Some(2));
+    assert!(a["pooled_scenarios"].is_null());
+    let k = a["collisions"].as_u64().unwrap() + b["collisions"].as_u64().unwrap();
+    assert_eq!(pooled["collisions"].as_u64(), Some(k));
+    let (_, hi) = harness::report::stats::wilson95(k as usize, 10);
+    assert_eq!(pooled["collision_ci95_hi"].as_f64(), Some(hi));
+    let max_e = a["e_max_mm"]
+        .as_f64()
+        .unwrap()
+        .max(b["e_max_mm"].as_f64().unwrap());
+    assert_eq!(pooled["e_max_mm"].as_f64(), Some(max_e));
+    // c names no pool: it stands alone, and no pool of one scenario is made.
+    assert_eq!(groups.len(), 4, "{v}");
+    // Renamed: every job is skipped as done, and the report regroups.
+    write("b", 6, 2, Some("other"));
+    let (v, stderr) = eval();
+    assert!(stderr.contains("0 run, 3 skipped"), "{stderr}");
+    let groups = v.as_array().unwrap();
+    assert!(
+        groups.iter().all(|g| g["pooled_scenarios"].is_null()),
+        "{v}"
+    );
+    assert_eq!(groups.len(), 3);
+}
+
+#[test]
+fn a_pool_name_that_is_not_a_plain_name_is_refused_naming_the_field() {
+    let d = tmpdir("badpool");
+    let sc = d.join("bad.toml");
+    std::fs::write(&sc, pool_member("bad", 2, 1, Some("two words"))).unwrap();
+    let out = harness().arg("validate").arg(&sc).output().unwrap();
+    assert_eq!(out.status.code(), Some(96));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("report.pool") && err.contains("bad.toml"),
+        "{err}"
+    );
+}
+
+#[test]
+fn a_headline_that_names_no_controller_is_refused_and_one_not_run_leaves_the_default() {
+    let d = tmpdir("headline");
+    let sc = d.join("h.toml");
+    let with = |h: &str| {
+        format!(
+            "{}[report]\nheadline = \"{h}\"\n",
+            pool_member("h", 2, 1, None)
+        )
+    };
+    std::fs::write(&sc, with("no_such_controller")).unwrap();
+    let out = harness().arg("validate").arg(&sc).output().unwrap();
+    assert_eq!(out.status.code(), Some(96));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("report.headline") && err.contains("h.toml"),
+        "{err}"
+    );
+    // A real controller this scenario does not run: valid, and the headline keeps its rule.
+    std::fs::write(&sc, with("two_agent:avoid,reach")).unwrap();
+    let out = harness().arg("validate").arg(&sc).output().unwrap();
+    assert_success(&out);
+}

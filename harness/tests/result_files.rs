@@ -75,3 +75,36 @@ fn every_committed_summary_csv_has_one_field_count_per_row_and_reads_with_polars
         "no two-agent rows: the quoting case is not covered"
     );
 }
+
+#[test]
+fn every_column_of_a_summary_has_a_row_with_its_unit_in_the_results_reference() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let text = std::fs::read_to_string(root.join("reports/benchmark/summary.json")).unwrap();
+    let groups: Vec<harness::results::summary::GroupStats> = serde_json::from_str(&text).unwrap();
+    let serde_json::Value::Object(columns) = serde_json::to_value(&groups[0]).unwrap() else {
+        panic!("a group is not a JSON object");
+    };
+    let docs = std::fs::read_to_string(root.join("docs/results.md")).unwrap();
+    // A reference row: | `a`, `b` | unit | meaning |, the unit cell not empty.
+    let rows: Vec<(String, String)> = docs
+        .lines()
+        .filter_map(|l| {
+            let cells: Vec<&str> = l.split('|').map(str::trim).collect();
+            (cells.len() >= 4 && cells[1].starts_with('`'))
+                .then(|| (cells[1].to_string(), cells[2].to_string()))
+        })
+        .collect();
+    let undocumented: Vec<&String> = columns
+        .keys()
+        .filter(|c| {
+            !rows
+                .iter()
+                .any(|(names, unit)| names.contains(&format!("`{c}`")) && !unit.is_empty())
+        })
+        .collect();
+    assert!(
+        undocumented.is_empty(),
+        "summary columns without a row in docs/results.md: {undocumented:?}"
+    );
+    assert!(columns.len() > 40, "{}", columns.len());
+}

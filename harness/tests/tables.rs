@@ -2,7 +2,7 @@
 //! benchmark suites: short cell labels, a headline under 100 characters a row, the paper's
 //! values only where the paper has that row.
 
-use harness::report::tables::{headline, markdown, paper_row, short_labels};
+use harness::report::tables::{headline, markdown, paper_row, short_labels, Headlines};
 use harness::results::summary::GroupStats;
 
 fn committed(dir: &str) -> Vec<GroupStats> {
@@ -27,7 +27,7 @@ fn cells_are_labelled_by_what_varies_with_file_paths_as_their_stem_and_one_name_
 #[test]
 fn the_headline_shows_the_two_agent_system_per_cell_under_100_characters_with_the_papers_values() {
     let stats = committed("tables");
-    let h = headline(&stats);
+    let h = headline(&stats, &Headlines::new());
     let rows: Vec<&str> = h.lines().skip(2).collect();
     assert_eq!(
         rows.len(),
@@ -68,7 +68,7 @@ fn the_difference_to_the_paper_is_given_only_on_rows_the_paper_reports() {
         3,
         "two-agent with the obstacle, three cells"
     );
-    let md = markdown(&stats);
+    let md = markdown(&stats, &Headlines::new());
     let line = |controller: &str, variant: &str| {
         md.lines()
             .find(|l| {
@@ -83,6 +83,77 @@ fn the_difference_to_the_paper_is_given_only_on_rows_the_paper_reports() {
     // The benchmark suites are not the paper's protocol: no paper row anywhere.
     let bench = committed("benchmark");
     assert!(bench.iter().all(|g| paper_row(g).is_none()));
-    let h = headline(&bench);
+    let h = headline(&bench, &Headlines::new());
     assert!(!h.is_empty() && !h.contains("| paper "), "{h}");
+}
+
+#[test]
+fn a_scenario_that_names_its_headline_controller_gets_it_and_the_others_keep_the_default() {
+    let bench = committed("benchmark");
+    let suite = "two_agent:avoid_suite,reach_suite";
+    let named = Headlines::from([
+        ("benchmark-static".to_string(), suite.to_string()),
+        ("pooled:benchmark".to_string(), suite.to_string()),
+    ]);
+    let h = headline(&bench, &named);
+    let rows = |scenario: &str| -> Vec<String> {
+        h.lines()
+            .filter(|l| l.starts_with(&format!("| {scenario} |")))
+            .map(str::to_string)
+            .collect()
+    };
+    for scenario in ["benchmark-static", "pooled:benchmark"] {
+        let r = rows(scenario);
+        assert_eq!(r.len(), 5, "five cells:\n{h}");
+        assert!(r.iter().all(|l| l.contains(&format!("| {suite} |"))), "{h}");
+    }
+    // Not named: the first two-agent controller by name, the paper's system.
+    let r = rows("benchmark-sudden");
+    assert!(
+        r.iter().all(|l| l.contains("| two_agent:avoid,reach |")),
+        "{h}"
+    );
+    // The pooled headline is computed over the six suites: cell 0's contacts are their sum.
+    let pooled_cell0 = bench
+        .iter()
+        .find(|g| {
+            g.key.scenario == "pooled:benchmark"
+                && g.key.cell == "cell-0"
+                && g.key.controller == suite
+                && g.key.variant == "with_obstacle"
+        })
+        .unwrap();
+    let sum: usize = bench
+        .iter()
+        .filter(|g| {
+            g.key.scenario.starts_with("benchmark-")
+                && g.key.scenario != "benchmark-paper-strict"
+                && g.key.cell == "cell-0"
+                && g.key.controller == suite
+                && g.key.variant == "with_obstacle"
+        })
+        .map(|g| g.collisions)
+        .sum();
+    assert_eq!(pooled_cell0.collisions, sum);
+    assert_eq!(pooled_cell0.episodes, 1200);
+    assert_eq!(pooled_cell0.pooled_scenarios, Some(6));
+}
+
+#[test]
+fn a_cell_label_shortens_a_list_item_by_item_and_never_names_one_file_for_several() {
+    let bench = committed("benchmark");
+    let labels = short_labels(&bench);
+    let get = |c: &str| labels[&("benchmark-static".to_string(), c.to_string())].clone();
+    assert!(get("cell-0").contains("ensemble=[],"), "{}", get("cell-0"));
+    assert!(
+        get("cell-3").contains("rings=[{…}, {…}]"),
+        "{}",
+        get("cell-3")
+    );
+    // Four checkpoints: the first and the count, not the last file's stem alone.
+    assert!(
+        get("cell-4").contains("ensemble=[avoid-suite-head-arm-seed0, … (4 items)]"),
+        "{}",
+        get("cell-4")
+    );
 }

@@ -325,13 +325,16 @@ fn sweep(a: SweepArgs, phase: Phase) -> Result<(), Failure> {
             None => {}
         }
         match after.report {
-            Ok((stats, md)) if !a.json => {
+            Ok(w) if !a.json => {
                 let report_md = planned.run_dir.join("report.md");
-                print!("{}", tables::terminal(&stats, &md, a.wide, &report_md));
+                print!(
+                    "{}",
+                    tables::terminal(&w.stats, &w.headlines, &w.markdown, a.wide, &report_md)
+                );
             }
-            Ok((stats, _)) => println!(
+            Ok(w) => println!(
                 "{}",
-                serde_json::to_string_pretty(&stats).map_err(run_failed)?
+                serde_json::to_string_pretty(&w.stats).map_err(run_failed)?
             ),
             Err(e) => eprintln!("no report: {e}"),
         }

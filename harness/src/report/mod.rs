@@ -53,14 +53,30 @@ impl ReportError {
     }
 }
 
+/// What [`write_report`] wrote.
+#[derive(Debug, Clone)]
+pub struct Written {
+    /// The statistics (`summary.json`).
+    pub stats: Vec<GroupStats>,
+    /// The Markdown (`report.md`).
+    pub markdown: String,
+    /// The controller each scenario names for its headline (`report.headline`).
+    pub headlines: tables::Headlines,
+}
+
 /// Writes `report.md`, `summary.csv` and `summary.json` into the run directory and returns
-/// the statistics and the Markdown.
-pub fn write_report(run_dir: &Path) -> Result<(Vec<GroupStats>, String), ReportError> {
+/// what it wrote.
+pub fn write_report(run_dir: &Path) -> Result<Written, ReportError> {
     let stats = summarize(run_dir)?;
-    let md = markdown(&stats);
+    let headlines = crate::results::record::headlines_of_run(run_dir)?;
+    let md = markdown(&stats, &headlines);
     write_atomic(&run_dir.join("report.md"), &md)?;
     write_summary(run_dir, &stats)?;
-    Ok((stats, md))
+    Ok(Written {
+        stats,
+        markdown: md,
+        headlines,
+    })
 }
 
 /// Saves the run's statistics as a baseline directory (`summary.json` and `summary.csv`);
@@ -77,7 +93,7 @@ pub struct AfterSweep {
     /// The page, when figures were asked for (its error does not stop the tables).
     pub page: Option<Result<PageOutput, ReportError>>,
     /// The statistics and the Markdown tables.
-    pub report: Result<(Vec<GroupStats>, String), ReportError>,
+    pub report: Result<Written, ReportError>,
 }
 
 /// The report a sweep ends with: the page with figures (unless `figures` is false), then

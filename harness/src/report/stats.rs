@@ -1,5 +1,6 @@
 //! Statistics of a run: read every `episodes.parquet` below a run directory, group by
-//! (scenario, cell, controller, variant) and aggregate across episodes and seeds.
+//! (scenario, cell, controller, variant) and aggregate across episodes and seeds; the
+//! scenarios that name one pool (`report.pool`) are aggregated together as well.
 //!
 //! - `e` = ‖p_T − g‖ at the last step, in mm; mean, sample standard deviation σ (n − 1), max;
 //! - `|ex|, |ey|, |ez|` = absolute per-axis final offsets, mean ± σ, mm;
@@ -292,15 +293,53 @@ fn group_stats(key: GroupKey, eps: &[Ep]) -> GroupStats {
         seeds_mean_d_tr_hw_mm: pick(|a| a.d_tr).map(|v| v.1),
         seeds_clean_success_rate: pick(|a| a.clean_success).map(|v| v.0),
         seeds_clean_success_hw: pick(|a| a.clean_success).map(|v| v.1),
+        pooled_scenarios: None,
     }
 }
 
-/// Aggregates every group of a run directory, in key order.
+/// The groups of the scenarios that name a pool, joined per pool, cell (id and assignments),
+/// controller and variant under scenario `pooled:<pool>`, with how many scenarios each joins;
+/// a group only one scenario has is no pool and is left out.
+fn pooled(
+    groups: &BTreeMap<GroupKey, Vec<Ep>>,
+    pools: &BTreeMap<String, String>,
+) -> BTreeMap<GroupKey, (Vec<Ep>, usize)> {
+    let mut out: BTreeMap<GroupKey, (Vec<Ep>, usize)> = BTreeMap::new();
+    for (key, eps) in groups {
+        let Some(pool) = pools.get(&key.scenario) else {
+            continue;
+        };
+        let joined = out
+            .entry(GroupKey {
+                scenario: format!("pooled:{pool}"),
+                ..key.clone()
+            })
+            .or_default();
+        joined.0.extend(eps.iter().cloned());
+        joined.1 += 1;
+    }
+    out.retain(|_, (_, n)| *n > 1);
+    out
+}
+
+/// Aggregates every group of a run directory, and the pools its scenarios name
+/// (`report.pool`), in key order.
 pub fn summarize(run_dir: &Path) -> Result<Vec<GroupStats>, ReportError> {
-    Ok(read_groups(run_dir)?
+    let groups = read_groups(run_dir)?;
+    let pools = crate::results::record::pools_of_run(run_dir)?;
+    let mut all: BTreeMap<GroupKey, GroupStats> = pooled(&groups, &pools)
         .into_iter()
-        .map(|(key, eps)| group_stats(key, &eps))
-        .collect())
+        .map(|(key, (eps, n))| {
+            let mut g = group_stats(key.clone(), &eps);
+            g.pooled_scenarios = Some(n);
+            (key, g)
+        })
+        .collect();
+    for (key, eps) in groups {
+        let g = group_stats(key.clone(), &eps);
+        all.insert(key, g);
+    }
+    Ok(all.into_values().collect())
 }
 
 #[cfg(test)]

@@ -25,34 +25,46 @@ pub const PAPER: [PaperRow; 2] = [
     ),
 ];
 
-/// The assignments of a cell label `path=value,…`, split at the commas between assignments
-/// (not those inside quoted strings or arrays).
-fn assignments(label: &str) -> Vec<(&str, &str)> {
+/// `text` split at its commas outside quoted strings, arrays and tables (a cell label's
+/// assignments, a TOML array's items), untrimmed, without an empty last part.
+fn split_top_level(text: &str) -> Vec<&str> {
     let (mut parts, mut start, mut depth, mut quoted) = (Vec::new(), 0, 0i32, false);
-    for (i, c) in label.char_indices() {
+    for (i, c) in text.char_indices() {
         match c {
             '"' => quoted = !quoted,
             '[' | '{' if !quoted => depth += 1,
             ']' | '}' if !quoted => depth -= 1,
             ',' if !quoted && depth == 0 => {
-                parts.push(&label[start..i]);
+                parts.push(&text[start..i]);
                 start = i + 1;
             }
             _ => {}
         }
     }
-    if start < label.len() {
-        parts.push(&label[start..]);
+    if start < text.len() {
+        parts.push(&text[start..]);
     }
     parts
+}
+
+/// The assignments of a cell label `path=value,…`, split at the commas between assignments
+/// (not those inside quoted strings or arrays).
+fn assignments(label: &str) -> Vec<(&str, &str)> {
+    split_top_level(label)
         .into_iter()
         .filter_map(|p| p.split_once('='))
         .collect()
 }
 
 /// A value as a short label: a quoted file path becomes its file stem, other strings lose
-/// their quotes.
+/// their quotes, an array is shortened item by item and an inline table is `{…}`.
 fn short_value(v: &str) -> String {
+    if let Some(inner) = v.strip_prefix('[').and_then(|x| x.strip_suffix(']')) {
+        return short_list(inner);
+    }
+    if v.starts_with('{') {
+        return "{…}".into();
+    }
     let unquoted = v.trim_matches('"');
     if unquoted.contains('/') || unquoted.contains('.') && v.starts_with('"') {
         if let Some(stem) = std::path::Path::new(unquoted).file_stem() {
@@ -60,6 +72,22 @@ fn short_value(v: &str) -> String {
         }
     }
     unquoted.to_string()
+}
+
+/// A TOML array's items shortened one by one (tables as `{…}`); past 40 characters its first
+/// item and the count.
+fn short_list(inner: &str) -> String {
+    let items: Vec<&str> = split_top_level(inner)
+        .into_iter()
+        .map(str::trim)
+        .filter(|x| !x.is_empty())
+        .collect();
+    let short: Vec<String> = items.iter().map(|x| short_value(x)).collect();
+    let all = format!("[{}]", short.join(", "));
+    match short.first() {
+        Some(first) if all.chars().count() > 40 => format!("[{first}, … ({} items)]", short.len()),
+        _ => all,
+    }
 }
 
 /// Short labels of a scenario's cells: only the assignments whose values differ between its
@@ -145,10 +173,20 @@ pub fn paper_row(g: &GroupStats) -> Option<PaperRow> {
     }
 }
 
-/// The group a scenario cell's headline shows: the two-agent system with the obstacle, else
-/// the shielded one, else the first single learned agent.
-fn headline_group<'a>(groups: &[&'a GroupStats]) -> Option<&'a GroupStats> {
+/// Per scenario (or `pooled:<pool>`), the controller its headline shows (`report.headline`;
+/// [`crate::results::record::headlines_of_run`]).
+pub type Headlines = std::collections::BTreeMap<String, String>;
+
+/// The group a scenario cell's headline shows, with the obstacle: the controller the scenario
+/// names, else the two-agent system, else the shielded one, else the first single learned
+/// agent.
+fn headline_group<'a>(groups: &[&'a GroupStats], named: Option<&str>) -> Option<&'a GroupStats> {
     let with = |g: &&&GroupStats| g.key.variant != "without_obstacle";
+    if let Some(c) = named {
+        if let Some(g) = groups.iter().filter(with).find(|g| g.key.controller == c) {
+            return Some(g);
+        }
+    }
     let pick = |prefix: &str| {
         groups
             .iter()
@@ -165,8 +203,8 @@ fn headline_group<'a>(groups: &[&'a GroupStats]) -> Option<&'a GroupStats> {
 /// with the obstacle (mean e ± σ, max e, collisions of episodes, success = e < 10 mm without
 /// contact), and below a
 /// scenario of the paper's protocol the paper's row. Under 100 characters a row for the
-/// paper's scenarios.
-pub fn headline(stats: &[GroupStats]) -> String {
+/// paper's scenarios. `named`: the controller a scenario's `report.headline` names.
+pub fn headline(stats: &[GroupStats], named: &Headlines) -> String {
     let labels = short_labels(stats);
     let mut cells: Vec<(&str, &str)> = stats
         .iter()
@@ -187,7 +225,7 @@ pub fn headline(stats: &[GroupStats]) -> String {
             .iter()
             .filter(|g| g.key.scenario == *scenario && g.key.cell == *cell)
             .collect();
-        if let Some(g) = headline_group(&groups) {
+        if let Some(g) = headline_group(&groups, named.get(*scenario).map(String::as_str)) {
             // One assignment: its value names the cell.
             let label = match labels.get(&(scenario.to_string(), cell.to_string())) {
                 Some(l) if !l.is_empty() && !l.contains(',') => {
@@ -229,11 +267,12 @@ pub fn headline(stats: &[GroupStats]) -> String {
 /// and where the rest is (the whole report when there is no headline).
 pub fn terminal(
     stats: &[GroupStats],
+    named: &Headlines,
     report: &str,
     wide: bool,
     report_md: &std::path::Path,
 ) -> String {
-    let head = headline(stats);
+    let head = headline(stats, named);
     if wide || head.is_empty() {
         return report.to_string();
     }
@@ -245,9 +284,9 @@ pub fn terminal(
 
 /// Markdown report: the headline table, then every group in the Table 1 layout (with the
 /// difference to the paper's table where the paper has the row), seeds and leaderboards.
-pub fn markdown(stats: &[GroupStats]) -> String {
+pub fn markdown(stats: &[GroupStats], named: &Headlines) -> String {
     let mut s = String::new();
-    let head = headline(stats);
+    let head = headline(stats, named);
     if !head.is_empty() {
         s.push_str("The learned system with the obstacle, per scenario and cell (e = final TCP error, mean ± σ and max, mm; collisions = episodes with contact of all episodes; success = e < 10 mm and no contact), with the paper's table below a scenario of its protocol:\n\n");
         s.push_str(&head);

@@ -4,6 +4,7 @@
 //! the report read this file; none of them re-parses a scenario.
 
 use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use super::io::{files_where, read_json, ResultsError};
@@ -127,6 +128,13 @@ pub struct JobRecord {
     /// The scenario's regression rules (eval jobs).
     #[serde(default)]
     pub regress: Vec<RegressRule>,
+    /// The pool the scenario's report joins (`report.pool`, eval jobs; absent for none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pool: Option<String>,
+    /// The controller the report's headline shows for the scenario (`report.headline`, eval
+    /// jobs; absent for the default choice).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub headline: Option<String>,
     /// Where the binary came from.
     #[serde(flatten)]
     pub provenance: Provenance,
@@ -158,6 +166,35 @@ pub fn read_records(run_dir: &Path) -> Result<Vec<(PathBuf, JobRecord)>, Results
         .into_iter()
         .map(|p| read_json(&p).map(|r| (p, r)))
         .collect()
+}
+
+/// The pool each scenario of a run directory's eval records joins (`report.pool`), by scenario
+/// name; scenarios without one are left out.
+pub fn pools_of_run(run_dir: &Path) -> Result<BTreeMap<String, String>, ResultsError> {
+    Ok(read_records(run_dir)?
+        .into_iter()
+        .filter_map(|(_, r)| r.pool.map(|p| (r.scenario, p)))
+        .collect())
+}
+
+/// The controller each scenario of a run directory's eval records names for its report's
+/// headline (`report.headline`), by scenario name, and for each pool (`pooled:<pool>`) the one
+/// its first such scenario by name names.
+pub fn headlines_of_run(run_dir: &Path) -> Result<BTreeMap<String, String>, ResultsError> {
+    let mut named: Vec<(String, Option<String>, String)> = read_records(run_dir)?
+        .into_iter()
+        .filter_map(|(_, r)| r.headline.map(|h| (r.scenario, r.pool, h)))
+        .collect();
+    named.sort();
+    let mut out = BTreeMap::new();
+    for (scenario, pool, controller) in named {
+        if let Some(p) = pool {
+            out.entry(format!("pooled:{p}"))
+                .or_insert_with(|| controller.clone());
+        }
+        out.entry(scenario).or_insert(controller);
+    }
+    Ok(out)
 }
 
 /// The regression rules of every eval record below a run directory, deduplicated, in walk order.

@@ -8,10 +8,10 @@ use std::path::Path;
 use super::io::{read_json, records_frame, write_frame, write_json, ResultsError};
 
 /// What a group is: the episodes of one controller and variant in one cell of a scenario,
-/// pooled across seeds.
+/// pooled across seeds, or of every scenario of a pool (`report.pool`).
 #[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
 pub struct GroupKey {
-    /// Scenario name.
+    /// Scenario name, or `pooled:<pool>` for the episodes of every scenario of a pool.
     pub scenario: String,
     /// Cell id.
     pub cell: String,
@@ -123,6 +123,10 @@ pub struct GroupStats {
     /// 95 % half-width of that mean (share).
     #[serde(default)]
     pub seeds_clean_success_hw: Option<f64>,
+    /// How many scenarios a `pooled:<pool>` group joins (`report.pool`); null for a scenario's
+    /// own group.
+    #[serde(default)]
+    pub pooled_scenarios: Option<usize>,
 }
 
 /// Writes `summary.json` and `summary.csv` (the same records and names) into `dir`.

@@ -26,7 +26,7 @@ use crate::results::rows::{
     write_episodes, write_progress, write_steps, EpisodeRow, JobKey, ProgressRow,
 };
 use crate::results::SUCCESS_M;
-use crate::scenario::{self, Scenario, ScenarioError};
+use crate::scenario::{self, ReportSpec, Scenario, ScenarioError};
 use agents::seed::derive_seed;
 use std::sync::Arc;
 
@@ -102,6 +102,15 @@ impl Job {
     /// The job's identity: the hash of its resolved configuration, seed and kind.
     pub fn id(&self) -> &str {
         &self.config_hash
+    }
+
+    /// What an eval job's scenario says of its report (`[report]`: pool, headline); nothing
+    /// for training.
+    fn report_spec(&self) -> ReportSpec {
+        match self.kind {
+            JobKind::Train { .. } => ReportSpec::default(),
+            JobKind::Eval => self.scenario.report.clone(),
+        }
     }
 
     fn status_path(&self) -> PathBuf {
@@ -329,15 +338,21 @@ pub enum Outcome {
 /// Whether the job is already done with the same configuration; an error when done with
 /// another one.
 fn already_done(job: &Job) -> Result<bool, RunError> {
+    Ok(done_record(job)?.is_some())
+}
+
+/// The record of a job already done with the same configuration; an error when done with
+/// another one.
+fn done_record(job: &Job) -> Result<Option<JobRecord>, RunError> {
     let path = job.status_path();
     if !path.exists() {
-        return Ok(false);
+        return Ok(None);
     }
     let Ok(st) = read_json::<JobRecord>(&path) else {
-        return Ok(false); // unreadable record: redo the job
+        return Ok(None); // unreadable record: redo the job
     };
     if st.status != JobState::Done {
-        return Ok(false);
+        return Ok(None);
     }
     if st.config_hash != job.config_hash {
         return Err(RunError::Changed {
@@ -346,7 +361,7 @@ fn already_done(job: &Job) -> Result<bool, RunError> {
             new: job.config_hash.clone(),
         });
     }
-    Ok(true)
+    Ok(Some(st))
 }
 
 fn checkpoint_path(dir: &Path, agent: &str) -> PathBuf {
@@ -958,12 +973,20 @@ fn run_job(
     provenance: &Provenance,
     progress: &dyn Progress,
 ) -> Result<Outcome, RunError> {
-    if already_done(job)? {
+    let io = |e: crate::results::ResultsError| RunError::Io(e.to_string());
+    if let Some(mut done) = done_record(job)? {
+        // `[report]` is not part of the configuration: a finished job takes the pool and
+        // headline the scenario names now, so a regrouped report needs no rerun.
+        let report = job.report_spec();
+        if (&done.pool, &done.headline) != (&report.pool, &report.headline) {
+            (done.pool, done.headline) = (report.pool, report.headline);
+            write_json(&job.status_path(), &done).map_err(io)?;
+        }
         return Ok(Outcome::Skipped);
     }
-    let io = |e: crate::results::ResultsError| RunError::Io(e.to_string());
     let frozen = toml::to_string(&job.scenario).map_err(|e| RunError::Io(e.to_string()))?;
     write_atomic(&job.dir.join("config.toml"), &frozen).map_err(io)?;
+    let report = job.report_spec();
     let mut record = JobRecord {
         status: JobState::Running,
         config_hash: job.config_hash.clone(),
@@ -980,6 +1003,8 @@ fn run_job(
             JobKind::Train { .. } => Vec::new(),
             JobKind::Eval => job.scenario.regress.clone(),
         },
+        pool: report.pool,
+        headline: report.headline,
         provenance: provenance.clone(),
         wall_s: 0.0,
         error: None,

@@ -249,6 +249,21 @@ impl Default for SweepSpec {
     }
 }
 
+/// `[report]`: how reports group a scenario's results.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ReportSpec {
+    /// A pool's name: the episodes of every scenario of one run that names the same pool are
+    /// also aggregated together, per cell (id and assignments), controller and variant, as
+    /// the group of scenario `pooled:<pool>` (a benchmark's suites as one leaderboard: its
+    /// collision interval over all their episodes). None: the scenario stands alone.
+    pub pool: Option<String>,
+    /// The controller the report's headline table shows for this scenario (and its pool) where
+    /// it ran. None, or not run: the first two-agent controller by name, else a shielded one,
+    /// else a single agent.
+    pub headline: Option<String>,
+}
+
 /// A fully resolved scenario.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -308,6 +323,10 @@ pub struct Scenario {
     /// configuration: changing the search does not change, or refuse, the trials already run.
     #[serde(default, skip_serializing)]
     pub tune: Option<toml::Value>,
+    /// `[report]`: how reports group this scenario's results. Not part of a job's
+    /// configuration: regrouping a report does not redo, or refuse, the jobs already run.
+    #[serde(default, skip_serializing)]
+    pub report: ReportSpec,
     /// `[overrides]`: field path → value, applied after `extends` and the file as `-s` would
     /// (`"agents.avoid.train.ddpg.gamma" = 0.97`), before the command line's `-s`; how
     /// `harness tune` writes its best configuration. Consumed while loading.
@@ -653,6 +672,14 @@ impl Scenario {
                 format!("{:?}", self.name),
             ));
         }
+        if let Some(pool) = self.report.pool.as_ref().filter(|p| !valid_name(p)) {
+            return Err(ScenarioError::new(
+                file,
+                "report.pool",
+                "a pool name of letters, digits, '-' or '_'",
+                format!("{pool:?}"),
+            ));
+        }
         self.env
             .validate()
             .map_err(|e| ScenarioError::from_config(file, "env.", e))?;
@@ -670,6 +697,7 @@ impl Scenario {
             self.process_policy.validate(),
             validate_sweep(&self.sweep),
             validate_regress(&self.regress, &self.eval.controllers),
+            validate_headline(&self.report),
         ]
         .into_iter()
         .collect::<Result<(), Invalid>>()
@@ -986,6 +1014,19 @@ fn validate_sweep(sweep: &SweepSpec) -> Result<(), Invalid> {
         }
     }
     Ok(())
+}
+
+/// A headline controller must be one a scenario could run; one this scenario's
+/// `eval.controllers` leaves out (a `-s` that evaluates baselines only) leaves the default.
+fn validate_headline(report: &ReportSpec) -> Result<(), Invalid> {
+    match &report.headline {
+        Some(h) if h.parse::<ControllerSpec>().is_err() => Err(invalid(
+            "report.headline",
+            "a controller as eval.controllers names them",
+            format!("{h:?}"),
+        )),
+        _ => Ok(()),
+    }
 }
 
 fn validate_regress(rules: &[RegressRule], controllers: &[ControllerSpec]) -> Result<(), Invalid> {

@@ -874,7 +874,7 @@ fn run_trial(
         return Ok(TrialEnd::Pruned);
     }
     let stats = crate::report::write_report(&planned.run_dir)
-        .map(|(s, _)| s)
+        .map(|w| w.stats)
         .unwrap_or_default();
     Ok(objective_value(&stats, &spec.objective).map_or(TrialEnd::Fail, TrialEnd::Complete))
 }

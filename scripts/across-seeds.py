@@ -60,7 +60,8 @@ def main():
     groups = {}
     for r in rows:
         m = PATTERN.match(r["controller"])
-        if not m or r["variant"] == "without_obstacle":
+        # The harness's own pools (`pooled:<pool>`) would count every suite twice.
+        if not m or r["variant"] == "without_obstacle" or r["scenario"].startswith("pooled:"):
             continue
         family = f"{m['prefix']}two_agent:seed*,{m['reacher']}"
         suite = r["scenario"]

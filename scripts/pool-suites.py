@@ -6,7 +6,9 @@ one `summary.csv` row per suite, cell and controller (docs/results.md). Selectin
 needs the pooled numbers: this prints, per cell and controller, the episodes, contact episodes,
 clean success (%, e < 10 mm and no contact), stuck episodes (e > 50 mm), mean e and max e (mm)
 over all the suites' episodes, as a Markdown table sorted by cell then controller (checkpoint
-paths in cell labels shortened to `agent=file stem`). Only the standard library.
+paths in cell labels shortened to `agent=file stem`). The harness's own pooled groups (scenario
+`pooled:<pool>`, from `[report] pool`) are left out, so nothing is counted twice. Only the
+standard library.
 
 With `--by-suite`: one table per cell instead, a row per controller and a column per suite
 (contacts · clean success; the scenario names' common prefix dropped) and the pooled column.
@@ -48,6 +50,9 @@ def main():
         sys.exit(f"{path}: cannot read ({e})")
     records = []
     for i, r in enumerate(rows, start=2):
+        # The harness's own pools (`[report] pool`) already join these rows: not again.
+        if r.get("scenario", "").startswith("pooled:"):
+            continue
         if r.get("scenario") in args.skip or (args.variant and r.get("variant") != args.variant):
             continue
         try:

@@ -1086,3 +1086,43 @@ fn a_headline_that_names_no_controller_is_refused_and_one_not_run_leaves_the_def
     let out = harness().arg("validate").arg(&sc).output().unwrap();
     assert_success(&out);
 }
+
+#[test]
+fn the_pooling_script_does_not_count_the_harness_pool_a_second_time() {
+    let d = tmpdir("poolscript");
+    let dir = d.join("scenarios");
+    std::fs::create_dir_all(&dir).unwrap();
+    for (name, n, seed) in [("a", 4, 1), ("b", 6, 2)] {
+        let text = pool_member(name, n, seed, Some("suites"));
+        std::fs::write(dir.join(format!("{name}.toml")), text).unwrap();
+    }
+    let out = harness()
+        .arg("eval")
+        .arg(&dir)
+        .args(["--no-figures", "--name", "pools", "--out"])
+        .arg(d.join("runs"))
+        .output()
+        .unwrap();
+    assert_success(&out);
+    let script = repo().join("scripts/pool-suites.py");
+    let Ok(py) = Command::new("python3")
+        .arg(&script)
+        .arg(d.join("runs/pools"))
+        .output()
+    else {
+        eprintln!("skipped: python3 is not installed");
+        return;
+    };
+    assert!(
+        py.status.success(),
+        "{}",
+        String::from_utf8_lossy(&py.stderr)
+    );
+    let table = String::from_utf8_lossy(&py.stdout);
+    // One row for the straight line: the 10 episodes of a and b, not 20 with `pooled:suites`.
+    let row = table
+        .lines()
+        .find(|l| l.contains("| straight_line |"))
+        .unwrap_or_else(|| panic!("no straight_line row:\n{table}"));
+    assert!(row.contains("| 10 |"), "{row}");
+}

@@ -178,23 +178,34 @@ pub fn pools_of_run(run_dir: &Path) -> Result<BTreeMap<String, String>, ResultsE
 }
 
 /// The controller each scenario of a run directory's eval records names for its report's
-/// headline (`report.headline`), by scenario name, and for each pool (`pooled:<pool>`) the one
-/// its first such scenario by name names.
+/// headline (`report.headline`): [`headlines_of`] its records.
 pub fn headlines_of_run(run_dir: &Path) -> Result<BTreeMap<String, String>, ResultsError> {
-    let mut named: Vec<(String, Option<String>, String)> = read_records(run_dir)?
-        .into_iter()
-        .filter_map(|(_, r)| r.headline.map(|h| (r.scenario, r.pool, h)))
+    let records: Vec<JobRecord> = read_records(run_dir)?.into_iter().map(|(_, r)| r).collect();
+    Ok(headlines_of(&records))
+}
+
+/// The controller each scenario of these records names for its report's headline
+/// (`report.headline`), by scenario name, and for each pool (`pooled:<pool>`) the one its
+/// first such scenario by name names.
+pub fn headlines_of(records: &[JobRecord]) -> BTreeMap<String, String> {
+    let mut named: Vec<(&str, Option<&str>, &str)> = records
+        .iter()
+        .filter_map(|r| {
+            let h = r.headline.as_deref()?;
+            Some((r.scenario.as_str(), r.pool.as_deref(), h))
+        })
         .collect();
     named.sort();
     let mut out = BTreeMap::new();
     for (scenario, pool, controller) in named {
         if let Some(p) = pool {
             out.entry(format!("pooled:{p}"))
-                .or_insert_with(|| controller.clone());
+                .or_insert_with(|| controller.to_string());
         }
-        out.entry(scenario).or_insert(controller);
+        out.entry(scenario.to_string())
+            .or_insert_with(|| controller.to_string());
     }
-    Ok(out)
+    out
 }
 
 /// The regression rules of every eval record below a run directory, deduplicated, in walk order.

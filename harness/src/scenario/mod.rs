@@ -672,14 +672,6 @@ impl Scenario {
                 format!("{:?}", self.name),
             ));
         }
-        if let Some(pool) = self.report.pool.as_ref().filter(|p| !valid_name(p)) {
-            return Err(ScenarioError::new(
-                file,
-                "report.pool",
-                "a pool name of letters, digits, '-' or '_'",
-                format!("{pool:?}"),
-            ));
-        }
         self.env
             .validate()
             .map_err(|e| ScenarioError::from_config(file, "env.", e))?;
@@ -697,7 +689,7 @@ impl Scenario {
             self.process_policy.validate(),
             validate_sweep(&self.sweep),
             validate_regress(&self.regress, &self.eval.controllers),
-            validate_headline(&self.report),
+            validate_report(&self.report),
         ]
         .into_iter()
         .collect::<Result<(), Invalid>>()
@@ -1016,9 +1008,17 @@ fn validate_sweep(sweep: &SweepSpec) -> Result<(), Invalid> {
     Ok(())
 }
 
-/// A headline controller must be one a scenario could run; one this scenario's
-/// `eval.controllers` leaves out (a `-s` that evaluates baselines only) leaves the default.
-fn validate_headline(report: &ReportSpec) -> Result<(), Invalid> {
+/// A pool's name is a plain name; a headline controller must be one a scenario could run (one
+/// this scenario's `eval.controllers` leaves out, as a `-s` that evaluates baselines only
+/// does, leaves the default).
+fn validate_report(report: &ReportSpec) -> Result<(), Invalid> {
+    if let Some(pool) = report.pool.as_ref().filter(|p| !valid_name(p)) {
+        return Err(invalid(
+            "report.pool",
+            "a pool name of letters, digits, '-' or '_'",
+            format!("{pool:?}"),
+        ));
+    }
     match &report.headline {
         Some(h) if h.parse::<ControllerSpec>().is_err() => Err(invalid(
             "report.headline",

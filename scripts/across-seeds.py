@@ -5,12 +5,13 @@ A run of `scenarios/experiments/suite-seeds/` evaluates the five training seeds 
 as the controllers `two_agent:seed0,reach` … `two_agent:seed4,reach`, or each with an Agent#2
 seed of its own, `two_agent:seed0,reach_suite0` … (a trailing number on Agent#2's name equal to
 the seed is that seed's, not part of the family), and their `shielded:` forms, on each suite. This reads the run's `summary.csv` (docs/results.md) and prints, per
-suite, cell (ground truth, sensor head, …) and controller family, each seed's contacts and clean success, and the mean ± 95 %
-interval over the seeds (Student t, n − 1 degrees of freedom) of clean success (%), contacts,
+suite, cell (ground truth, sensor head, …) and controller family, each seed's contacts and success, and the mean ± 95 %
+interval over the seeds (Student t, n − 1 degrees of freedom) of success (%: e < 10 mm and no contact), contacts,
 mean e and max e (mm), then the pooled row over the suites per cell and family. Only the standard library.
 
-Usage: scripts/across-seeds.py RUN_DIR [--committed 0] (one seed for every cell, or one per
-cell in cell order: `--committed 0,4` = seed 0 in cell-0, seed 4 in cell-1)
+Usage: scripts/across-seeds.py RUN_DIR [--committed 0] (one seed for every cell, one per
+unnamed cell in cell order: `--committed 0,4` = seed 0 in cell-0, seed 4 in cell-1, or one per
+named cell: `--committed mixed=0,head-arm=4`)
 """
 
 import argparse
@@ -38,17 +39,21 @@ def mean_hw(xs):
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("run_dir", type=Path)
-    ap.add_argument("--committed", default="0", help="the committed seed, or one per cell: 0,4")
+    ap.add_argument("--committed", default="0", help="the committed seed, one per cell (0,4) or per named cell (mixed=0,head-arm=4)")
     a = ap.parse_args()
     try:
-        committed_seeds = [int(x) for x in a.committed.split(",")]
+        items = a.committed.split(",")
+        named = {k: int(v) for k, v in (x.split("=") for x in items if "=" in x)}
+        committed_seeds = [int(x) for x in items if "=" not in x] or [0]
     except ValueError:
-        sys.exit(f"--committed: expected seeds like 0 or 0,4, found {a.committed!r}")
+        sys.exit(f"--committed: expected seeds like 0, 0,4 or mixed=0,head-arm=4, found {a.committed!r}")
 
     def committed_of(cell):
-        """The committed seed of `cell` (`cell-<k>`)."""
+        """The committed seed of `cell` (a named cell by name, `cell-<k>` by its index)."""
+        if cell in named:
+            return named[cell]
         k = cell.rsplit("-", 1)[-1]
-        k = int(k) if k.isdigit() else 0
+        k = int(k) if cell.startswith("cell-") and k.isdigit() else 0
         return committed_seeds[min(k, len(committed_seeds) - 1)]
 
     path = a.run_dir / "summary.csv"
@@ -70,11 +75,11 @@ def main():
     if not groups:
         sys.exit(f"{path}: no two_agent:seedN controllers")
     pooled = {}
-    print("| suite | cell | system | per seed: contacts · clean success | clean success % (mean ± 95 %) | contacts | mean e (mm) | max e (mm) | committed seed − mean (points) |")
+    print("| suite | cell | system | per seed: contacts · success | success % (mean ± 95 %) | contacts | mean e (mm) | max e (mm) | committed seed − mean (points) |")
     print("|---|---|---|---|---|---|---|---|---|")
     for (suite, cell, family), by_seed in sorted(groups.items()):
         seeds = sorted(by_seed)
-        succ = [100 * float(by_seed[s]["clean_success_rate"]) for s in seeds]
+        succ = [100 * float(by_seed[s]["success_rate"]) for s in seeds]
         coll = [int(by_seed[s]["collisions"]) for s in seeds]
         emean = [float(by_seed[s]["e_mean_mm"]) for s in seeds]
         emax = [float(by_seed[s]["e_max_mm"]) for s in seeds]
@@ -82,7 +87,7 @@ def main():
             p = pooled.setdefault((cell, family, s), [0, 0.0, 0])
             n = int(by_seed[s]["episodes"])
             p[0] += c
-            p[1] += float(by_seed[s]["clean_success_rate"]) * n
+            p[1] += float(by_seed[s]["success_rate"]) * n
             p[2] += n
         per = ", ".join(f"{s}: {c} · {x:.1f} %" for s, c, x in zip(seeds, coll, succ))
         (sm, sh), (cm, ch), (em, eh), (xm, xh) = map(mean_hw, (succ, coll, emean, emax))

@@ -6,7 +6,14 @@ layout computed with an approximate Student-t quantile (a step table): they are 
 exact quantile. Fields added later are filled where the summary allows (the Wilson interval of
 the collision rate) and left null where they need the episodes (clean success, stuck rate,
 collision-free error, never-appeared count). Also brings a flat summary up to the current
-fields. Standard library only.
+fields.
+
+A flat summary written before `success` meant "e < 10 mm and no contact" (it has
+`success_rate` and no `reached_rate`) has its names changed, nothing else: `success_rate`
+(e < 10 mm alone) becomes `reached_rate`, `clean_success_rate` becomes `success_rate`,
+`seeds_clean_success_rate` / `seeds_clean_success_hw` become `seeds_success_rate` /
+`seeds_success_hw`. The keys of summary.json and the header of summary.csv are renamed as text,
+so every value keeps its bytes. Standard library only.
 
     python3 scripts/migrate-summary.py reports/agents/summary.json [more.json ...]
 """
@@ -20,13 +27,41 @@ FLAT = [
     "scenario", "cell", "cell_label", "controller", "variant", "episodes", "seeds",
     "e_mean_mm", "e_std_mm", "e_ci95_lo_mm", "e_ci95_hi_mm", "e_max_mm",
     "ex_mean_mm", "ex_std_mm", "ey_mean_mm", "ey_std_mm", "ez_mean_mm", "ez_std_mm",
-    "success_rate", "collisions", "collision_rate", "collision_ci95_lo", "collision_ci95_hi",
-    "clean_success_rate", "stuck_rate", "e_mean_clear_mm", "e_max_clear_mm",
+    "reached_rate", "collisions", "collision_rate", "collision_ci95_lo", "collision_ci95_hi",
+    "success_rate", "stuck_rate", "e_mean_clear_mm", "e_max_clear_mm",
     "min_clearance_mm", "mean_d_tr_mm",
     "path_length_mm", "steps_to_goal", "never_appeared", "agent1_share", "step_time_us",
     "seeds_e_mean_mm", "seeds_e_mean_hw_mm", "seeds_e_max_mm", "seeds_e_max_hw_mm",
     "seeds_collisions", "seeds_collisions_hw", "seeds_mean_d_tr_mm", "seeds_mean_d_tr_hw_mm",
+    "seeds_success_rate", "seeds_success_hw", "pooled_scenarios",
 ]
+
+# Old name -> new name, in the order they must be applied (`"success_rate"` first: the quotes
+# keep it from matching inside `"clean_success_rate"`).
+RENAMES = [
+    ("success_rate", "reached_rate"),
+    ("clean_success_rate", "success_rate"),
+    ("seeds_clean_success_rate", "seeds_success_rate"),
+    ("seeds_clean_success_hw", "seeds_success_hw"),
+]
+
+
+def rename_success(json_path):
+    """Renames the success fields of a flat summary and its CSV as text; False if not needed."""
+    text = json_path.read_text()
+    if '"reached_rate"' in text or '"success_rate"' not in text:
+        return False
+    for old, new in RENAMES:
+        text = text.replace(f'"{old}":', f'"{new}":')
+    json_path.write_text(text)
+    csv_path = json_path.with_suffix(".csv")
+    if csv_path.exists():
+        head, sep, body = csv_path.read_text().partition("\n")
+        # One pass over the header: each old column name maps to its new one once.
+        names = dict(RENAMES)
+        out = [names.get(c, c) for c in head.split(",")]
+        csv_path.write_text(",".join(out) + sep + body)
+    return True
 
 
 def old_t975(df):
@@ -68,7 +103,14 @@ def migrate(g):
     if "episodes" in g:
         # Flat, before the later counts existed: those that need the episodes stay null.
         g.setdefault("never_appeared", None)
-        for name in ["clean_success_rate", "stuck_rate", "e_mean_clear_mm", "e_max_clear_mm", "step_time_us"]:
+        if "reached_rate" not in g:
+            g["reached_rate"] = g.pop("success_rate")
+            g["success_rate"] = g.pop("clean_success_rate", None)
+            for old, new in RENAMES[2:]:
+                if old in g:
+                    g[new] = g.pop(old)
+        for name in ["success_rate", "stuck_rate", "e_mean_clear_mm", "e_max_clear_mm", "step_time_us",
+                     "seeds_success_rate", "seeds_success_hw", "pooled_scenarios"]:
             g.setdefault(name, None)
         if "collision_ci95_lo" not in g:
             g["collision_ci95_lo"], g["collision_ci95_hi"] = wilson95(g["collisions"], g["episodes"])
@@ -85,9 +127,9 @@ def migrate(g):
         out[f"e{axis}_mean_mm"] = m
         out[f"e{axis}_std_mm"] = s
     out.update(
-        success_rate=g["success"], collisions=g["collisions"],
+        reached_rate=g["success"], collisions=g["collisions"],
         collision_rate=g["collision_rate"], min_clearance_mm=g["min_clearance_mm"],
-        clean_success_rate=None, stuck_rate=None, e_mean_clear_mm=None, e_max_clear_mm=None,
+        success_rate=None, stuck_rate=None, e_mean_clear_mm=None, e_max_clear_mm=None,
         step_time_us=None,
         mean_d_tr_mm=g.get("mean_d_tr_mm", 0.0), path_length_mm=g.get("path_length_mm", 0.0),
         steps_to_goal=g.get("steps_to_goal"), never_appeared=None,
@@ -107,6 +149,13 @@ def migrate(g):
 
 def main(paths):
     for p in map(Path, paths):
+        if rename_success(p):
+            print(f"{p}: success fields renamed")
+            continue
+        first = (json.loads(p.read_text()) or [{}])[0]
+        if "reached_rate" in first:
+            print(f"{p}: already in the current layout, left as it is")
+            continue
         groups = [migrate(g) for g in json.loads(p.read_text())]
         p.write_text(json.dumps(groups, indent=2, ensure_ascii=False) + "\n")
         with open(p.with_name("summary.csv"), "w", newline="") as f:

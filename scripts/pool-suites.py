@@ -4,14 +4,14 @@
 An evaluation of several suites (e.g. the six validation draws in `scenarios/validation/`) writes
 one `summary.csv` row per suite, cell and controller (docs/results.md). Selecting a candidate
 needs the pooled numbers: this prints, per cell and controller, the episodes, contact episodes,
-clean success (%, e < 10 mm and no contact), stuck episodes (e > 50 mm), mean e and max e (mm)
+success (%, e < 10 mm and no contact), stuck episodes (e > 50 mm), mean e and max e (mm)
 over all the suites' episodes, as a Markdown table sorted by cell then controller (checkpoint
 paths in cell labels shortened to `agent=file stem`). The harness's own pooled groups (scenario
 `pooled:<pool>`, from `[report] pool`) are left out, so nothing is counted twice. Only the
 standard library.
 
 With `--by-suite`: one table per cell instead, a row per controller and a column per suite
-(contacts · clean success; the scenario names' common prefix dropped) and the pooled column.
+(contacts · success; the scenario names' common prefix dropped) and the pooled column.
 
 Usage: scripts/pool-suites.py RUN_DIR [--variant with_obstacle] [--skip SCENARIO]… [--by-suite]
 """
@@ -65,7 +65,7 @@ def main():
                     "variant": r["variant"],
                     "n": int(r["episodes"]),
                     "contacts": int(r["collisions"]),
-                    "clean": float(r["clean_success_rate"]),
+                    "clean": float(r["success_rate"]),
                     "stuck": float(r["stuck_rate"]),
                     "e": float(r["e_mean_mm"]),
                     "max": float(r["e_max_mm"]),
@@ -74,7 +74,7 @@ def main():
         except (KeyError, ValueError) as e:
             sys.exit(
                 f"{path}: row {i}: expected scenario, cell, cell_label, controller, variant, episodes, "
-                f"collisions, clean_success_rate, stuck_rate, e_mean_mm, e_max_mm ({e})"
+                f"collisions, success_rate, stuck_rate, e_mean_mm, e_max_mm ({e})"
             )
     if args.by_suite:
         print_by_suite(records)
@@ -94,7 +94,7 @@ def main():
     print(
         "| cell | controller |"
         + (" variant |" if variants else "")
-        + " episodes | contacts | clean success | stuck | mean e (mm) | max e (mm) |"
+        + " episodes | contacts | success | stuck | mean e (mm) | max e (mm) |"
     )
     print("|---|---|" + ("---|" if variants else "") + "---|---|---|---|---|---|")
     for (cell, ctrl, variant), p in sorted(pooled.items()):
@@ -122,7 +122,7 @@ def print_by_suite(records):
         label.setdefault(r["cell"], r["label"])
         table[(r["cell"], r["variant"])][r["controller"]][r["scenario"]] = r
     for (cell, variant), by_controller in table.items():
-        print(f"{cell}: {short(label[cell])} ({variant}) — contacts · clean success:\n")
+        print(f"{cell}: {short(label[cell])} ({variant}) — contacts · success:\n")
         print("| controller | " + " | ".join(x[len(common):] for x in suites) + " | pooled |")
         print("|---|" + "---|" * (len(suites) + 1))
         for ctrl, by_suite in by_controller.items():

@@ -383,7 +383,7 @@ fn a_smoke_sweep_with_two_seeds_and_a_two_value_grid_writes_every_job_and_a_repo
     let dry = harness()
         .arg("sweep")
         .arg(&sc)
-        .arg("--dry-run")
+        .args(["--dry-run", "--verbose", "--no-estimate"])
         .arg("--out")
         .arg(d.join("runs"))
         .output()
@@ -394,7 +394,7 @@ fn a_smoke_sweep_with_two_seeds_and_a_two_value_grid_writes_every_job_and_a_repo
         s.contains("8 jobs (dry run"),
         "2 cells × 2 seeds × (1 train + 1 eval): {s}"
     );
-    assert!(s.contains("env.control.max_step_m=0.04"), "{s}");
+    assert!(s.contains("    env.control.max_step_m = 0.04\n"), "{s}");
     assert!(!d.join("runs").exists(), "--dry-run did work");
     let out = harness()
         .arg("sweep")
@@ -965,7 +965,7 @@ fn a_training_job_reports_step_reward_and_speed_while_it_runs_and_logs_progress_
     let mut lines = csv.lines();
     assert_eq!(
         lines.next().unwrap(),
-        "step,episodes,episode_reward,final_distance_m,success_rate,critic_loss,actor_loss,q_mean,updates,wall_s,steps_per_s"
+        "step,episodes,episode_reward,final_distance_m,reached_rate,critic_loss,actor_loss,q_mean,updates,wall_s,steps_per_s"
     );
     let steps: Vec<u64> = lines
         .map(|l| l.split(',').next().unwrap().parse().unwrap())

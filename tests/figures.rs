@@ -258,7 +258,7 @@ fn plot_draws_one_episode_and_names_a_missing_one() {
     let r = harness()
         .arg("plot")
         .arg(runs.join("head"))
-        .args(["--episode", "1", "--cell", "cell-1", "--out"])
+        .args(["--episode", "1", "--cell", "head", "--out"])
         .arg(&out)
         .output()
         .unwrap();

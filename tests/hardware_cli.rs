@@ -156,7 +156,7 @@ fn table2_runs_through_the_melfa_client_and_emulator_and_matches_the_simulator()
     }
     // The Table 2 report from the hardware path, with the paper's numbers beside it.
     let report = std::fs::read_to_string(dir.join("hw/report.md")).unwrap();
-    assert!(report.contains("| table2 | cell-1"), "{report}");
+    assert!(report.contains("| table2 | head"), "{report}");
     assert!(report.contains("paper Table 2 (real robot)"));
     // One session per job, each ended with END; nothing beyond a limit was ever received.
     let l = log_of(&log);

@@ -642,7 +642,7 @@ pub struct RrtBench {
     /// Episodes whose executed path touched an obstacle.
     pub contacts: usize,
     /// Episodes that ended within 10 mm of the goal without contact.
-    pub clean_successes: usize,
+    pub successes: usize,
     /// Mean wall time per control step, planning included (µs).
     pub us_per_step: f64,
 }
@@ -682,7 +682,7 @@ pub fn bench_rrt(scenario: &std::path::Path) -> Result<RrtBench, BenchError> {
         plan_ms_max: times.iter().cloned().fold(0.0, f64::max),
         plan_ms_median: median(&mut times),
         contacts: res.iter().filter(|r| r.contact).count(),
-        clean_successes: res
+        successes: res
             .iter()
             .filter(|r| !r.contact && r.final_error_m < crate::results::SUCCESS_M)
             .count(),

@@ -126,12 +126,12 @@ fn rrt_connect_plans_every_static_suite_episode_and_its_executed_paths_never_tou
     assert_eq!(b.episodes, 200);
     assert!(b.found_rate >= 0.99, "{b:?}");
     assert_eq!(b.contacts, 0, "{b:?}");
-    assert!(b.clean_successes >= 198, "{b:?}");
+    assert!(b.successes >= 198, "{b:?}");
     // Seeded: the same episodes give the same outcome.
     let again = harness::bench::bench_rrt(&file).unwrap();
     assert_eq!(
-        (again.plans, again.failures, again.clean_successes),
-        (b.plans, b.failures, b.clean_successes)
+        (again.plans, again.failures, again.successes),
+        (b.plans, b.failures, b.successes)
     );
 }
 

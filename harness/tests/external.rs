@@ -155,6 +155,54 @@ fn python() -> Option<String> {
     ok.then_some(py)
 }
 
+/// Set (by `.ci/run`, after `pip install ./python`) when the package must be installed: the
+/// package test then fails instead of skipping.
+const REQUIRE_PACKAGE: &str = "HARNESS_REQUIRE_PYTHON_PACKAGE";
+
+#[test]
+fn the_installed_python_package_registers_reach_avoid_for_gymnasium_make_and_passes_check_env() {
+    let Some(py) = python() else { return };
+    // Outside the checkout: the installed package is imported, not python/.
+    let away = tempfile::tempdir().unwrap();
+    let installed = Command::new(&py)
+        .current_dir(away.path())
+        .args(["-c", "import reach_avoid_gym"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !installed {
+        assert!(
+            std::env::var_os(REQUIRE_PACKAGE).is_none(),
+            "{REQUIRE_PACKAGE} is set but {py} cannot import reach_avoid_gym"
+        );
+        eprintln!("skipped: {py} has no reach_avoid_gym installed (pip install ./python)");
+        return;
+    }
+    let file = root().join("scenarios/paper/table1.toml");
+    let o = Command::new(&py)
+        .current_dir(away.path())
+        .env("HARNESS_BIN", env!("CARGO_BIN_EXE_harness"))
+        .arg(root().join("python/tests/make_check.py"))
+        .arg(&file)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let line: serde_json::Value =
+        serde_json::from_str(String::from_utf8_lossy(&o.stdout).trim()).unwrap();
+    let module = line["module"].as_str().unwrap();
+    assert!(
+        !module.starts_with(root().join("python").to_str().unwrap()),
+        "imported from the checkout, not the installed package: {module}"
+    );
+    let sc = scenario::load(&file, &[]).unwrap();
+    let reach = sc.agents.iter().find(|a| a.name == "reach").unwrap();
+    assert_eq!(
+        line["obs_dim"].as_u64(),
+        Some(reach.env.observation.obs_dim() as u64),
+        "agent=reach gives that agent's observation"
+    );
+    assert!(line["reward"].as_f64().is_some_and(f64::is_finite));
+}
+
 #[test]
 fn the_python_environment_passes_check_env_and_matches_the_harness_step_for_step() {
     let Some(py) = python() else { return };

@@ -102,7 +102,7 @@ fn agent_env_is_merged_onto_the_scenario_env_and_agents_are_addressed_by_name() 
 #[test]
 fn grid_is_cartesian_and_zip_moves_its_paths_together() {
     let sc = scenario::load(&files("cells"), &[]).unwrap();
-    let c = cells(&sc.sweep);
+    let c = cells(&sc);
     assert_eq!(c.len(), 2 * 3 * 2, "grid 2 × 3, zip of 2");
     for cell in &c {
         let get = |k: &str| {
@@ -309,4 +309,104 @@ fn a_critic_vote_needs_an_ensemble_and_one_of_the_named_rules() {
         e.field, "agents[0].ensemble_vote_margin",
         "a margin for the mean {e}"
     );
+}
+
+const NAMED_BASE: &str = r#"
+[env.control]
+max_step_m = 0.03
+[[agents]]
+name = "a"
+env = { reward = { kind = "dtr" } }
+train = { total_steps = 10 }
+[presets.fast]
+env.control.max_step_m = 0.05
+agents.a.train.total_steps = 30
+[[cells]]
+name = "slow"
+about = "the base's step"
+[[cells]]
+name = "fast"
+use = ["fast"]
+"#;
+
+const NAMED_CHILD: &str = r#"
+schema = 1
+extends = "base.toml"
+[testset]
+generate = { n = 3, seed = 1 }
+[eval]
+controllers = ["straight_line", "agent:a"]
+[[cells]]
+name = "fast"
+agents.a.train.total_steps = 40
+[[cells]]
+name = "dense"
+env.episode = { p_obs = 0.25 }
+"#;
+
+fn named_files(name: &str, child: &str) -> std::path::PathBuf {
+    let d = tmp(name);
+    std::fs::write(d.join("base.toml"), NAMED_BASE).unwrap();
+    std::fs::write(d.join("child.toml"), child).unwrap();
+    d.join("child.toml")
+}
+
+#[test]
+fn named_cells_merge_by_name_through_extends_and_apply_presets_under_their_own_settings() {
+    let f = named_files("named", NAMED_CHILD);
+    let sc = scenario::load(&f, &[]).unwrap();
+    let c = cells(&sc);
+    let ids: Vec<&str> = c.iter().map(|x| x.id.as_str()).collect();
+    assert_eq!(ids, ["slow", "fast", "dense"], "the base's cells first, a new one appended");
+    assert_eq!(c[1].label, "fast");
+    assert_eq!(c[0].about, "the base's step");
+    assert!(c.iter().all(|x| x.axes.is_empty()), "named cells are no sweep axis");
+    let streams: Vec<String> = c.iter().map(|x| x.stream()).collect();
+    assert_eq!(streams, ["cell-0", "cell-1", "cell-2"], "draws keyed by position");
+    let resolved = |cell: &harness::runner::Cell| {
+        scenario::load(&f, &cell.assignments).unwrap()
+    };
+    let fast = resolved(&c[1]);
+    assert_eq!(fast.env.control.max_step_m, 0.05, "the preset applies");
+    assert_eq!(
+        fast.agents[0].train.total_steps, 40,
+        "the child's setting of the same cell wins over the preset"
+    );
+    let slow = resolved(&c[0]);
+    assert_eq!(slow.env.control.max_step_m, 0.03);
+    assert_eq!(slow.agents[0].train.total_steps, 10);
+    assert_eq!(resolved(&c[2]).env.episode.p_obs, 0.25);
+}
+
+#[test]
+fn named_cells_times_a_grid_carry_name_and_index_and_only_the_grid_is_an_axis() {
+    let child = NAMED_CHILD.replace(
+        "[eval]",
+        "[sweep]\ngrid = { \"env.control.control_dt_s\" = [0.1, 0.2] }\n[eval]",
+    );
+    let f = named_files("named-grid", &child);
+    let c = cells(&scenario::load(&f, &[]).unwrap());
+    let ids: Vec<&str> = c.iter().map(|x| x.id.as_str()).collect();
+    assert_eq!(ids, ["slow-0", "slow-1", "fast-0", "fast-1", "dense-0", "dense-1"]);
+    assert_eq!(c[3].label, "fast env.control.control_dt_s=0.2");
+    assert_eq!(c[3].axes, ["env.control.control_dt_s"]);
+}
+
+#[test]
+fn a_cell_that_uses_an_unknown_preset_or_repeats_a_name_is_refused_naming_the_field() {
+    let f = named_files(
+        "named-bad-preset",
+        &NAMED_CHILD.replace("name = \"dense\"", "name = \"dense\"\nuse = [\"turbo\"]"),
+    );
+    let e = scenario::load(&f, &[]).unwrap_err().to_string();
+    assert!(e.contains("cells.dense.use") && e.contains("\"turbo\"") && e.contains("fast"), "{e}");
+    let d = tmp("named-twice");
+    std::fs::write(
+        d.join("s.toml"),
+        "schema = 1\n[testset]\ngenerate = { n = 1, seed = 1 }\n\
+         [[cells]]\nname = \"x\"\n[[cells]]\nname = \"x\"\n",
+    )
+    .unwrap();
+    let e = scenario::load(&d.join("s.toml"), &[]).unwrap_err().to_string();
+    assert!(e.contains("cells[1].name") && e.contains("twice"), "{e}");
 }

@@ -165,11 +165,11 @@ fn an_avoider_observing_the_head_as_the_arms_distance_arrives_and_one_observing_
             .iter()
             .find(|g| g.key.cell == cell)
             .unwrap_or_else(|| panic!("no {cell} in the summary"));
-        let clean = g.clean_success_rate.expect("episodes have an outcome");
+        let clean = g.success_rate.expect("episodes have an outcome");
         (100.0 * clean, g.collisions)
     };
-    let arm = clean("cell-0");
-    let range = clean("cell-1");
+    let arm = clean("head-arm");
+    let range = clean("head-range");
     eprintln!("clean success %, contacts: arm distance {arm:?}, smallest range {range:?}");
     assert!(
         arm.0 >= THRESHOLD_CLEAN_ARM,

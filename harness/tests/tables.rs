@@ -10,18 +10,56 @@ fn committed(dir: &str) -> Vec<GroupStats> {
         "{}/../reports/baseline/{dir}/summary.json",
         env!("CARGO_MANIFEST_DIR")
     );
-    serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap()
+    harness::results::summary::read_summary(std::path::Path::new(&path)).unwrap()
+}
+
+/// Groups of scenario `s` with the given (cell id, cell label) pairs, as a grid or zip writes
+/// them.
+fn unnamed(cells: &[(&str, &str)]) -> Vec<GroupStats> {
+    cells
+        .iter()
+        .map(|(cell, label)| GroupStats {
+            key: harness::results::summary::GroupKey {
+                scenario: "s".into(),
+                cell: cell.to_string(),
+                cell_label: label.to_string(),
+                controller: "straight_line".into(),
+                variant: "as_given".into(),
+            },
+            ..Default::default()
+        })
+        .collect()
 }
 
 #[test]
-fn cells_are_labelled_by_what_varies_with_file_paths_as_their_stem_and_one_name_per_zip() {
+fn unnamed_cells_are_labelled_by_what_varies_with_file_paths_as_their_stem_and_one_per_zip() {
+    let stats = unnamed(&[
+        (
+            "cell-0",
+            r#"env.observation.d_obs_source="ground_truth",agents.avoid.checkpoint="../a/avoid.safetensors""#,
+        ),
+        (
+            "cell-1",
+            r#"env.observation.d_obs_source="sensor_head",agents.avoid.checkpoint="../a/avoid-head.safetensors""#,
+        ),
+    ]);
+    let labels = short_labels(&stats);
+    let get = |c: &str| labels[&("s".to_string(), c.to_string())].clone();
+    // A zip of the checkpoint with the d_obs source: the source names both cells.
+    assert_eq!(get("cell-0"), "d_obs_source=ground_truth");
+    assert_eq!(get("cell-1"), "d_obs_source=sensor_head");
+}
+
+#[test]
+fn named_cells_are_labelled_by_their_name_alone() {
     let stats = committed("tables");
     let labels = short_labels(&stats);
     let get = |s: &str, c: &str| labels[&(s.to_string(), c.to_string())].clone();
-    assert_eq!(get("table1", "cell-0"), "");
-    // table2 zips the checkpoint with the d_obs source: the source names both cells.
-    assert_eq!(get("table2", "cell-0"), "d_obs_source=ground_truth");
-    assert_eq!(get("table2", "cell-1"), "d_obs_source=sensor_head");
+    assert_eq!(get("table1", "cell-0"), "", "one unnamed cell: no label");
+    assert_eq!(get("table2", "ground-truth"), "");
+    assert_eq!(get("table2", "head"), "");
+    let md = markdown(&stats, &Headlines::new());
+    assert!(md.contains("| table2 | head | two_agent:avoid,reach |"), "{md}");
 }
 
 #[test]
@@ -50,8 +88,9 @@ fn the_headline_shows_the_two_agent_system_per_cell_under_100_characters_with_th
             && rows[1].contains("| 3.84 ± 1.83 | 8.39 |")
     );
     assert!(
-        rows[2].starts_with("| table2 | ground_truth |")
-            && rows[3].starts_with("| table2 | sensor_head |")
+        rows[2].starts_with("| table2 | ground-truth |")
+            && rows[3].starts_with("| table2 | head |"),
+        "{h}"
     );
     assert!(
         rows[4].starts_with("| paper Table 2 (real robot) |")
@@ -113,12 +152,12 @@ fn a_scenario_that_names_its_headline_controller_gets_it_and_the_others_keep_the
         r.iter().all(|l| l.contains("| two_agent:avoid,reach |")),
         "{h}"
     );
-    // The pooled headline is computed over the six suites: cell 0's contacts are their sum.
+    // The pooled headline is computed over the six suites: a cell's contacts are their sum.
     let pooled_cell0 = bench
         .iter()
         .find(|g| {
             g.key.scenario == "pooled:benchmark"
-                && g.key.cell == "cell-0"
+                && g.key.cell == "ground-truth"
                 && g.key.controller == suite
                 && g.key.variant == "with_obstacle"
         })
@@ -128,7 +167,7 @@ fn a_scenario_that_names_its_headline_controller_gets_it_and_the_others_keep_the
         .filter(|g| {
             g.key.scenario.starts_with("benchmark-")
                 && g.key.scenario != "benchmark-paper-strict"
-                && g.key.cell == "cell-0"
+                && g.key.cell == "ground-truth"
                 && g.key.controller == suite
                 && g.key.variant == "with_obstacle"
         })
@@ -141,19 +180,28 @@ fn a_scenario_that_names_its_headline_controller_gets_it_and_the_others_keep_the
 
 #[test]
 fn a_cell_label_shortens_a_list_item_by_item_and_never_names_one_file_for_several() {
-    let bench = committed("benchmark");
-    let labels = short_labels(&bench);
-    let get = |c: &str| labels[&("benchmark-static".to_string(), c.to_string())].clone();
+    let ring = r#"{ link = "tcp", count = 10 }"#;
+    let stats = unnamed(&[
+        ("cell-0", r#"agents.a.ensemble=[],env.sensor_head.rings=[]"#),
+        (
+            "cell-1",
+            &format!(r#"agents.a.ensemble=[],env.sensor_head.rings=[{ring}, {ring}]"#),
+        ),
+        (
+            "cell-2",
+            &format!(
+                r#"agents.a.ensemble=["../p/avoid-suite-head-arm-seed0.safetensors", "../p/avoid-suite-head-arm-seed1.safetensors", "../p/avoid-suite-head-arm-seed2.safetensors", "../p/avoid-suite-head-arm-seed3.safetensors"],env.sensor_head.rings=[{ring}, {ring}]"#
+            ),
+        ),
+    ]);
+    let labels = short_labels(&stats);
+    let get = |c: &str| labels[&("s".to_string(), c.to_string())].clone();
     assert!(get("cell-0").contains("ensemble=[],"), "{}", get("cell-0"));
-    assert!(
-        get("cell-3").contains("rings=[{…}, {…}]"),
-        "{}",
-        get("cell-3")
-    );
+    assert!(get("cell-1").contains("rings=[{…}, {…}]"), "{}", get("cell-1"));
     // Four checkpoints: the first and the count, not the last file's stem alone.
     assert!(
-        get("cell-4").contains("ensemble=[avoid-suite-head-arm-seed0, … (4 items)]"),
+        get("cell-2").contains("ensemble=[avoid-suite-head-arm-seed0, … (4 items)]"),
         "{}",
-        get("cell-4")
+        get("cell-2")
     );
 }

@@ -42,7 +42,7 @@ fn trials_are_ordinary_runs_and_the_journal_reads_back_their_values() {
         let want = harness::tune::objective_value(
             &stats,
             &harness::tune::Objective {
-                metric: "clean_success_rate".into(),
+                metric: "success_rate".into(),
                 controller: "potential_field".into(),
                 variant: None,
             },
@@ -335,4 +335,86 @@ pruner = {pruner}
         );
         assert!(!tmp.path().join("prune-bad").exists(), "nothing ran");
     }
+}
+
+/// A scenario with one straight-line controller and a one-parameter space; `objective` is the
+/// `[tune]` objective's inline table.
+fn small_study(dir: &Path, name: &str, episode: &str, objective: &str) -> std::path::PathBuf {
+    let file = dir.join(format!("{name}.toml"));
+    std::fs::write(
+        &file,
+        format!(
+            r#"schema = 1
+name = "{name}"
+[env.episode]
+{episode}
+[testset]
+generate = {{ n = 2, seed = 1 }}
+[eval]
+controllers = ["straight_line"]
+[tune]
+n_trials = 1
+objective = {objective}
+direction = "maximize"
+[tune.space]
+"env.control.max_step_m" = {{ float = [0.03, 0.05] }}
+"#
+        ),
+    )
+    .unwrap();
+    file
+}
+
+#[test]
+fn an_objective_metric_that_is_no_summary_field_is_refused_before_any_trial_naming_the_fields() {
+    let tmp = tempfile::tempdir().unwrap();
+    let file = small_study(
+        tmp.path(),
+        "happy",
+        "p_obs = 1.0",
+        r#"{ metric = "happiness", controller = "straight_line" }"#,
+    );
+    let out = tmp.path().to_str().unwrap();
+    for cmd in [vec!["validate"], vec!["tune", "--dry-run"], vec!["tune"]] {
+        let mut args = cmd.clone();
+        args.push(file.to_str().unwrap());
+        if cmd[0] == "tune" {
+            args.extend(["--out", out]);
+        }
+        let (code, _, err) = harness(&args);
+        assert_eq!(code, 96, "{args:?}: {err}");
+        assert!(
+            err.contains("tune.objective.metric")
+                && err.contains("\"happiness\"")
+                && err.contains("success_rate")
+                && err.contains("reached_rate"),
+            "{args:?}: {err}"
+        );
+    }
+    assert!(!tmp.path().join("happy").exists(), "nothing ran");
+}
+
+#[test]
+fn a_trial_that_has_no_value_fails_and_the_trial_table_and_the_journal_say_why() {
+    let tmp = tempfile::tempdir().unwrap();
+    // No obstacle in any episode: the smallest clearance has no value.
+    let file = small_study(
+        tmp.path(),
+        "clear",
+        "p_obs = 0.0",
+        r#"{ metric = "min_clearance_mm", controller = "straight_line" }"#,
+    );
+    let out = tmp.path().to_str().unwrap();
+    let (code, stdout, err) = harness(&["tune", file.to_str().unwrap(), "--out", out]);
+    assert_eq!(code, 0, "{err}");
+    let why = "no finite min_clearance_mm of straight_line";
+    assert!(stdout.contains(why), "the trial table says why: {stdout}");
+    let (studies, _) = journal::read(&tmp.path().join("clear").join("study.log")).unwrap();
+    let t = &studies[0].trials[0];
+    assert_eq!(t.state, TrialState::Fail);
+    assert!(
+        t.user_attrs["fail_reason"].as_str().is_some_and(|r| r.contains(why)),
+        "{:?}",
+        t.user_attrs
+    );
 }

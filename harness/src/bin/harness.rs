@@ -280,10 +280,22 @@ fn validate(paths: &[PathBuf], set: &[String]) -> Result<(), Failure> {
     if checks.is_empty() {
         return Err(config(anyhow!("no *.toml files under the given paths")));
     }
+    let overrides = harness::scenario::parse_overrides(set).map_err(config)?;
     let mut bad = 0;
     for c in &checks {
+        // A study's `[tune]` is checked as `harness tune` would before its first trial.
+        let tune = match c {
+            FileCheck::Scenario { file, .. } => harness::scenario::load(file, &overrides)
+                .ok()
+                .filter(|sc| sc.tune.is_some())
+                .and_then(|_| harness::tune::load_spec(file, &overrides).err()),
+            _ => None,
+        };
         if matches!(c, FileCheck::Invalid(_)) {
             eprintln!("{c}");
+            bad += 1;
+        } else if let Some(e) = tune {
+            eprintln!("error: {e}");
             bad += 1;
         } else {
             println!("{c}");
@@ -299,13 +311,17 @@ fn sweep(a: SweepArgs, phase: Phase) -> Result<(), Failure> {
     let req = a.request(phase).map_err(|e| config(anyhow!(e)))?;
     let shard = req.shard;
     let planned = sweep::prepare(&req).map_err(sweep_failure)?;
-    if a.dry_run {
-        print!("{}", sweep::dry_run_listing(&planned.jobs));
-        return Ok(());
+    for n in &planned.notes {
+        eprintln!("warning: {n}");
     }
     let threads = a
         .jobs
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    if a.dry_run {
+        let listing = sweep::dry_run_listing(&planned.jobs, a.verbose, threads, !a.no_estimate);
+        print!("{listing}");
+        return Ok(());
+    }
     let summary = sweep::run_planned(&planned, threads).map_err(sweep_failure)?;
     if shard.is_some() {
         // A shard's report would cover its share only: the merged run gets the report.

@@ -32,7 +32,8 @@ struct Ep {
     obstacle: bool,
     e: f64,
     ax: [f64; 3],
-    success: bool,
+    /// e < 10 mm (contact or not).
+    reached: bool,
     collision: bool,
     clearance: f64,
     /// An obstacle of the episode never appeared; `None` in result files without the column.
@@ -154,7 +155,13 @@ fn read_groups(run_dir: &Path) -> Result<BTreeMap<GroupKey, Vec<Ep>>, ReportErro
             f("ez_m")?,
             f("min_clearance_m")?,
         );
-        let (obstacle, success, collision) = (b("obstacle")?, b("success")?, b("collision")?);
+        // Rows written before `success` meant e < 10 mm and no contact hold the e-only flag
+        // as `success` and have no `reached`.
+        let reached = match b("reached") {
+            Ok(r) => r,
+            Err(_) => b("success")?,
+        };
+        let (obstacle, collision) = (b("obstacle")?, b("collision")?);
         let eps = (0..part.height())
             .map(|i| Ep {
                 seed: seeds[i],
@@ -165,7 +172,7 @@ fn read_groups(run_dir: &Path) -> Result<BTreeMap<GroupKey, Vec<Ep>>, ReportErro
                 obstacle: obstacle[i],
                 e: e[i] * 1e3,
                 ax: [ex[i] * 1e3, ey[i] * 1e3, ez[i] * 1e3],
-                success: success[i],
+                reached: reached[i],
                 collision: collision[i],
                 clearance: clear[i] * 1e3,
                 hidden: never.as_ref().map(|n| n[i] > 0),
@@ -184,7 +191,7 @@ struct AcrossSeeds {
     e_max: (f64, f64),
     collisions: (f64, f64),
     d_tr: (f64, f64),
-    clean_success: (f64, f64),
+    success: (f64, f64),
 }
 
 fn across_seeds(eps: &[Ep]) -> Option<AcrossSeeds> {
@@ -207,8 +214,8 @@ fn across_seeds(eps: &[Ep]) -> Option<AcrossSeeds> {
         e_max: stat(&|g| g.iter().map(|x| x.e).fold(0.0, f64::max)),
         collisions: stat(&|g| g.iter().filter(|x| x.collision).count() as f64),
         d_tr: stat(&|g| mean(g, |x| x.d_tr)),
-        clean_success: stat(&|g| {
-            g.iter().filter(|x| x.success && !x.collision).count() as f64 / g.len() as f64
+        success: stat(&|g| {
+            g.iter().filter(|x| x.reached && !x.collision).count() as f64 / g.len() as f64
         }),
     })
 }
@@ -256,14 +263,12 @@ fn group_stats(key: GroupKey, eps: &[Ep]) -> GroupStats {
         ey_std_mm: axis[1].1,
         ez_mean_mm: axis[2].0,
         ez_std_mm: axis[2].1,
-        success_rate: eps.iter().filter(|x| x.success).count() as f64 / n,
+        reached_rate: eps.iter().filter(|x| x.reached).count() as f64 / n,
         collisions,
         collision_rate: collisions as f64 / n,
         collision_ci95_lo: collision_ci.0,
         collision_ci95_hi: collision_ci.1,
-        clean_success_rate: Some(
-            eps.iter().filter(|x| x.success && !x.collision).count() as f64 / n,
-        ),
+        success_rate: Some(eps.iter().filter(|x| x.reached && !x.collision).count() as f64 / n),
         stuck_rate: Some(eps.iter().filter(|x| x.e > 50.0).count() as f64 / n),
         e_mean_clear_mm: (!clear_e.is_empty())
             .then(|| clear_e.iter().sum::<f64>() / clear_e.len() as f64),
@@ -291,8 +296,8 @@ fn group_stats(key: GroupKey, eps: &[Ep]) -> GroupStats {
         seeds_collisions_hw: pick(|a| a.collisions).map(|v| v.1),
         seeds_mean_d_tr_mm: pick(|a| a.d_tr).map(|v| v.0),
         seeds_mean_d_tr_hw_mm: pick(|a| a.d_tr).map(|v| v.1),
-        seeds_clean_success_rate: pick(|a| a.clean_success).map(|v| v.0),
-        seeds_clean_success_hw: pick(|a| a.clean_success).map(|v| v.1),
+        seeds_success_rate: pick(|a| a.success).map(|v| v.0),
+        seeds_success_hw: pick(|a| a.success).map(|v| v.1),
         pooled_scenarios: None,
     }
 }

@@ -104,8 +104,10 @@ pub fn short_labels(stats: &[GroupStats]) -> std::collections::BTreeMap<(String,
     }
     let mut out = BTreeMap::new();
     for (scenario, cells) in by_scenario {
-        let parsed: Vec<(&str, Vec<(&str, &str)>)> =
-            cells.iter().map(|(c, l)| (*c, assignments(l))).collect();
+        let parsed: Vec<(&str, Vec<(&str, &str)>)> = cells
+            .iter()
+            .map(|(c, l)| (*c, assignments(crate::results::record::label_axes(l))))
+            .collect();
         let paths: BTreeSet<&str> = parsed
             .iter()
             .flat_map(|(_, a)| a.iter().map(|(k, _)| *k))
@@ -148,7 +150,8 @@ pub fn short_labels(stats: &[GroupStats]) -> std::collections::BTreeMap<(String,
     out
 }
 
-/// `cell-i (short label)`, or the cell id alone for a scenario with one cell.
+/// `cell-i (short label)` (a named cell: its name, with its grid/zip values where it has
+/// any), or the cell id alone for a scenario with one cell.
 fn cell_name(
     labels: &std::collections::BTreeMap<(String, String), String>,
     g: &GroupStats,
@@ -235,14 +238,14 @@ pub fn headline(stats: &[GroupStats], named: &Headlines) -> String {
                 _ => cell.to_string(),
             };
             rows.push_str(&format!(
-                "| {scenario} | {label} | {} | {:.2} ± {:.2} | {:.2} | {}/{} | {:.0} % |\n",
+                "| {scenario} | {label} | {} | {:.2} ± {:.2} | {:.2} | {}/{} | {} |\n",
                 g.key.controller,
                 g.e_mean_mm,
                 g.e_std_mm,
                 g.e_max_mm,
                 g.collisions,
                 g.episodes,
-                g.clean_success_rate.unwrap_or(g.success_rate) * 100.0,
+                g.success_rate.map_or("–".into(), |r| format!("{:.0} %", r * 100.0)),
             ));
             if let Some(p) = paper_row(g) {
                 if !papers.iter().any(|q| q.0 == p.0) {
@@ -292,10 +295,10 @@ pub fn markdown(stats: &[GroupStats], named: &Headlines) -> String {
         s.push_str(&head);
         s.push_str("\nEvery controller and variant:\n\n");
     }
-    s.push_str("Statistics over the final step of each episode, pooled across seeds: e = ‖p_T − g‖; mean ± sample σ; max; |ex|, |ey|, |ez| mean ± σ; 95 % CI of mean e by percentile bootstrap (2,000 resamples); success = e < 10 mm; collisions = episodes with any link–obstacle contact; min clearance = smallest link–obstacle distance in obstacle episodes; d_tr = mean distance of the TCP from the start–goal line; path = TCP path length; to goal = first step within 10 mm of the goal (mean over episodes that got there); A#1 = share of steps taken by Agent#1. Lengths in mm. Δ = ours − the paper's table of the same protocol (Table 1: 3.84 ± 1.83, max 8.39; Table 2: 3.91 ± 2.51, max 8.74), on the two-agent rows with the obstacle of `table1` and `table2` only.\n\n");
-    s.push_str("| scenario | cell | controller | variant | n (seeds) | e mean ± σ | 95 % CI | max e | \\|ex\\| | \\|ey\\| | \\|ez\\| | success | collisions | min clearance | d_tr | path | to goal | A#1 | Δ mean e | Δ max e |\n");
+    s.push_str("Statistics over the final step of each episode, pooled across seeds: e = ‖p_T − g‖; mean ± sample σ; max; |ex|, |ey|, |ez| mean ± σ; 95 % CI of mean e by percentile bootstrap (2,000 resamples); success = e < 10 mm and no contact; reached = e < 10 mm, contact or not; collisions = episodes with any link–obstacle contact; min clearance = smallest link–obstacle distance in obstacle episodes; d_tr = mean distance of the TCP from the start–goal line; path = TCP path length; to goal = first step within 10 mm of the goal (mean over episodes that got there); A#1 = share of steps taken by Agent#1. Lengths in mm. Δ = ours − the paper's table of the same protocol (Table 1: 3.84 ± 1.83, max 8.39; Table 2: 3.91 ± 2.51, max 8.74), on the two-agent rows with the obstacle of `table1` and `table2` only.\n\n");
+    s.push_str("| scenario | cell | controller | variant | n (seeds) | e mean ± σ | 95 % CI | max e | \\|ex\\| | \\|ey\\| | \\|ez\\| | success | reached | collisions | min clearance | d_tr | path | to goal | A#1 | Δ mean e | Δ max e |\n");
     s.push_str(
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     let labels = short_labels(stats);
     for g in stats {
@@ -307,7 +310,7 @@ pub fn markdown(stats: &[GroupStats], named: &Headlines) -> String {
             )
         });
         s.push_str(&format!(
-            "| {} | {} | {} | {} | {} ({}) | {:.2} ± {:.2} | {:.2}–{:.2} | {:.2} | {:.2} ± {:.2} | {:.2} ± {:.2} | {:.2} ± {:.2} | {:.0} % | {} | {} | {:.1} | {:.0} | {} | {:.0} % | {} | {} |\n",
+            "| {} | {} | {} | {} | {} ({}) | {:.2} ± {:.2} | {:.2}–{:.2} | {:.2} | {:.2} ± {:.2} | {:.2} ± {:.2} | {:.2} ± {:.2} | {} | {:.0} % | {} | {} | {:.1} | {:.0} | {} | {:.0} % | {} | {} |\n",
             k.scenario,
             cell_name(&labels, g),
             k.controller,
@@ -325,7 +328,8 @@ pub fn markdown(stats: &[GroupStats], named: &Headlines) -> String {
             g.ey_std_mm,
             g.ez_mean_mm,
             g.ez_std_mm,
-            g.success_rate * 100.0,
+            g.success_rate.map_or("–".into(), |r| format!("{:.0} %", r * 100.0)),
+            g.reached_rate * 100.0,
             g.collisions,
             g.min_clearance_mm.map_or("–".to_string(), |c| format!("{c:.1}")),
             g.mean_d_tr_mm,
@@ -368,7 +372,7 @@ pub fn markdown(stats: &[GroupStats], named: &Headlines) -> String {
         .filter(|g| g.seeds_e_mean_mm.is_some())
         .collect();
     if !multi.is_empty() {
-        s.push_str("\nAcross seeds: each seed's statistic over its own episodes, then mean ± 95 % Student-t half-width over the seeds (mm; collisions in episodes per seed; clean success = e < 10 mm and no contact, in %).\n\n| scenario | cell | controller | variant | seeds | mean e | max e | collisions | d_tr | clean success |\n|---|---|---|---|---|---|---|---|---|---|\n");
+        s.push_str("\nAcross seeds: each seed's statistic over its own episodes, then mean ± 95 % Student-t half-width over the seeds (mm; collisions in episodes per seed; success = e < 10 mm and no contact, in %).\n\n| scenario | cell | controller | variant | seeds | mean e | max e | collisions | d_tr | success |\n|---|---|---|---|---|---|---|---|---|---|\n");
         let v = |x: Option<f64>| x.unwrap_or(f64::NAN);
         for g in multi {
             let k = &g.key;
@@ -377,7 +381,7 @@ pub fn markdown(stats: &[GroupStats], named: &Headlines) -> String {
                 k.scenario, k.cell, k.controller, k.variant, g.seeds,
                 v(g.seeds_e_mean_mm), v(g.seeds_e_mean_hw_mm), v(g.seeds_e_max_mm), v(g.seeds_e_max_hw_mm),
                 v(g.seeds_collisions), v(g.seeds_collisions_hw), v(g.seeds_mean_d_tr_mm), v(g.seeds_mean_d_tr_hw_mm),
-                100.0 * v(g.seeds_clean_success_rate), 100.0 * v(g.seeds_clean_success_hw),
+                100.0 * v(g.seeds_success_rate), 100.0 * v(g.seeds_success_hw),
             ));
         }
         s.push('\n');
@@ -428,9 +432,9 @@ pub fn leaderboard(stats: &[GroupStats]) -> String {
         ));
         let mut rows = with.clone();
         rows.sort_by(|a, b| {
-            b.clean_success_rate
+            b.success_rate
                 .unwrap_or(0.0)
-                .total_cmp(&a.clean_success_rate.unwrap_or(0.0))
+                .total_cmp(&a.success_rate.unwrap_or(0.0))
                 .then(a.collisions.cmp(&b.collisions))
                 .then(a.key.controller.cmp(&b.key.controller))
         });
@@ -438,7 +442,7 @@ pub fn leaderboard(stats: &[GroupStats]) -> String {
             s.push_str(&format!(
                 "| {} | {} | {} / {} ({:.1}–{:.1} %) | {} | {:.2} ± {:.2} | {:.2} | {} | {:.0} | {} | {} |\n",
                 g.key.controller,
-                pct(g.clean_success_rate),
+                pct(g.success_rate),
                 g.collisions,
                 g.episodes,
                 g.collision_ci95_lo * 100.0,

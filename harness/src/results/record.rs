@@ -41,6 +41,23 @@ impl Assignment {
     }
 }
 
+/// Whether a cell id is a `[[cells]]` name rather than the `cell-<index>` of an unnamed cell.
+pub fn is_named_cell(id: &str) -> bool {
+    !id
+        .strip_prefix("cell-")
+        .is_some_and(|n| !n.is_empty() && n.bytes().all(|b| b.is_ascii_digit()))
+}
+
+/// The grid/zip part of a cell label: all of an unnamed cell's `path=value,…`; of a named
+/// cell's `name path=value,…` what follows the name (empty where it has no axes).
+pub fn label_axes(label: &str) -> &str {
+    match label.split_once(' ') {
+        Some((name, rest)) if !name.contains('=') => rest,
+        _ if !label.contains('=') => "",
+        _ => label,
+    }
+}
+
 /// Joins assignments into a cell label, `path=value,…`.
 pub fn cell_label(assignments: &[Assignment]) -> String {
     assignments
@@ -88,13 +105,15 @@ pub struct RegressRule {
     pub tolerance: Tolerance,
 }
 
-/// Metrics a regression rule may name (mm for lengths, shares for `success` and `collision`).
-pub const METRICS: [&str; 7] = [
+/// Metrics a regression rule may name (mm for lengths; shares for `success` — e < 10 mm and no
+/// contact —, `reached` — e < 10 mm — and `collision`).
+pub const METRICS: [&str; 8] = [
     "e_mm",
     "ex_mm",
     "ey_mm",
     "ez_mm",
     "success",
+    "reached",
     "collision",
     "min_clearance_mm",
 ];
@@ -119,6 +138,14 @@ pub struct JobRecord {
     /// The cell's assignments, in application order.
     #[serde(default)]
     pub assignments: Vec<Assignment>,
+    /// The field paths of `assignments` that are numeric sweep axes (grid and zip), the only
+    /// ones a report plots metrics against. Absent in records written before named cells:
+    /// every assignment is then an axis.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub axes: Option<Vec<String>>,
+    /// What a named cell is (`[[cells]] about`); empty for an unnamed cell.
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub cell_about: String,
     /// Seed.
     #[serde(default)]
     pub seed: u64,

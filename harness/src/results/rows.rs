@@ -59,7 +59,9 @@ pub struct EpisodeRow {
     pub ey_m: f64,
     /// |Δz| at the end (m).
     pub ez_m: f64,
-    /// e < [`super::SUCCESS_M`].
+    /// e < [`super::SUCCESS_M`], contact or not.
+    pub reached: bool,
+    /// Success: reached and no link–obstacle contact during the episode.
     pub success: bool,
     /// Any link–obstacle contact during the episode.
     pub collision: bool,
@@ -122,6 +124,7 @@ pub fn episodes_frame(rows: &[EpisodeRow]) -> Result<DataFrame, String> {
         col!(rows, "ex_m", |r| r.ex_m),
         col!(rows, "ey_m", |r| r.ey_m),
         col!(rows, "ez_m", |r| r.ez_m),
+        col!(rows, "reached", |r| r.reached),
         col!(rows, "success", |r| r.success),
         col!(rows, "collision", |r| r.collision),
         col!(rows, "min_clearance_m", |r| r.min_clearance_m),
@@ -297,8 +300,9 @@ pub struct ProgressRow {
     pub episode_reward: f64,
     /// Mean final distance of those episodes to their goal (m).
     pub final_distance_m: f64,
-    /// Share of those episodes that ended within [`super::SUCCESS_M`] of the goal.
-    pub success_rate: f64,
+    /// Share of those episodes that ended within [`super::SUCCESS_M`] of the goal (training
+    /// does not count contacts here: reaching, not success).
+    pub reached_rate: f64,
     /// Mean critic loss of the interval's updates.
     pub critic_loss: f64,
     /// Mean actor loss (−Q of the actor's actions).

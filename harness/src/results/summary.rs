@@ -9,13 +9,14 @@ use super::io::{read_json, records_frame, write_frame, write_json, ResultsError}
 
 /// What a group is: the episodes of one controller and variant in one cell of a scenario,
 /// pooled across seeds, or of every scenario of a pool (`report.pool`).
-#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
 pub struct GroupKey {
     /// Scenario name, or `pooled:<pool>` for the episodes of every scenario of a pool.
     pub scenario: String,
-    /// Cell id.
+    /// Cell id: the `[[cells]]` name, or `cell-<index>` for an unnamed cell.
     pub cell: String,
-    /// Cell assignments, `path=value,…`.
+    /// Cell label: a named cell's name (with its grid/zip values `path=value,…` after it where
+    /// it has any), an unnamed cell's assignments `path=value,…`.
     pub cell_label: String,
     /// Controller.
     pub controller: String,
@@ -23,8 +24,22 @@ pub struct GroupKey {
     pub variant: String,
 }
 
+/// The numeric fields of a group's record (what a `[tune]` objective can name), in record
+/// order: every field but the group's key.
+pub fn numeric_fields() -> Vec<String> {
+    let keys = serde_json::to_value(GroupKey::default()).unwrap_or_default();
+    match serde_json::to_value(GroupStats::default()) {
+        Ok(serde_json::Value::Object(m)) => m
+            .keys()
+            .filter(|k| keys.get(k.as_str()).is_none())
+            .cloned()
+            .collect(),
+        _ => Vec::new(),
+    }
+}
+
 /// The statistics of one group.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct GroupStats {
     /// The group.
     #[serde(flatten)]
@@ -55,8 +70,9 @@ pub struct GroupStats {
     pub ez_mean_mm: f64,
     /// σ of |ez| (mm).
     pub ez_std_mm: f64,
-    /// Share of episodes with e < 10 mm.
-    pub success_rate: f64,
+    /// Share of episodes that end with e < 10 mm, contact or not (reaching alone; not
+    /// success).
+    pub reached_rate: f64,
     /// Episodes with any link–obstacle contact.
     pub collisions: usize,
     /// Share of episodes with contact.
@@ -67,11 +83,11 @@ pub struct GroupStats {
     /// Upper end of that interval.
     #[serde(default)]
     pub collision_ci95_hi: f64,
-    /// Share of episodes that end within 10 mm of the goal without any contact: the
-    /// benchmark's success (null in summaries written before it was counted, as for the
-    /// other fields below that older summaries lack).
+    /// Success: the share of episodes that end within 10 mm of the goal without any contact
+    /// (null in summaries written before it was counted, as for the other fields below that
+    /// older summaries lack).
     #[serde(default)]
-    pub clean_success_rate: Option<f64>,
+    pub success_rate: Option<f64>,
     /// Share of episodes that end more than 50 mm from the goal (stuck or lost).
     #[serde(default)]
     pub stuck_rate: Option<f64>,
@@ -117,12 +133,12 @@ pub struct GroupStats {
     pub seeds_mean_d_tr_mm: Option<f64>,
     /// 95 % half-width of that mean (mm).
     pub seeds_mean_d_tr_hw_mm: Option<f64>,
-    /// Mean over seeds of each seed's clean success rate (share: e < 10 mm and no contact).
+    /// Mean over seeds of each seed's success rate (share: e < 10 mm and no contact).
     #[serde(default)]
-    pub seeds_clean_success_rate: Option<f64>,
+    pub seeds_success_rate: Option<f64>,
     /// 95 % half-width of that mean (share).
     #[serde(default)]
-    pub seeds_clean_success_hw: Option<f64>,
+    pub seeds_success_hw: Option<f64>,
     /// How many scenarios a `pooled:<pool>` group joins (`report.pool`); null for a scenario's
     /// own group.
     #[serde(default)]
@@ -137,7 +153,21 @@ pub fn write_summary(dir: &Path, stats: &[GroupStats]) -> Result<(), ResultsErro
     write_frame(&csv, &mut df)
 }
 
-/// Reads a `summary.json` (a run's or a baseline's).
+/// Reads a `summary.json` (a run's or a baseline's). One written before `success` meant
+/// e < 10 mm and no contact (it has `clean_success_rate` and no `reached_rate`) is refused with
+/// the command that migrates it, rather than read with `success_rate` meaning the e-only rate.
 pub fn read_summary(path: &Path) -> Result<Vec<GroupStats>, ResultsError> {
-    read_json(path)
+    let raw: serde_json::Value = read_json(path)?;
+    let old = raw
+        .as_array()
+        .and_then(|a| a.first())
+        .is_some_and(|g| g.get("reached_rate").is_none());
+    if old {
+        return Err(ResultsError::format(
+            path,
+            "a summary of the layout before `success_rate` meant e < 10 mm and no contact \
+             (no `reached_rate`): migrate it with python3 scripts/migrate-summary.py FILE",
+        ));
+    }
+    serde_json::from_value(raw).map_err(|e| ResultsError::format(path, e))
 }

@@ -7,6 +7,7 @@
 //! ones, and refuses to run when a finished job's configuration changed.
 
 pub mod cluster;
+pub mod estimate;
 pub mod provenance;
 pub mod sweep;
 
@@ -33,15 +34,43 @@ use std::sync::Arc;
 /// One point of the sweep's grid × zip product.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Cell {
-    /// Directory name, `cell-<index>`.
+    /// The cell's name: its directory, its records' `cell` and its label in reports. The
+    /// `[[cells]]` name (`<name>-<k>` for the k-th grid/zip combination when the scenario has
+    /// both), else `cell-<index>`.
     pub id: String,
-    /// Human-readable assignments, `path=value,…` (empty for the single default cell).
+    /// Position in the scenario's expansion (named cells in file order, each times the grid and
+    /// zip combinations). The cell's random draws derive from `cell-<index>`
+    /// ([`Cell::stream`]), so naming the cells of a sweep changes no number.
+    pub index: usize,
+    /// Human-readable label: the name, with the grid/zip assignments `path=value,…` after
+    /// it where there are any (empty for the single default cell).
     pub label: String,
-    /// The assignments applied to the scenario.
+    /// One line saying what a named cell is (`[[cells]] about`); empty otherwise.
+    pub about: String,
+    /// The assignments applied to the scenario: the presets', the named cell's, then the
+    /// grid's and zip's.
     pub assignments: Vec<(String, toml::Value)>,
+    /// The field paths that are numeric sweep axes (grid and zip); a report plots metrics
+    /// against these only, never against what merely differs between named cells.
+    pub axes: Vec<String>,
 }
 
 impl Cell {
+    /// `e` with the cell named after its field: an error that only this cell's settings cause.
+    pub fn context(&self, mut e: ScenarioError) -> ScenarioError {
+        e.field = if self.label == self.id || self.label.is_empty() {
+            format!("{} (cell {})", e.field, self.id)
+        } else {
+            format!("{} (cell {}: {})", e.field, self.id, self.label)
+        };
+        e
+    }
+
+    /// The key the cell's random draws derive from (with scenario, seed and component).
+    pub fn stream(&self) -> String {
+        format!("cell-{}", self.index)
+    }
+
     /// The assignments as they are recorded (TOML literals).
     pub fn recorded(&self) -> Vec<Assignment> {
         self.assignments
@@ -150,8 +179,10 @@ pub enum RunError {
     Io(String),
 }
 
-/// Expands the sweep axes of a scenario value into cells.
-pub fn cells(sweep: &scenario::SweepSpec) -> Vec<Cell> {
+/// Expands a scenario's named cells and its grid and zip axes into cells: each named cell (or
+/// one unnamed cell) times every grid × zip combination.
+pub fn cells(sc: &Scenario) -> Vec<Cell> {
+    let sweep = &sc.sweep;
     let mut axes: Vec<Vec<Vec<(String, toml::Value)>>> = Vec::new();
     for (path, values) in &sweep.grid {
         axes.push(
@@ -187,19 +218,60 @@ pub fn cells(sweep: &scenario::SweepSpec) -> Vec<Cell> {
             })
             .collect();
     }
-    combos
-        .into_iter()
-        .enumerate()
-        .map(|(i, a)| Cell {
-            id: format!("cell-{i}"),
-            label: a
-                .iter()
-                .map(|(p, v)| format!("{p}={v}"))
-                .collect::<Vec<_>>()
-                .join(","),
-            assignments: a,
-        })
-        .collect()
+    let axis_paths: Vec<String> = combos
+        .first()
+        .map(|c| c.iter().map(|(p, _)| p.clone()).collect())
+        .unwrap_or_default();
+    let label_of = |a: &[(String, toml::Value)]| {
+        a.iter()
+            .map(|(p, v)| format!("{p}={v}"))
+            .collect::<Vec<_>>()
+            .join(",")
+    };
+    let mut out = Vec::new();
+    if sc.cells.is_empty() {
+        for (i, a) in combos.into_iter().enumerate() {
+            out.push(Cell {
+                id: format!("cell-{i}"),
+                index: i,
+                label: label_of(&a),
+                about: String::new(),
+                assignments: a,
+                axes: axis_paths.clone(),
+            });
+        }
+        return out;
+    }
+    for spec in &sc.cells {
+        let mut own = Vec::new();
+        for p in &spec.presets {
+            if let Some(t) = sc.presets.get(p) {
+                own.extend(scenario::setting_paths(t));
+            }
+        }
+        own.extend(scenario::setting_paths(&spec.settings));
+        for (k, a) in combos.iter().enumerate() {
+            let (id, label) = if a.is_empty() {
+                (spec.name.clone(), spec.name.clone())
+            } else {
+                (
+                    format!("{}-{k}", spec.name),
+                    format!("{} {}", spec.name, label_of(a)),
+                )
+            };
+            let mut assignments = own.clone();
+            assignments.extend(a.iter().cloned());
+            out.push(Cell {
+                id,
+                index: out.len(),
+                label,
+                about: spec.about.clone(),
+                assignments,
+                axes: axis_paths.clone(),
+            });
+        }
+    }
+    out
 }
 
 /// Scenario files under `paths` (files as given, folders searched recursively for `*.toml`),
@@ -270,10 +342,10 @@ pub fn plan(
             continue;
         }
         let base = scenario::load(&file, overrides)?;
-        for cell in cells(&base.sweep) {
+        for cell in cells(&base) {
             let mut all = overrides.to_vec();
             all.extend(cell.assignments.iter().cloned());
-            let sc = scenario::load(&file, &all)?;
+            let sc = scenario::load(&file, &all).map_err(|e| cell.context(e))?;
             // The test set is checked (read or generated) before any work starts.
             let episodes = sc.episodes(&file)?;
             let frozen = identity(&sc, episodes)?;
@@ -396,18 +468,19 @@ fn train_status(p: &agents::train::TrainProgress, wall_s: f64) -> String {
     );
     match p.last_interval {
         Some(iv) if iv.episodes > 0 => s.push_str(&format!(
-            ", reward {:.2}, success {:.0} %",
+            ", reward {:.2}, reached {:.0} %",
             iv.episode_reward,
-            100.0 * success_share(p.last_finals)
+            100.0 * reached_share(p.last_finals)
         )),
-        _ => s.push_str(", reward –, success –"),
+        _ => s.push_str(", reward –, reached –"),
     }
     s.push_str(&format!(", {rate:.0} steps/s, ETA {left:.0} s"));
     s
 }
 
-/// Share of final distances (m) under the success threshold; NaN for none.
-pub(crate) fn success_share(finals: &[f64]) -> f64 {
+/// Share of final distances (m) under the success threshold (reached; training does not
+/// count contacts here); NaN for none.
+pub(crate) fn reached_share(finals: &[f64]) -> f64 {
     if finals.is_empty() {
         return f64::NAN;
     }
@@ -476,7 +549,7 @@ fn run_train(job: &Job, agent: &str, progress: &dyn Progress) -> Result<Trained,
     let s = job.seed.to_string();
     let plain = ReachAvoidEnv::new(
         spec.env.clone(),
-        derive_seed(&[&job.scenario.name, &job.cell.id, &s, agent, "env"]),
+        derive_seed(&[&job.scenario.name, &job.cell.stream(), &s, agent, "env"]),
     )
     .map_err(|e| e.to_string())?;
     let mut env: Box<dyn agents::GoalEnv> = if spec.train_episodes.is_plain() {
@@ -489,10 +562,10 @@ fn run_train(job: &Job, agent: &str, progress: &dyn Progress) -> Result<Trained,
     };
     let mut eval_env = ReachAvoidEnv::new(
         spec.env.clone(),
-        derive_seed(&[&job.scenario.name, &job.cell.id, &s, agent, "eval-env"]),
+        derive_seed(&[&job.scenario.name, &job.cell.stream(), &s, agent, "eval-env"]),
     )
     .map_err(|e| e.to_string())?;
-    let train_seed = derive_seed(&[&job.scenario.name, &job.cell.id, &s, agent, "train"]);
+    let train_seed = derive_seed(&[&job.scenario.name, &job.cell.stream(), &s, agent, "train"]);
     // progress-<agent>.csv grows while the job runs, one row per logging interval; the status
     // line goes to the sweep's display at most once per status_every.
     let t0 = std::time::Instant::now();
@@ -529,7 +602,7 @@ fn run_train(job: &Job, agent: &str, progress: &dyn Progress) -> Result<Trained,
                 episodes: iv.episodes as u64,
                 episode_reward: iv.episode_reward,
                 final_distance_m: iv.final_distance,
-                success_rate: success_share(p.last_finals),
+                reached_rate: reached_share(p.last_finals),
                 critic_loss: iv.critic_loss,
                 actor_loss: iv.actor_loss,
                 q_mean: iv.q_mean,
@@ -785,7 +858,7 @@ fn run_eval(job: &Job, progress: &dyn Progress) -> Result<Option<String>, String
     let mut hardware: Option<Box<dyn Backend>> = None;
     for (k, controller) in sc.eval.controllers.iter().enumerate() {
         let feed = control::rrt_connect::EpisodeFeed::default();
-        let seed = derive_seed(&[&sc.name, &job.cell.id, &job.seed.to_string(), "controller"]);
+        let seed = derive_seed(&[&sc.name, &job.cell.stream(), &job.seed.to_string(), "controller"]);
         let mut ctrl = build_controller(sc, &job.file, &job.dir, controller, &feed, seed)?;
         let env_cfg = EnvConfig {
             observation: controller.observation_for(&sc.env.observation),
@@ -913,7 +986,8 @@ fn episode_row(
         ex_m: r.final_offset_m[0].abs(),
         ey_m: r.final_offset_m[1].abs(),
         ez_m: r.final_offset_m[2].abs(),
-        success: r.final_error_m < SUCCESS_M,
+        reached: r.final_error_m < SUCCESS_M,
+        success: r.final_error_m < SUCCESS_M && !r.contact,
         collision: r.contact,
         min_clearance_m: r.min_link_dist_m,
         min_d_obs_m: r.min_d_obs_m,
@@ -994,6 +1068,8 @@ fn run_job(
         scenario: job.scenario.name.clone(),
         cell: job.cell.id.clone(),
         assignments: job.cell.recorded(),
+        axes: Some(job.cell.axes.clone()),
+        cell_about: job.cell.about.clone(),
         seed: job.seed,
         kind: match job.kind {
             JobKind::Train { .. } => "train".into(),

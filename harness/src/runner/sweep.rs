@@ -89,9 +89,17 @@ pub struct SweepArgs {
     /// `agents.NAME.key` addresses the agent called NAME.
     #[arg(short = 's', long = "set")]
     pub set: Vec<String>,
-    /// List the jobs with their resolved configuration and do nothing else.
+    /// List the plan and do nothing else: one line per job (scenario, cell, seed, kind), then
+    /// the train steps, evaluated episodes and an estimated wall time for `--jobs` from rates
+    /// calibrated on this machine (about a second).
     #[arg(long)]
     pub dry_run: bool,
+    /// With `--dry-run`: each cell's resolved assignments and job folder under its line.
+    #[arg(long, requires = "dry_run")]
+    pub verbose: bool,
+    /// With `--dry-run`: no calibration and no time estimate.
+    #[arg(long, requires = "dry_run")]
+    pub no_estimate: bool,
     /// Parallel jobs (each single-threaded); default = the number of cores.
     #[arg(long)]
     pub jobs: Option<usize>,
@@ -157,6 +165,9 @@ pub struct PlannedSweep {
     pub jobs: Vec<Job>,
     /// Every job of the sweep (all phases and shards), for `plan.json`.
     pub plan: PlanFile,
+    /// Warnings for the user, one per scenario and note (`<scenario>: <note>`), e.g. the
+    /// `[[regress]]` rules a `-s eval.controllers=…` dropped.
+    pub notes: Vec<String>,
 }
 
 /// Resolves and plans a sweep; every configuration error surfaces here, before any work.
@@ -195,6 +206,10 @@ pub fn prepare(req: &SweepRequest) -> Result<PlannedSweep, RunError> {
     };
     let run_dir = req.out.join(&name);
     let mut jobs = plan(&paths, &overrides, &req.out, &name)?;
+    let notes: std::collections::BTreeSet<String> = jobs
+        .iter()
+        .flat_map(|j| j.scenario.notes.iter().map(|n| format!("{}: {n}", j.scenario.name)))
+        .collect();
     let count = req.shard.map_or(1, |s| s.count);
     let shards = cluster::assign(&jobs, count);
     let plan = PlanFile::new(cluster::plan_entries(&jobs, &shards, count, &run_dir));
@@ -220,27 +235,24 @@ pub fn prepare(req: &SweepRequest) -> Result<PlannedSweep, RunError> {
         run_dir,
         jobs,
         plan,
+        notes: notes.into_iter().collect(),
     })
 }
 
-/// The dry-run listing: one line per job, then the first job's resolved configuration.
-pub fn dry_run_listing(jobs: &[Job]) -> String {
-    let mut s = String::new();
-    for j in jobs {
-        s.push_str(&format!(
-            "{}  [{}]  -> {}\n",
-            j.name(),
-            j.cell.label,
-            j.dir.display()
-        ));
-    }
-    s.push_str(&format!("{} jobs (dry run: nothing was run)\n", jobs.len()));
-    if let Some(j) = jobs.first() {
-        s.push_str(&format!(
-            "\nresolved configuration of {}:\n{}",
-            j.name(),
-            toml::to_string(&j.scenario).unwrap_or_default()
-        ));
+/// The dry-run listing: one short line per job in plan order (scenario, cell, seed, kind;
+/// `verbose`: each cell's resolved assignments and job folder too), the totals, and the wall
+/// time on `threads` threads estimated from rates calibrated here (unless `calibrate` is
+/// false, or the calibration fails, which the listing says).
+pub fn dry_run_listing(jobs: &[Job], verbose: bool, threads: usize, calibrate: bool) -> String {
+    let rates = calibrate.then(|| super::estimate::calibrate(jobs));
+    let mut s = super::estimate::plan_listing(
+        jobs,
+        verbose,
+        threads,
+        rates.as_ref().and_then(|r| r.as_ref().ok()),
+    );
+    if let Some(Err(e)) = rates {
+        s.push_str(&format!("  no estimate: the calibration failed: {e}\n"));
     }
     s
 }
@@ -460,15 +472,12 @@ fn check_scenario(
     overrides: &[(String, toml::Value)],
 ) -> Result<FileCheck, ScenarioError> {
     let base = scenario::load(f, overrides)?;
-    let all_cells = cells(&base.sweep);
+    let all_cells = cells(&base);
     let mut episodes = None;
     for cell in &all_cells {
         let mut all = overrides.to_vec();
         all.extend(cell.assignments.iter().cloned());
-        let sc = scenario::load(f, &all).map_err(|mut e| {
-            e.field = format!("{} (sweep {}: {})", e.field, cell.id, cell.label);
-            e
-        })?;
+        let sc = scenario::load(f, &all).map_err(|e| cell.context(e))?;
         let n = sc.episodes(f)?.len();
         episodes.get_or_insert(n);
     }

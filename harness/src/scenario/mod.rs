@@ -249,6 +249,48 @@ impl Default for SweepSpec {
     }
 }
 
+/// One named cell of a scenario (`[[cells]]`): a name and the scenario settings that make the
+/// cell, written as the scenario's own sections (`env.observation.d_obs_source = "sensor_head"`,
+/// `agents.avoid.checkpoint = "…"`, `[cells.env.sensor_head]`), optionally on top of named
+/// presets. A cell's settings apply after the file and the command line's `-s`, like a sweep
+/// axis; grid and zip axes multiply the named cells.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CellSpec {
+    /// The cell's name: its job folder, its records' `cell` and its label in every report
+    /// (letters, digits, `-`, `_`; unique in the scenario).
+    pub name: String,
+    /// One line saying what the cell is, shown beside its name in the report's cell legend.
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub about: String,
+    /// Presets (`[presets.<name>]`) merged first, in this order; the cell's own settings win.
+    #[serde(default, rename = "use", skip_serializing_if = "Vec::is_empty")]
+    pub presets: Vec<String>,
+    /// The settings: scenario field paths and values, as tables.
+    #[serde(flatten)]
+    pub settings: toml::Table,
+}
+
+/// The dotted field paths and values a table of scenario settings sets, leaf by leaf, in the
+/// form `-s` takes them. A table that names a `kind` (a reward, an obstacle shape) is one
+/// value: merging it field by field would mix the fields of two variants.
+pub fn setting_paths(settings: &toml::Table) -> Vec<(String, toml::Value)> {
+    fn walk(prefix: &str, v: &toml::Value, out: &mut Vec<(String, toml::Value)>) {
+        match v {
+            toml::Value::Table(t) if !t.is_empty() && !t.contains_key("kind") => {
+                for (k, x) in t {
+                    walk(&format!("{prefix}.{k}"), x, out);
+                }
+            }
+            _ => out.push((prefix.to_string(), v.clone())),
+        }
+    }
+    let mut out = Vec::new();
+    for (k, v) in settings {
+        walk(k, v, &mut out);
+    }
+    out
+}
+
 /// `[report]`: how reports group a scenario's results.
 #[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -294,6 +336,16 @@ pub struct Scenario {
     /// Sweep axes.
     #[serde(default)]
     pub sweep: SweepSpec,
+    /// `[[cells]]`: the scenario's named cells (none: one cell, or the grid's and zip's).
+    /// Not part of a job's configuration: a job's resolved scenario already holds its cell's
+    /// settings, so editing one cell does not redo the others.
+    #[serde(default, skip_serializing)]
+    pub cells: Vec<CellSpec>,
+    /// `[presets.<name>]`: named fragments of scenario settings that cells `use` (a sensor
+    /// head, a set of checkpoints), written like a cell's settings. Not part of a job's
+    /// configuration (the cells that use them are).
+    #[serde(default, skip_serializing)]
+    pub presets: BTreeMap<String, toml::Table>,
     /// The decision block of `two_agent:` controllers (threshold on d_obs in m, default 0.25;
     /// hysteresis in m, default 0).
     #[serde(default)]
@@ -339,6 +391,10 @@ pub struct Scenario {
         skip_serializing_if = "crate::backend::BackendConfig::is_default"
     )]
     pub backend: crate::backend::BackendConfig,
+    /// Warnings of resolution for the user (e.g. `[[regress]]` rules dropped because `-s`
+    /// left their controller out of `eval.controllers`); never part of a configuration.
+    #[serde(skip)]
+    pub notes: Vec<String>,
 }
 
 /// Converts a toml error on `text` of `file` into a located error.
@@ -550,8 +606,38 @@ fn load_value_depth(path: &Path, depth: usize) -> Result<toml::Value, ScenarioEr
     if let Some(t) = value.as_table_mut() {
         t.remove("extends");
     }
+    merge_cells(&mut base, &mut value);
     merge(&mut base, value);
     Ok(base)
+}
+
+/// `extends` and `[[cells]]`: a file's cells are merged into its base's by name (a cell of the
+/// same name is updated, a new one appended), where every other array replaces the base's.
+/// Moves the merged list from `over` into `base`.
+fn merge_cells(base: &mut toml::Value, over: &mut toml::Value) {
+    let Some(toml::Value::Array(new)) = over.as_table_mut().and_then(|t| t.remove("cells")) else {
+        return;
+    };
+    let Some(table) = base.as_table_mut() else {
+        return;
+    };
+    let list = table
+        .entry("cells")
+        .or_insert_with(|| toml::Value::Array(Vec::new()));
+    let Some(list) = list.as_array_mut() else {
+        *list = toml::Value::Array(new);
+        return;
+    };
+    for cell in new {
+        let name = cell.get("name").cloned();
+        match list
+            .iter_mut()
+            .find(|c| name.is_some() && c.get("name") == name.as_ref())
+        {
+            Some(old) => merge(old, cell),
+            None => list.push(cell),
+        }
+    }
 }
 
 /// The typed scenario of a merged value (not yet validated).
@@ -638,7 +724,50 @@ pub fn load(path: &Path, overrides: &[(String, toml::Value)]) -> Result<Scenario
         set_path(&mut v, k, val.clone())
             .map_err(|e| ScenarioError::new(path, k.clone(), "an existing field path", e))?;
     }
-    resolve(path, v)
+    let dropped = if overrides.iter().any(|(k, _)| k == "eval.controllers") {
+        drop_rules_of_absent_controllers(&mut v)
+    } else {
+        Vec::new()
+    };
+    let mut sc = resolve(path, v)?;
+    sc.notes.extend(dropped);
+    Ok(sc)
+}
+
+/// After `-s eval.controllers=…`: removes the `[[regress]]` rules about controllers no longer
+/// evaluated and says which (a rule the file itself gets wrong is still refused).
+fn drop_rules_of_absent_controllers(v: &mut toml::Value) -> Vec<String> {
+    let controllers: Vec<String> = v
+        .get("eval")
+        .and_then(|e| e.get("controllers"))
+        .and_then(|c| c.as_array())
+        .map(|a| a.iter().filter_map(|c| c.as_str().map(String::from)).collect())
+        .unwrap_or_default();
+    // Compare as controller specs parse them (`shielded:` spelled alike either way).
+    let canonical = |c: &str| c.parse::<ControllerSpec>().map_or(c.to_string(), |s| s.to_string());
+    let kept: BTreeSet<String> = controllers.iter().map(|c| canonical(c)).collect();
+    let Some(rules) = v.get_mut("regress").and_then(|r| r.as_array_mut()) else {
+        return Vec::new();
+    };
+    let mut dropped = BTreeMap::<String, usize>::new();
+    rules.retain(|r| {
+        let c = r.get("controller").and_then(|c| c.as_str()).unwrap_or("");
+        let keep = kept.contains(&canonical(c));
+        if !keep {
+            *dropped.entry(c.to_string()).or_default() += 1;
+        }
+        keep
+    });
+    dropped
+        .into_iter()
+        .map(|(c, n)| {
+            format!(
+                "{n} [[regress]] rule{} about {c:?} dropped: eval.controllers, set on the \
+                 command line, leaves it out",
+                if n == 1 { "" } else { "s" }
+            )
+        })
+        .collect()
 }
 
 fn valid_name(s: &str) -> bool {
@@ -688,6 +817,7 @@ impl Scenario {
             self.rrt_connect.validate(),
             self.process_policy.validate(),
             validate_sweep(&self.sweep),
+            validate_cells(&self.cells, &self.presets),
             validate_regress(&self.regress, &self.eval.controllers),
             validate_report(&self.report),
         ]
@@ -1002,6 +1132,41 @@ fn validate_sweep(sweep: &SweepSpec) -> Result<(), Invalid> {
                 format!("sweep.zip.{name}"),
                 "paths with value lists of one common, non-zero length",
                 format!("lengths {lens:?}"),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Cell names are plain and unique; every preset a cell uses exists.
+fn validate_cells(
+    cells: &[CellSpec],
+    presets: &BTreeMap<String, toml::Table>,
+) -> Result<(), Invalid> {
+    let mut seen = BTreeSet::new();
+    for (i, c) in cells.iter().enumerate() {
+        if !valid_name(&c.name) {
+            return Err(invalid(
+                format!("cells[{i}].name"),
+                "letters, digits, '-' or '_'",
+                format!("{:?}", c.name),
+            ));
+        }
+        if !seen.insert(c.name.as_str()) {
+            return Err(invalid(
+                format!("cells[{i}].name"),
+                "a name no other cell has",
+                format!("{:?} twice", c.name),
+            ));
+        }
+        if let Some(p) = c.presets.iter().find(|p| !presets.contains_key(*p)) {
+            return Err(invalid(
+                format!("cells.{}.use", c.name),
+                format!(
+                    "presets defined under [presets] ({})",
+                    presets.keys().cloned().collect::<Vec<_>>().join(", ")
+                ),
+                format!("{p:?}"),
             ));
         }
     }

@@ -24,6 +24,7 @@ mod op {
     pub const CREATE_TRIAL: u64 = 4;
     pub const SET_TRIAL_STATE_VALUES: u64 = 6;
     pub const SET_TRIAL_INTERMEDIATE_VALUE: u64 = 7;
+    pub const SET_TRIAL_USER_ATTR: u64 = 8;
 }
 
 /// A trial's state, with Optuna's numbers.
@@ -294,6 +295,15 @@ pub fn finish_trial(trial_id: usize, state: TrialState, value: Option<f64>) -> V
     })
 }
 
+/// A `SET_TRIAL_USER_ATTR` record: `key = value` on trial `trial_id`.
+pub fn set_user_attr(trial_id: usize, key: &str, value: &str) -> Value {
+    json!({
+        "op_code": op::SET_TRIAL_USER_ATTR,
+        "trial_id": trial_id,
+        "user_attr": { key: value },
+    })
+}
+
 /// A `SET_TRIAL_INTERMEDIATE_VALUE` record.
 pub fn intermediate(trial_id: usize, step: i64, value: f64) -> Value {
     json!({
@@ -418,6 +428,15 @@ pub fn read(path: &Path) -> Result<(Vec<Study>, Vec<Vec<usize>>), JournalError> 
                     .get("datetime_complete")
                     .and_then(Value::as_str)
                     .map(String::from);
+            }
+            op::SET_TRIAL_USER_ATTR => {
+                let id = num("trial_id")? as usize;
+                let &(s, n) = trials.get(id).ok_or_else(|| at(format!("no trial {id}")))?;
+                if let Some(attrs) = r.get("user_attr").and_then(Value::as_object) {
+                    let t = &mut studies[s].trials[n];
+                    t.user_attrs
+                        .extend(attrs.iter().map(|(k, v)| (k.clone(), v.clone())));
+                }
             }
             op::SET_TRIAL_INTERMEDIATE_VALUE => {
                 let id = num("trial_id")? as usize;

@@ -27,8 +27,8 @@ use rand::SeedableRng;
 use sampler::{Observation, Sampler, TpeConfig};
 use space::Distribution;
 
-/// The statistic a study optimises: one column of `summary.json` (`success_rate`,
-/// `e_mean_mm`, `collision_rate`, `clean_success_rate`, …) of the groups of `controller` and
+/// The statistic a study optimises: one column of `summary.json` (`success_rate` — e < 10 mm
+/// and no contact —, `e_mean_mm`, `collision_rate`, `reached_rate`, …) of the groups of `controller` and
 /// `variant`, averaged over the scenario's cells (each group already pools its seeds).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -104,9 +104,10 @@ impl SamplerSpec {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum IntermediateMetric {
-    /// Share of the evaluation episodes that end within 10 mm of the goal (maximise).
+    /// Share of the evaluation episodes that end within 10 mm of the goal (maximise; training's
+    /// evaluation does not count contacts, so this is reaching, not success).
     #[default]
-    SuccessRate,
+    ReachedRate,
     /// Mean undiscounted return (maximise).
     EpisodeReward,
     /// Mean final distance to the goal, mm (minimise).
@@ -117,7 +118,7 @@ impl IntermediateMetric {
     /// The direction in which the metric improves.
     pub fn direction(self) -> Direction {
         match self {
-            Self::SuccessRate | Self::EpisodeReward => Direction::Maximize,
+            Self::ReachedRate | Self::EpisodeReward => Direction::Maximize,
             Self::FinalDistanceMm => Direction::Minimize,
         }
     }
@@ -125,7 +126,7 @@ impl IntermediateMetric {
     /// The metric of one evaluation.
     pub fn of(self, e: &agents::train::EvalMetrics) -> f64 {
         match self {
-            Self::SuccessRate => crate::runner::success_share(&e.final_distances),
+            Self::ReachedRate => crate::runner::reached_share(&e.final_distances),
             Self::EpisodeReward => e.episode_reward,
             Self::FinalDistanceMm => e.final_distance * 1e3,
         }
@@ -264,8 +265,9 @@ fn invalid(file: &Path, field: &str, expected: &str, found: impl std::fmt::Displ
 }
 
 /// The scenario's `[tune]` table, checked: every distribution sound, every path one the
-/// scenario accepts (loaded with the distribution's middle value), the objective's controller
-/// evaluated.
+/// scenario accepts (loaded with the distribution's middle value), the objective's metric a
+/// numeric summary field and its controller evaluated — everything a study would otherwise
+/// find out only after its first trial trained.
 pub fn load_spec(file: &Path, set: &[(String, toml::Value)]) -> Result<TuneSpec, TuneError> {
     // After the overrides, so that `-s tune.sampler={kind="random"}` compares samplers.
     let sc = scenario::load(file, set)?;
@@ -345,6 +347,15 @@ pub fn load_spec(file: &Path, set: &[(String, toml::Value)]) -> Result<TuneSpec,
                 "none",
             ));
         }
+    }
+    let metrics = crate::results::summary::numeric_fields();
+    if !metrics.contains(&spec.objective.metric) {
+        return Err(invalid(
+            file,
+            "tune.objective.metric",
+            &format!("a numeric summary.json field: {}", metrics.join(", ")),
+            format!("{:?}", spec.objective.metric),
+        ));
     }
     if !sc
         .eval
@@ -552,17 +563,22 @@ pub fn run(args: &TuneArgs, progress: &dyn Fn(&str)) -> Result<TuneOutcome, Tune
             });
         for ((mut t, id, _), (r, intermediate)) in started.into_iter().zip(results) {
             t.intermediate = intermediate;
-            let (state, value) = match r {
-                Ok(TrialEnd::Complete(v)) => (TrialState::Complete, Some(v)),
+            let (state, value, why) = match r {
+                Ok(TrialEnd::Complete(v)) => (TrialState::Complete, Some(v), None),
                 // As Optuna does: a pruned trial's value is its last intermediate value.
                 Ok(TrialEnd::Pruned) => (
                     TrialState::Pruned,
                     t.intermediate.values().next_back().copied(),
+                    None,
                 ),
-                Ok(TrialEnd::Fail) => (TrialState::Fail, None),
+                Ok(TrialEnd::Fail(why)) => (TrialState::Fail, None, Some(why)),
                 Err(e) if e.is_config() => return Err(e),
-                Err(_) => (TrialState::Fail, None),
+                Err(e) => (TrialState::Fail, None, Some(e.to_string())),
             };
+            if let Some(why) = why {
+                journal.append(&[journal::set_user_attr(id, FAIL_REASON, &why)])?;
+                t.user_attrs.insert(FAIL_REASON.into(), why.into());
+            }
             journal.append(&[journal::finish_trial(id, state, value)])?;
             t.state = state;
             t.value = value;
@@ -690,14 +706,23 @@ fn trial_overrides(set: &[(String, toml::Value)], t: &Trial) -> Vec<(String, tom
     all
 }
 
+/// The trial user attribute (Optuna's `user_attrs`) that says why a trial failed.
+pub const FAIL_REASON: &str = "fail_reason";
+
+/// Why a trial failed, where the journal says.
+fn fail_reason(t: &Trial) -> Option<&str> {
+    t.user_attrs.get(FAIL_REASON).and_then(|v| v.as_str())
+}
+
 /// How a trial's run ended.
 enum TrialEnd {
     /// Every job done; the objective's value.
     Complete(f64),
     /// The pruner stopped its training.
     Pruned,
-    /// A job failed, or the objective has no finite value.
-    Fail,
+    /// A job failed, or the objective has no finite value: why, for the trial table and the
+    /// journal.
+    Fail(String),
 }
 
 /// What a running trial's pruner has heard.
@@ -867,8 +892,11 @@ fn run_trial(
     };
     let pruner: sweep::Pruner = &prune;
     let summary = sweep::run_planned_pruned(&planned, threads, Some(pruner))?;
-    if !summary.failed.is_empty() {
-        return Ok(TrialEnd::Fail);
+    if let Some(first) = summary.failed.first() {
+        return Ok(TrialEnd::Fail(format!(
+            "{} of its jobs failed, first {first}",
+            summary.failed.len()
+        )));
     }
     if summary.pruned > 0 {
         return Ok(TrialEnd::Pruned);
@@ -876,7 +904,17 @@ fn run_trial(
     let stats = crate::report::write_report(&planned.run_dir)
         .map(|w| w.stats)
         .unwrap_or_default();
-    Ok(objective_value(&stats, &spec.objective).map_or(TrialEnd::Fail, TrialEnd::Complete))
+    Ok(
+        objective_value(&stats, &spec.objective).map_or_else(
+            || {
+                TrialEnd::Fail(format!(
+                    "no finite {} of {} in the trial's summary",
+                    spec.objective.metric, spec.objective.controller
+                ))
+            },
+            TrialEnd::Complete,
+        ),
+    )
 }
 
 /// `best.toml`: the scenario with the best trial's values, as a file that `extends` the tuned
@@ -949,8 +987,9 @@ pub fn trial_line(t: &Trial) -> String {
         .iter()
         .map(|(k, (v, d))| format!("{}={}", k.rsplit('.').next().unwrap_or(k), d.value(*v)))
         .collect();
+    let why = fail_reason(t).map_or(String::new(), |w| format!("  ({w})"));
     format!(
-        "trial {:>3} {state:<8} {value:>12}  {}",
+        "trial {:>3} {state:<8} {value:>12}  {}{why}",
         t.number,
         params.join(" ")
     )
@@ -984,8 +1023,9 @@ pub fn summary_table(o: &TuneOutcome) -> String {
                     .map_or("–".into(), |(v, d)| d.value(*v).to_string())
             })
             .collect();
+        let why = fail_reason(t).map_or(String::new(), |w| format!(": {w}"));
         s.push_str(&format!(
-            "| {}{mark} | {} | {} | {} |\n",
+            "| {}{mark} | {}{why} | {} | {} |\n",
             t.number,
             format!("{:?}", t.state).to_lowercase(),
             t.value.map_or("–".into(), |v| format!("{v:.6}")),

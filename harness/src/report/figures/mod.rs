@@ -161,6 +161,17 @@ pub fn slug(s: &str) -> String {
 }
 
 /// A short, readable form of a cell's assignments (`a.b.c="x/y.z"`, `d=1` → `c=y.z, d=1`).
+/// How a figure names a cell: a named cell by its label (name and grid/zip values), an unnamed
+/// one by its assignments ([`short_cell`]).
+pub fn cell_title(cell: &str, label: &str, assignments: &[Assignment]) -> String {
+    if crate::results::record::is_named_cell(cell) {
+        label.to_string()
+    } else {
+        short_cell(assignments)
+    }
+}
+
+/// An unnamed cell's assignments as `last-path-part=value, …` (file paths as file names).
 pub fn short_cell(assignments: &[Assignment]) -> String {
     assignments
         .iter()

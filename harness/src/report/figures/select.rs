@@ -13,11 +13,11 @@ use super::cloud::CloudFigure;
 use super::curves::{AgentCurves, CurvesFigure};
 use super::distribution::{BoxGroup, ErrorBoxFigure, SweepFigure, SweepPoint, SweepSeries};
 use super::trajectory::{ObstacleDraw, TrajPoint, TrajectoryFigure};
-use super::{save, short_cell, slug, Figure};
+use super::{cell_title, save, slug, Figure};
 use crate::report::read::{dirs_with, read_job, read_train_curves, JobData, StepRec};
 use crate::report::ReportError;
 use crate::results::obstacles::{Footprint, ObstacleOutline};
-use crate::results::record::{Assignment, JobRecord};
+use crate::results::record::JobRecord;
 use crate::results::summary::GroupStats;
 
 /// Final errors (mm) per (cell label, controller, variant) of one scenario.
@@ -207,7 +207,7 @@ pub fn figures_for_run(
                 chosen.push(c.episode);
             }
         }
-        let cell = short_cell(&job.assignments);
+        let cell = cell_title(&job.cell, &job.cell_label, &job.assignments);
         let section = job.scenario.clone();
         for ep in chosen {
             if let Some((fig, stem, caption)) = episode_figure(job, &ctrl, ep, prefix) {
@@ -274,9 +274,12 @@ pub fn figures_for_run(
     }
     // Error distributions per scenario.
     let mut by_scenario: BTreeMap<&str, GroupErrors> = BTreeMap::new();
-    let mut cell_of: BTreeMap<String, &[Assignment]> = BTreeMap::new();
+    let mut cell_of: BTreeMap<String, String> = BTreeMap::new();
     for job in &jobs {
-        cell_of.insert(job.cell_label.clone(), &job.assignments);
+        cell_of.insert(
+            job.cell_label.clone(),
+            cell_title(&job.cell, &job.cell_label, &job.assignments),
+        );
         for e in &job.episodes {
             if e.controller == "straight_line" {
                 continue;
@@ -304,7 +307,7 @@ pub fn figures_for_run(
             .iter()
             .map(|((cell, ctrl, variant), e)| BoxGroup {
                 label: {
-                    let c = short_cell(cell_of.get(cell).copied().unwrap_or_default());
+                    let c = cell_of.get(cell).cloned().unwrap_or_default();
                     let c = if c.chars().count() > 60 {
                         format!("{}…", c.chars().take(59).collect::<String>())
                     } else {
@@ -392,7 +395,7 @@ pub fn episode_figure(
         .find(|e| e.episode == ep)
         .map(|o| obstacle_draws(&o.obstacles, &with_steps))
         .unwrap_or_default();
-    let cell = short_cell(&job.assignments);
+    let cell = cell_title(&job.cell, &job.cell_label, &job.assignments);
     let title = format!(
         "{} · {}episode {ep} · {ctrl}{}",
         job.scenario,
@@ -467,7 +470,8 @@ pub fn plot_episode(
     )))
 }
 
-/// The (path, TOML value) assignments of a group's cell, from the run's job records.
+/// The (path, TOML value) assignments of a group's cell that are numeric sweep axes (grid and
+/// zip; every assignment in records written before named cells), from the run's job records.
 fn assignments_of(records: &[JobRecord], g: &GroupStats) -> Vec<(String, String)> {
     records
         .iter()
@@ -475,6 +479,7 @@ fn assignments_of(records: &[JobRecord], g: &GroupStats) -> Vec<(String, String)
         .map(|r| {
             r.assignments
                 .iter()
+                .filter(|a| r.axes.as_ref().is_none_or(|axes| axes.contains(&a.path)))
                 .map(|a| (a.path.clone(), a.value.clone()))
                 .collect()
         })

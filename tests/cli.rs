@@ -957,7 +957,7 @@ fn a_training_job_reports_step_reward_and_speed_while_it_runs_and_logs_progress_
     assert!(
         status
             .iter()
-            .any(|l| l.contains("success ") && !l.contains("reward –")),
+            .any(|l| l.contains("reached ") && !l.contains("reward –")),
         "a status after the first logging interval shows its reward:\n{err}"
     );
     let csv =

@@ -47,7 +47,7 @@ fn no_committed_scenario_line_is_longer_than_120_characters() {
 }
 
 #[test]
-fn every_committed_summary_names_its_cells_in_at_most_80_characters() {
+fn every_summary_of_a_current_scenario_names_its_cells_in_at_most_80_characters() {
     let mut files = Vec::new();
     files_under(&root().join("reports"), "json", &mut files);
     let summaries: Vec<&PathBuf> = files
@@ -55,7 +55,26 @@ fn every_committed_summary_names_its_cells_in_at_most_80_characters() {
         .filter(|f| f.file_name().is_some_and(|n| n == "summary.json"))
         .collect();
     assert!(summaries.len() > 20, "{} summaries", summaries.len());
-    for f in summaries {
+    // Measurements of scenario versions before named cells keep the labels they were written
+    // with (their cells are not the current files' cells, so no name is given to them).
+    const HISTORICAL: [&str; 3] = [
+        "reports/benchmark/physics/",
+        "reports/suite-agents/head-arm/",
+        "reports/suite-agents/validation/",
+    ];
+    let current: Vec<&PathBuf> = summaries
+        .into_iter()
+        .filter(|f| {
+            let rel = f
+                .strip_prefix(root())
+                .unwrap_or(f)
+                .to_string_lossy()
+                .replace('\\', "/");
+            !HISTORICAL.iter().any(|h| rel.starts_with(h))
+        })
+        .collect();
+    assert!(current.len() >= 14, "{} current summaries", current.len());
+    for f in current {
         for g in read_summary(f).unwrap() {
             for label in [&g.key.cell, &g.key.cell_label] {
                 assert!(
@@ -82,7 +101,9 @@ fn every_committed_summary_names_its_cells_in_at_most_80_characters() {
     }
     let report = std::fs::read_to_string(root().join("reports/benchmark/report.md")).unwrap();
     assert!(report.contains("### benchmark-static · head-three-rings"));
-    assert!(report.lines().all(|l| !l.starts_with('#') || l.chars().count() <= 100));
+    assert!(report
+        .lines()
+        .all(|l| !l.starts_with('#') || l.chars().count() <= 100));
 }
 
 #[test]
@@ -95,9 +116,18 @@ fn success_means_reached_without_contact_so_the_straight_line_never_succeeds_on_
         .collect();
     assert!(line.len() >= 30, "six suites and their pool, five cells");
     for g in line {
-        assert_eq!(g.collisions, g.episodes, "{:?}: touches in every episode", g.key);
+        assert_eq!(
+            g.collisions, g.episodes,
+            "{:?}: touches in every episode",
+            g.key
+        );
         assert_eq!(g.success_rate, Some(0.0), "{:?}", g.key);
-        assert!(g.reached_rate > 0.9, "{:?}: it does reach: {}", g.key, g.reached_rate);
+        assert!(
+            g.reached_rate > 0.9,
+            "{:?}: it does reach: {}",
+            g.key,
+            g.reached_rate
+        );
     }
 }
 
@@ -132,7 +162,7 @@ fn the_dry_run_lists_jobs_by_scenario_cell_seed_and_kind_and_ends_with_their_cos
         .take_while(|l| !l.is_empty())
         .map(|l| l.split_whitespace().collect())
         .collect();
-    assert_eq!(jobs.len(), 32 + 5, "{out}");
+    assert_eq!(jobs.len(), 32 + 4, "{out}");
     assert!(out.lines().all(|l| l.chars().count() <= 120), "{out}");
     // Sorted: scenarios by name, cells in their file's order, train before eval.
     let static_cells: Vec<&str> = jobs
@@ -161,15 +191,26 @@ fn the_dry_run_lists_jobs_by_scenario_cell_seed_and_kind_and_ends_with_their_cos
         .collect();
     assert_eq!(
         quick,
-        ["seed-0 train", "seed-0 eval:", "seed-1 train", "seed-1 eval:"]
+        [
+            "seed-0 train",
+            "seed-0 eval:",
+            "seed-1 train",
+            "seed-1 eval:"
+        ]
     );
-    assert!(out.contains("\n37 jobs (dry run: nothing was run)\n"), "{out}");
-    assert!(out.contains("  train: 2 jobs, 8,000 env steps\n"), "{out}");
-    // 32 suite jobs of 8 controllers × 2 variants × 200 episodes (paper-strict: 6), 3 eval jobs
-    // of the quick start.
-    let episodes = 30 * 8 * 2 * 200 + 2 * 6 * 2 * 200 + 50 * 2 * 2 + 2 * 50 * 2;
     assert!(
-        out.contains(&format!("  eval:  35 jobs, {} episodes\n", thousands(episodes))),
+        out.contains("\n36 jobs (dry run: nothing was run)\n"),
+        "{out}"
+    );
+    assert!(out.contains("  train: 2 jobs, 8,000 env steps\n"), "{out}");
+    // 30 suite jobs of 8 controllers × 2 variants × 200 episodes, 2 of paper-strict's 6
+    // controllers, 2 of the quick start's 2 controllers × 2 variants × 50 episodes.
+    let episodes = 30 * 8 * 2 * 200 + 2 * 6 * 2 * 200 + 2 * 2 * 2 * 50;
+    assert!(
+        out.contains(&format!(
+            "  eval:  34 jobs, {} episodes\n",
+            thousands(episodes)
+        )),
         "{out}"
     );
     assert!(!out.contains("estimated"), "--no-estimate: {out}");

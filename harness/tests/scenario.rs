@@ -357,15 +357,24 @@ fn named_cells_merge_by_name_through_extends_and_apply_presets_under_their_own_s
     let sc = scenario::load(&f, &[]).unwrap();
     let c = cells(&sc);
     let ids: Vec<&str> = c.iter().map(|x| x.id.as_str()).collect();
-    assert_eq!(ids, ["slow", "fast", "dense"], "the base's cells first, a new one appended");
+    assert_eq!(
+        ids,
+        ["slow", "fast", "dense"],
+        "the base's cells first, a new one appended"
+    );
     assert_eq!(c[1].label, "fast");
     assert_eq!(c[0].about, "the base's step");
-    assert!(c.iter().all(|x| x.axes.is_empty()), "named cells are no sweep axis");
+    assert!(
+        c.iter().all(|x| x.axes.is_empty()),
+        "named cells are no sweep axis"
+    );
     let streams: Vec<String> = c.iter().map(|x| x.stream()).collect();
-    assert_eq!(streams, ["cell-0", "cell-1", "cell-2"], "draws keyed by position");
-    let resolved = |cell: &harness::runner::Cell| {
-        scenario::load(&f, &cell.assignments).unwrap()
-    };
+    assert_eq!(
+        streams,
+        ["cell-0", "cell-1", "cell-2"],
+        "draws keyed by position"
+    );
+    let resolved = |cell: &harness::runner::Cell| scenario::load(&f, &cell.assignments).unwrap();
     let fast = resolved(&c[1]);
     assert_eq!(fast.env.control.max_step_m, 0.05, "the preset applies");
     assert_eq!(
@@ -387,7 +396,10 @@ fn named_cells_times_a_grid_carry_name_and_index_and_only_the_grid_is_an_axis() 
     let f = named_files("named-grid", &child);
     let c = cells(&scenario::load(&f, &[]).unwrap());
     let ids: Vec<&str> = c.iter().map(|x| x.id.as_str()).collect();
-    assert_eq!(ids, ["slow-0", "slow-1", "fast-0", "fast-1", "dense-0", "dense-1"]);
+    assert_eq!(
+        ids,
+        ["slow-0", "slow-1", "fast-0", "fast-1", "dense-0", "dense-1"]
+    );
     assert_eq!(c[3].label, "fast env.control.control_dt_s=0.2");
     assert_eq!(c[3].axes, ["env.control.control_dt_s"]);
 }
@@ -399,7 +411,10 @@ fn a_cell_that_uses_an_unknown_preset_or_repeats_a_name_is_refused_naming_the_fi
         &NAMED_CHILD.replace("name = \"dense\"", "name = \"dense\"\nuse = [\"turbo\"]"),
     );
     let e = scenario::load(&f, &[]).unwrap_err().to_string();
-    assert!(e.contains("cells.dense.use") && e.contains("\"turbo\"") && e.contains("fast"), "{e}");
+    assert!(
+        e.contains("cells.dense.use") && e.contains("\"turbo\"") && e.contains("fast"),
+        "{e}"
+    );
     let d = tmp("named-twice");
     std::fs::write(
         d.join("s.toml"),
@@ -407,6 +422,8 @@ fn a_cell_that_uses_an_unknown_preset_or_repeats_a_name_is_refused_naming_the_fi
          [[cells]]\nname = \"x\"\n[[cells]]\nname = \"x\"\n",
     )
     .unwrap();
-    let e = scenario::load(&d.join("s.toml"), &[]).unwrap_err().to_string();
+    let e = scenario::load(&d.join("s.toml"), &[])
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("cells[1].name") && e.contains("twice"), "{e}");
 }

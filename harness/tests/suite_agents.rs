@@ -67,6 +67,9 @@ fn eval_validation(
         &controllers,
         "-s",
         "eval.without_obstacle=false",
+        // The scenario's named cells give way to the one cell the zip describes.
+        "-s",
+        "cells=[]",
         "-s",
         &zip,
     ];
@@ -257,6 +260,8 @@ fn the_suites_agent2_settles_at_goals_beside_an_obstacle_where_the_committed_one
         "eval.without_obstacle=false",
         "-s",
         "eval.record_steps=true",
+        "-s",
+        "cells=[]",
         "-s",
         r#"sweep.zip.source={"env.observation.d_obs_source"=["ground_truth"]}"#,
     ]);

@@ -59,7 +59,10 @@ fn named_cells_are_labelled_by_their_name_alone() {
     assert_eq!(get("table2", "ground-truth"), "");
     assert_eq!(get("table2", "head"), "");
     let md = markdown(&stats, &Headlines::new());
-    assert!(md.contains("| table2 | head | two_agent:avoid,reach |"), "{md}");
+    assert!(
+        md.contains("| table2 | head | two_agent:avoid,reach |"),
+        "{md}"
+    );
 }
 
 #[test]
@@ -197,7 +200,11 @@ fn a_cell_label_shortens_a_list_item_by_item_and_never_names_one_file_for_severa
     let labels = short_labels(&stats);
     let get = |c: &str| labels[&("s".to_string(), c.to_string())].clone();
     assert!(get("cell-0").contains("ensemble=[],"), "{}", get("cell-0"));
-    assert!(get("cell-1").contains("rings=[{…}, {…}]"), "{}", get("cell-1"));
+    assert!(
+        get("cell-1").contains("rings=[{…}, {…}]"),
+        "{}",
+        get("cell-1")
+    );
     // Four checkpoints: the first and the count, not the last file's stem alone.
     assert!(
         get("cell-2").contains("ensemble=[avoid-suite-head-arm-seed0, … (4 items)]"),

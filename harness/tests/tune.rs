@@ -413,7 +413,9 @@ fn a_trial_that_has_no_value_fails_and_the_trial_table_and_the_journal_say_why()
     let t = &studies[0].trials[0];
     assert_eq!(t.state, TrialState::Fail);
     assert!(
-        t.user_attrs["fail_reason"].as_str().is_some_and(|r| r.contains(why)),
+        t.user_attrs["fail_reason"]
+            .as_str()
+            .is_some_and(|r| r.contains(why)),
         "{:?}",
         t.user_attrs
     );

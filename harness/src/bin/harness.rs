@@ -14,7 +14,7 @@ use harness::emulate::serve::EmulateCmd;
 use harness::report::figures::select::{plot_episode, FigureOptions};
 use harness::report::tables;
 use harness::runner::cluster::{self, SlurmArgs, SlurmError};
-use harness::runner::sweep::{self, FileCheck, Phase, SweepArgs};
+use harness::runner::sweep::{self, Phase, SweepArgs};
 use harness::runner::RunError;
 use harness::scenario::testset::{self, TestsetArgs};
 
@@ -276,31 +276,16 @@ fn run(cli: Cli) -> Result<(), Failure> {
 }
 
 fn validate(paths: &[PathBuf], set: &[String]) -> Result<(), Failure> {
-    let checks = sweep::validate_paths(paths, set).map_err(config)?;
+    let checks = harness::tune::validate_files(paths, set).map_err(config)?;
     if checks.is_empty() {
         return Err(config(anyhow!("no *.toml files under the given paths")));
     }
-    let overrides = harness::scenario::parse_overrides(set).map_err(config)?;
-    let mut bad = 0;
-    for c in &checks {
-        // A study's `[tune]` is checked as `harness tune` would before its first trial.
-        let tune = match c {
-            FileCheck::Scenario { file, .. } => harness::scenario::load(file, &overrides)
-                .ok()
-                .filter(|sc| sc.tune.is_some())
-                .and_then(|_| harness::tune::load_spec(file, &overrides).err()),
-            _ => None,
-        };
-        if matches!(c, FileCheck::Invalid(_)) {
-            eprintln!("{c}");
-            bad += 1;
-        } else if let Some(e) = tune {
-            eprintln!("error: {e}");
-            bad += 1;
-        } else {
-            println!("{c}");
-        }
-    }
+    let bad = checks.iter().filter(|c| c.is_err()).count();
+    checks.iter().flatten().for_each(|l| println!("{l}"));
+    checks
+        .iter()
+        .filter_map(|c| c.as_ref().err())
+        .for_each(|l| eprintln!("{l}"));
     if bad > 0 {
         return Err(config(anyhow!("{bad} of {} files invalid", checks.len())));
     }
@@ -318,8 +303,10 @@ fn sweep(a: SweepArgs, phase: Phase) -> Result<(), Failure> {
         .jobs
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     if a.dry_run {
-        let listing = sweep::dry_run_listing(&planned.jobs, a.verbose, threads, !a.no_estimate);
-        print!("{listing}");
+        print!(
+            "{}",
+            sweep::dry_run_listing(&planned.jobs, a.verbose, threads, !a.no_estimate)
+        );
         return Ok(());
     }
     let summary = sweep::run_planned(&planned, threads).map_err(sweep_failure)?;
@@ -367,11 +354,8 @@ fn merge(run_dirs: &[PathBuf], out: &std::path::Path) -> Result<(), Failure> {
     if r.missing.is_empty() {
         return Ok(());
     }
-    Err(run_failed(anyhow!(
-        "{} of {} jobs missing",
-        r.missing.len(),
-        r.planned
-    )))
+    let (missing, planned) = (r.missing.len(), r.planned);
+    Err(run_failed(anyhow!("{missing} of {planned} jobs missing")))
 }
 
 fn slurm(a: SlurmArgs) -> Result<(), Failure> {

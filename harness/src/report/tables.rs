@@ -245,7 +245,8 @@ pub fn headline(stats: &[GroupStats], named: &Headlines) -> String {
                 g.e_max_mm,
                 g.collisions,
                 g.episodes,
-                g.success_rate.map_or("–".into(), |r| format!("{:.0} %", r * 100.0)),
+                g.success_rate
+                    .map_or("–".into(), |r| format!("{:.0} %", r * 100.0)),
             ));
             if let Some(p) = paper_row(g) {
                 if !papers.iter().any(|q| q.0 == p.0) {

@@ -43,8 +43,7 @@ impl Assignment {
 
 /// Whether a cell id is a `[[cells]]` name rather than the `cell-<index>` of an unnamed cell.
 pub fn is_named_cell(id: &str) -> bool {
-    !id
-        .strip_prefix("cell-")
+    !id.strip_prefix("cell-")
         .is_some_and(|n| !n.is_empty() && n.bytes().all(|b| b.is_ascii_digit()))
 }
 

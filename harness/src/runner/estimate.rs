@@ -16,7 +16,7 @@ use crate::control::ControllerSpec;
 use crate::env::ReachAvoidEnv;
 
 /// Rates measured on this machine, single thread (s per unit).
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, Default, PartialEq)]
 pub struct Rates {
     /// A kinematic environment step with ground-truth `d_obs` (s).
     pub step_s: f64,
@@ -262,7 +262,11 @@ fn duration(s: f64) -> String {
     match s {
         s if s < 60.0 => format!("{s:.0} s"),
         s if s < 3600.0 => format!("{:.0} min {:.0} s", (s / 60.0).floor(), s % 60.0),
-        s => format!("{:.0} h {:.0} min", (s / 3600.0).floor(), (s % 3600.0) / 60.0),
+        s => format!(
+            "{:.0} h {:.0} min",
+            (s / 3600.0).floor(),
+            (s % 3600.0) / 60.0
+        ),
     }
 }
 
@@ -290,16 +294,23 @@ pub fn sorted(jobs: &[Job]) -> Vec<&Job> {
 /// `threads` threads.
 pub fn plan_listing(jobs: &[Job], verbose: bool, threads: usize, rates: Option<&Rates>) -> String {
     let order = sorted(jobs);
-    let costs: Vec<JobCost> = match rates {
-        Some(r) => order.iter().map(|j| job_cost(j, r)).collect(),
-        None => vec![JobCost::default(); order.len()],
-    };
+    // Counts need no rates: without them every second is zero and goes unprinted.
+    let zero = Rates::default();
+    let costs: Vec<JobCost> = order
+        .iter()
+        .map(|j| job_cost(j, rates.unwrap_or(&zero)))
+        .collect();
     let width = |f: &dyn Fn(&Job) -> usize| order.iter().map(|j| f(j)).max().unwrap_or(0);
-    let (ws, wc) = (width(&|j| j.scenario.name.len()), width(&|j| j.cell.id.len()));
+    let (ws, wc) = (
+        width(&|j| j.scenario.name.len()),
+        width(&|j| j.cell.id.len()),
+    );
     let mut s = String::new();
     for (j, c) in order.iter().zip(&costs) {
         let what = match &j.kind {
-            JobKind::Train { agent } => format!("train {agent}: {} env steps", thousands(c.train_steps)),
+            JobKind::Train { agent } => {
+                format!("train {agent}: {} env steps", thousands(c.train_steps))
+            }
             JobKind::Eval => format!(
                 "eval: {} controllers × {} episodes{}",
                 j.scenario.eval.controllers.len(),
@@ -358,8 +369,14 @@ pub fn plan_listing(jobs: &[Job], verbose: bool, threads: usize, rates: Option<&
                 0 => String::new(),
                 n => format!(
                     ", an rrt_connect episode {:.0}–{:.0} ms in {n} scenarios",
-                    r.planner_episode_s.values().fold(f64::INFINITY, |a, &b| a.min(b)) * 1e3,
-                    r.planner_episode_s.values().fold(0.0, |a: f64, &b| a.max(b)) * 1e3,
+                    r.planner_episode_s
+                        .values()
+                        .fold(f64::INFINITY, |a, &b| a.min(b))
+                        * 1e3,
+                    r.planner_episode_s
+                        .values()
+                        .fold(0.0, |a: f64, &b| a.max(b))
+                        * 1e3,
                 ),
             },
         ));

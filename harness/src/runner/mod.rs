@@ -562,7 +562,13 @@ fn run_train(job: &Job, agent: &str, progress: &dyn Progress) -> Result<Trained,
     };
     let mut eval_env = ReachAvoidEnv::new(
         spec.env.clone(),
-        derive_seed(&[&job.scenario.name, &job.cell.stream(), &s, agent, "eval-env"]),
+        derive_seed(&[
+            &job.scenario.name,
+            &job.cell.stream(),
+            &s,
+            agent,
+            "eval-env",
+        ]),
     )
     .map_err(|e| e.to_string())?;
     let train_seed = derive_seed(&[&job.scenario.name, &job.cell.stream(), &s, agent, "train"]);
@@ -858,7 +864,12 @@ fn run_eval(job: &Job, progress: &dyn Progress) -> Result<Option<String>, String
     let mut hardware: Option<Box<dyn Backend>> = None;
     for (k, controller) in sc.eval.controllers.iter().enumerate() {
         let feed = control::rrt_connect::EpisodeFeed::default();
-        let seed = derive_seed(&[&sc.name, &job.cell.stream(), &job.seed.to_string(), "controller"]);
+        let seed = derive_seed(&[
+            &sc.name,
+            &job.cell.stream(),
+            &job.seed.to_string(),
+            "controller",
+        ]);
         let mut ctrl = build_controller(sc, &job.file, &job.dir, controller, &feed, seed)?;
         let env_cfg = EnvConfig {
             observation: controller.observation_for(&sc.env.observation),

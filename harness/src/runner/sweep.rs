@@ -208,7 +208,12 @@ pub fn prepare(req: &SweepRequest) -> Result<PlannedSweep, RunError> {
     let mut jobs = plan(&paths, &overrides, &req.out, &name)?;
     let notes: std::collections::BTreeSet<String> = jobs
         .iter()
-        .flat_map(|j| j.scenario.notes.iter().map(|n| format!("{}: {n}", j.scenario.name)))
+        .flat_map(|j| {
+            j.scenario
+                .notes
+                .iter()
+                .map(|n| format!("{}: {n}", j.scenario.name))
+        })
         .collect();
     let count = req.shard.map_or(1, |s| s.count);
     let shards = cluster::assign(&jobs, count);

@@ -628,11 +628,17 @@ fn merge_cells(base: &mut toml::Value, over: &mut toml::Value) {
         *list = toml::Value::Array(new);
         return;
     };
+    // Only the base's own cells are updated: a name the file repeats stays twice, for the
+    // validation to refuse.
+    let inherited = list.len();
+    let mut named_here = Vec::new();
     for cell in new {
         let name = cell.get("name").cloned();
-        match list
+        let repeated = name.is_some() && named_here.contains(&name);
+        named_here.push(name.clone());
+        match list[..inherited]
             .iter_mut()
-            .find(|c| name.is_some() && c.get("name") == name.as_ref())
+            .find(|c| !repeated && name.is_some() && c.get("name") == name.as_ref())
         {
             Some(old) => merge(old, cell),
             None => list.push(cell),
@@ -741,10 +747,17 @@ fn drop_rules_of_absent_controllers(v: &mut toml::Value) -> Vec<String> {
         .get("eval")
         .and_then(|e| e.get("controllers"))
         .and_then(|c| c.as_array())
-        .map(|a| a.iter().filter_map(|c| c.as_str().map(String::from)).collect())
+        .map(|a| {
+            a.iter()
+                .filter_map(|c| c.as_str().map(String::from))
+                .collect()
+        })
         .unwrap_or_default();
     // Compare as controller specs parse them (`shielded:` spelled alike either way).
-    let canonical = |c: &str| c.parse::<ControllerSpec>().map_or(c.to_string(), |s| s.to_string());
+    let canonical = |c: &str| {
+        c.parse::<ControllerSpec>()
+            .map_or(c.to_string(), |s| s.to_string())
+    };
     let kept: BTreeSet<String> = controllers.iter().map(|c| canonical(c)).collect();
     let Some(rules) = v.get_mut("regress").and_then(|r| r.as_array_mut()) else {
         return Vec::new();

@@ -264,6 +264,30 @@ fn invalid(file: &Path, field: &str, expected: &str, found: impl std::fmt::Displ
     TuneError::Scenario(ScenarioError::new(file, field, expected, found))
 }
 
+/// `harness validate`: every file's check, with a study's `[tune]` also checked as `harness tune`
+/// would before its first trial. `Err` holds the message of an invalid file.
+pub fn validate_files(
+    paths: &[PathBuf],
+    set: &[String],
+) -> Result<Vec<Result<String, String>>, RunError> {
+    let overrides = scenario::parse_overrides(set)?;
+    let checks = sweep::validate_paths(paths, set)?;
+    Ok(checks
+        .into_iter()
+        .map(|c| match &c {
+            sweep::FileCheck::Invalid(_) => Err(c.to_string()),
+            sweep::FileCheck::Scenario { file, .. } => {
+                let study = scenario::load(file, &overrides).is_ok_and(|sc| sc.tune.is_some());
+                match study.then(|| load_spec(file, &overrides).err()).flatten() {
+                    Some(e) => Err(format!("error: {e}")),
+                    None => Ok(c.to_string()),
+                }
+            }
+            sweep::FileCheck::Fragment(_) => Ok(c.to_string()),
+        })
+        .collect())
+}
+
 /// The scenario's `[tune]` table, checked: every distribution sound, every path one the
 /// scenario accepts (loaded with the distribution's middle value), the objective's metric a
 /// numeric summary field and its controller evaluated — everything a study would otherwise
@@ -904,17 +928,15 @@ fn run_trial(
     let stats = crate::report::write_report(&planned.run_dir)
         .map(|w| w.stats)
         .unwrap_or_default();
-    Ok(
-        objective_value(&stats, &spec.objective).map_or_else(
-            || {
-                TrialEnd::Fail(format!(
-                    "no finite {} of {} in the trial's summary",
-                    spec.objective.metric, spec.objective.controller
-                ))
-            },
-            TrialEnd::Complete,
-        ),
-    )
+    Ok(objective_value(&stats, &spec.objective).map_or_else(
+        || {
+            TrialEnd::Fail(format!(
+                "no finite {} of {} in the trial's summary",
+                spec.objective.metric, spec.objective.controller
+            ))
+        },
+        TrialEnd::Complete,
+    ))
 }
 
 /// `best.toml`: the scenario with the best trial's values, as a file that `extends` the tuned

@@ -7,6 +7,7 @@ pub mod check;
 pub mod figures;
 pub mod html;
 pub mod page;
+pub mod quotes;
 pub mod read;
 pub mod stats;
 pub mod tables;

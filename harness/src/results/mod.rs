@@ -20,3 +20,16 @@ pub use io::{write_atomic, ResultsError};
 /// Success threshold on the final error e (m): an episode succeeds when e < 10 mm (the
 /// paper's worst case, 8.39 mm, sits under it).
 pub const SUCCESS_M: f64 = 0.01;
+
+/// `n` with a comma between groups of three digits (`2,496,000`).
+pub fn thousands(n: u64) -> String {
+    let digits = n.to_string();
+    let mut out = String::new();
+    for (i, c) in digits.chars().enumerate() {
+        if i > 0 && (digits.len() - i) % 3 == 0 {
+            out.push(',');
+        }
+        out.push(c);
+    }
+    out
+}

@@ -14,6 +14,7 @@ use super::{Job, JobKind};
 use crate::config::{DObsSource, EnvConfig, SimMode};
 use crate::control::ControllerSpec;
 use crate::env::ReachAvoidEnv;
+use crate::results::thousands;
 
 /// Rates measured on this machine, single thread (s per unit).
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -245,19 +246,6 @@ fn wall_seconds(jobs: &[&Job], costs: &[JobCost], threads: usize) -> f64 {
     (total / threads.max(1) as f64).max(chain)
 }
 
-/// `n` with a comma between groups of three digits (`2,496,000`).
-fn thousands(n: u64) -> String {
-    let digits = n.to_string();
-    let mut out = String::new();
-    for (i, c) in digits.chars().enumerate() {
-        if i > 0 && (digits.len() - i) % 3 == 0 {
-            out.push(',');
-        }
-        out.push(c);
-    }
-    out
-}
-
 fn duration(s: f64) -> String {
     match s {
         s if s < 60.0 => format!("{s:.0} s"),
@@ -353,9 +341,9 @@ pub fn plan_listing(jobs: &[Job], verbose: bool, threads: usize, rates: Option<&
     if let Some(r) = rates {
         let wall = wall_seconds(&order, &costs, threads);
         s.push_str(&format!(
-            "  estimated wall time on {threads} thread{}: {} (upper bound: every episode runs \
-             its max_steps; from rates measured here in {:.1} s: step {:.1} µs, head +{:.1} µs, \
-             DDPG update {:.2} ms{}{})\n",
+            "  estimated wall time on {threads} thread{}: {} (an upper bound: every episode \
+             runs its max_steps)\n  rates measured here in {:.1} s: step {:.1} µs, head +{:.1} µs, \
+             DDPG update {:.2} ms{}{}\n",
             if threads == 1 { "" } else { "s" },
             duration(wall),
             r.calibration_s,
@@ -363,12 +351,12 @@ pub fn plan_listing(jobs: &[Job], verbose: bool, threads: usize, rates: Option<&
             r.head_step_s * 1e6,
             r.update_s * 1e3,
             r.physics_step_s
-                .map(|p| format!(", physics step {:.0} µs", p * 1e6))
+                .map(|p| format!(",\n    physics step {:.0} µs", p * 1e6))
                 .unwrap_or_default(),
             match r.planner_episode_s.len() {
                 0 => String::new(),
                 n => format!(
-                    ", an rrt_connect episode {:.0}–{:.0} ms in {n} scenarios",
+                    ",\n    an rrt_connect episode {:.0}–{:.0} ms (in {n} scenarios)",
                     r.planner_episode_s
                         .values()
                         .fold(f64::INFINITY, |a, &b| a.min(b))

@@ -11,6 +11,8 @@
 //!   `q-from` fields and these (`key=value`, `;` between them; a value may hold commas). A
 //!   marker may name its own artifact first: `<!--q reports/zoo/summary.json cell=head e_max_mm-->`.
 //!
+//! Markers inside fenced code blocks are examples and are not checked.
+//!
 //! The quoted number is the last number before the marker on its line, written with the
 //! decimals it has (thousands separated by commas allowed); it must equal the artifact's value
 //! rounded to those decimals.
@@ -139,8 +141,18 @@ pub fn check_document(root: &Path, doc: &Path, text: &str) -> QuoteCheck {
     let lines: Vec<&str> = text.lines().collect();
     let mut regenerated: Vec<String> = Vec::new();
     let mut i = 0;
+    let mut in_code = false;
     while i < lines.len() {
         let line = lines[i];
+        // Markers shown as examples in a fenced code block are not checked.
+        if line.trim_start().starts_with("```") {
+            in_code = !in_code;
+        }
+        if in_code || line.trim_start().starts_with("```") {
+            regenerated.push(line.to_string());
+            i += 1;
+            continue;
+        }
         let at = i + 1;
         let drift = |message: String| Drift {
             file: doc.to_path_buf(),

@@ -130,6 +130,7 @@ fn a_sweep_writes_every_kind_of_figure_as_valid_png_and_svg_of_the_same_size() {
             &tn,
             "-sweep-env-control-max-step-m",
         ),
+        ("leaderboard", &tn, "-leaderboard"),
         ("trajectory with the head", &hn, "-traj-ep"),
         ("sensor point cloud", &hn, "-cloud-ep"),
     ] {
@@ -162,6 +163,32 @@ fn a_sweep_writes_every_kind_of_figure_as_valid_png_and_svg_of_the_same_size() {
             }
         }
     }
+    // The leaderboard names its rows by cell values and controller, with intervals.
+    let board = train
+        .iter()
+        .find(|p| p.to_string_lossy().contains("-leaderboard"))
+        .unwrap();
+    let svg = std::fs::read_to_string(board.with_extension("svg")).unwrap();
+    for text in [
+        "Wilson 95 %",
+        "env.control.max_step_m=0.05 · agent:reach",
+        "straight_line",
+    ] {
+        assert!(svg.contains(text), "{}: no {text:?}", board.display());
+    }
+    // The sweep figure's legend sits in its own column, right of both panels.
+    let sweep = train
+        .iter()
+        .find(|p| p.to_string_lossy().contains("-sweep-"))
+        .unwrap();
+    let svg = std::fs::read_to_string(sweep.with_extension("svg")).unwrap();
+    let legend_x: Vec<f64> = svg
+        .split("<text")
+        .filter(|t| t.contains("agent:reach · with_obstacle"))
+        .filter_map(|t| t.split("x=\"").nth(1)?.split('"').next()?.parse().ok())
+        .collect();
+    assert!(!legend_x.is_empty(), "{}: no legend entry", sweep.display());
+    assert!(legend_x.iter().all(|&x| x >= 1400.0), "{legend_x:?}");
     // The checkers themselves reject broken files.
     let bytes = std::fs::read(&train[0]).unwrap();
     assert_eq!(

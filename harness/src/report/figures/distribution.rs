@@ -207,13 +207,33 @@ pub struct SweepFigure {
 
 impl Plot for SweepFigure {
     fn size(&self) -> (u32, u32) {
-        (1400, 620)
+        (1400 + LEGEND_PX, 620)
     }
 
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
         let root = root.titled(&self.title, (FONT, TITLE_PX)).map_err(err)?;
-        let panels = root.split_evenly((1, 2));
+        let (w, _) = root.dim_in_pixel();
+        // The legend has a column of its own, beside the panels, so it never covers a point.
+        let (plots, legend) = root.split_horizontally(w.saturating_sub(LEGEND_PX));
+        let panels = plots.split_evenly((1, 2));
         let series: Vec<&SweepSeries> = self.series.iter().take(OKABE_ITO.len()).collect();
+        for (k, s) in series.iter().enumerate() {
+            let y = 60 + 28 * k as i32;
+            let color = OKABE_ITO[k];
+            legend
+                .draw(&PathElement::new([(10, y), (40, y)], color.stroke_width(3)))
+                .map_err(err)?;
+            legend
+                .draw(&Circle::new((25, y), 5, color.filled()))
+                .map_err(err)?;
+            legend
+                .draw(&Text::new(
+                    s.label.clone(),
+                    (50, y - LABEL_PX as i32 / 2),
+                    (FONT, LABEL_PX),
+                ))
+                .map_err(err)?;
+        }
         let xs = series.iter().flat_map(|s| s.points.iter().map(|p| p.0));
         let xr = padded(xs, 1e-9);
         for (j, panel) in panels.iter().enumerate() {
@@ -262,11 +282,7 @@ impl Plot for SweepFigure {
                         s.points.iter().map(|p| (p.0, y(p))),
                         color.stroke_width(2),
                     ))
-                    .map_err(err)?
-                    .label(s.label.as_str())
-                    .legend(move |(x, yy)| {
-                        PathElement::new([(x - 10, yy), (x + 10, yy)], color.stroke_width(2))
-                    });
+                    .map_err(err)?;
                 chart
                     .draw_series(
                         s.points
@@ -282,18 +298,13 @@ impl Plot for SweepFigure {
                         .map_err(err)?;
                 }
             }
-            chart
-                .configure_series_labels()
-                .position(SeriesLabelPosition::UpperRight)
-                .background_style(WHITE.mix(0.85))
-                .border_style(BLACK.mix(0.4))
-                .label_font((FONT, LABEL_PX))
-                .draw()
-                .map_err(err)?;
         }
         Ok(())
     }
 }
+
+/// Width of a sweep figure's legend column (px).
+const LEGEND_PX: u32 = 360;
 
 #[cfg(test)]
 mod tests {

@@ -4,6 +4,7 @@
 //! - [`cloud`]: the obstacle points the sensor head saw, one colour per sensor, over the path;
 //! - [`curves`]: learning curves per agent (mean and ±1 σ band across seeds);
 //! - [`distribution`]: the error distribution per group and metrics against swept parameters;
+//! - [`leaderboard`]: a suite's success and contact rates per cell and controller, with intervals;
 //! - [`study`]: a hyperparameter study's objective per trial and against each parameter.
 //!
 //! Lengths are drawn in millimetres (reports use mm; results are in m). Colours: the paper's
@@ -13,6 +14,7 @@
 pub mod cloud;
 pub mod curves;
 pub mod distribution;
+pub mod leaderboard;
 pub mod select;
 pub mod study;
 pub mod trajectory;

@@ -12,6 +12,7 @@ use std::path::Path;
 use super::cloud::CloudFigure;
 use super::curves::{AgentCurves, CurvesFigure};
 use super::distribution::{BoxGroup, ErrorBoxFigure, SweepFigure, SweepPoint, SweepSeries};
+use super::leaderboard::{LeaderRow, LeaderboardFigure};
 use super::trajectory::{ObstacleDraw, TrajPoint, TrajectoryFigure};
 use super::{cell_title, save, slug, Figure};
 use crate::report::read::{dirs_with, read_job, read_train_curves, JobData, StepRec};
@@ -337,6 +338,7 @@ pub fn figures_for_run(
         );
         figs.push(save(&fig, fig_dir, &stem, scenario, &caption, opts.png).map_err(io)?);
     }
+    figs.extend(leaderboard_figures(stats, fig_dir, prefix, opts)?);
     figs.extend(sweep_figures(stats, records, fig_dir, prefix, opts)?);
     // Learning curves.
     let mut curves: BTreeMap<(String, String), Vec<AgentCurves>> = BTreeMap::new();
@@ -560,6 +562,63 @@ fn sweep_figures(
             let caption = format!("{scenario}: mean final error (95 % CI) and collision rate against the swept parameter {axis}.");
             figs.push(save(&fig, fig_dir, &stem, scenario, &caption, opts.png).map_err(io)?);
         }
+    }
+    Ok(figs)
+}
+
+/// Per scenario (pooled groups included) with the straight line among its controllers, the
+/// leaderboard figure: every cell and controller's success and contacts with their intervals,
+/// the same groups as the report's leaderboard tables.
+fn leaderboard_figures(
+    stats: &[GroupStats],
+    fig_dir: &Path,
+    prefix: &str,
+    opts: FigureOptions,
+) -> Result<Vec<Figure>, ReportError> {
+    let mut figs = Vec::new();
+    let mut scenarios: Vec<&str> = stats.iter().map(|g| g.key.scenario.as_str()).collect();
+    scenarios.dedup();
+    let mut controllers: Vec<&str> = stats.iter().map(|g| g.key.controller.as_str()).collect();
+    controllers.sort();
+    controllers.dedup();
+    for scenario in scenarios {
+        let with: Vec<&GroupStats> = stats
+            .iter()
+            .filter(|g| g.key.scenario == scenario && g.key.variant != "without_obstacle")
+            .collect();
+        if !with.iter().any(|g| g.key.controller == "straight_line") {
+            continue;
+        }
+        let mut cells: Vec<&str> = with.iter().map(|g| g.key.cell.as_str()).collect();
+        cells.dedup();
+        let rows: Vec<LeaderRow> = with
+            .iter()
+            .filter_map(|g| {
+                // A grid cell reads better by its values than by its number.
+                let cell = match g.key.cell_label.as_str() {
+                    l if l.is_empty() || l.chars().count() > 40 => g.key.cell.as_str(),
+                    l => l,
+                };
+                let label = match cells.len() {
+                    1 => g.key.controller.clone(),
+                    _ => format!("{cell} · {}", g.key.controller),
+                };
+                let color = controllers
+                    .iter()
+                    .position(|c| *c == g.key.controller)
+                    .unwrap_or(0);
+                LeaderRow::of(g, label, color)
+            })
+            .collect();
+        let fig = LeaderboardFigure {
+            title: format!("{scenario}: success and contacts"),
+            rows,
+        };
+        let stem = format!("{prefix}{}-leaderboard", slug(scenario));
+        let caption = format!(
+            "{scenario}: per cell and controller, the episodes with the obstacle that end within 10 mm without a contact, and those with a contact, each with its Wilson 95 % interval."
+        );
+        figs.push(save(&fig, fig_dir, &stem, scenario, &caption, opts.png).map_err(io)?);
     }
     Ok(figs)
 }

@@ -645,13 +645,24 @@ pub struct RrtBench {
     pub successes: usize,
     /// Mean wall time per control step, planning included (µs).
     pub us_per_step: f64,
+    /// Mean wall time per episode, planning included (s).
+    pub s_per_episode: f64,
 }
 
 /// Runs `rrt_connect` on the test set of `scenario` in kinematic mode.
 pub fn bench_rrt(scenario: &std::path::Path) -> Result<RrtBench, BenchError> {
-    use crate::control::rrt_connect::{EpisodeFeed, RrtConnect, RrtSetting};
     let sc = crate::scenario::load(scenario, &[])?;
     let episodes = sc.episodes(scenario)?;
+    bench_rrt_on(&sc, &episodes)
+}
+
+/// Runs `rrt_connect` with `sc`'s settings on `episodes` in kinematic mode (also the dry run's
+/// calibration of a planner episode).
+pub fn bench_rrt_on(
+    sc: &crate::scenario::Scenario,
+    episodes: &[crate::env::EpisodeSpec],
+) -> Result<RrtBench, BenchError> {
+    use crate::control::rrt_connect::{EpisodeFeed, RrtConnect, RrtSetting};
     let mut cfg = sc.env.clone();
     cfg.control.mode = SimMode::Kinematic;
     let mut env = ReachAvoidEnv::new(cfg.clone(), 0)?;
@@ -667,7 +678,7 @@ pub fn bench_rrt(scenario: &std::path::Path) -> Result<RrtBench, BenchError> {
         stats.clone(),
     );
     let t = Instant::now();
-    let res = crate::eval::evaluate_fed(&mut env, &episodes, &mut planner, None, Some(&feed))?;
+    let res = crate::eval::evaluate_fed(&mut env, episodes, &mut planner, None, Some(&feed))?;
     let wall = t.elapsed().as_secs_f64();
     let st = stats.borrow();
     let mut times: Vec<f64> = st.plan_times_s.iter().map(|s| s * 1e3).collect();
@@ -687,5 +698,6 @@ pub fn bench_rrt(scenario: &std::path::Path) -> Result<RrtBench, BenchError> {
             .filter(|r| !r.contact && r.final_error_m < crate::results::SUCCESS_M)
             .count(),
         us_per_step: wall * 1e6 / f64::from(steps.max(1)),
+        s_per_episode: wall / res.len().max(1) as f64,
     })
 }

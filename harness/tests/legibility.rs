@@ -217,15 +217,7 @@ fn the_dry_run_lists_jobs_by_scenario_cell_seed_and_kind_and_ends_with_their_cos
 }
 
 fn thousands(n: usize) -> String {
-    let s = n.to_string();
-    let mut out = String::new();
-    for (i, c) in s.chars().enumerate() {
-        if i > 0 && (s.len() - i) % 3 == 0 {
-            out.push(',');
-        }
-        out.push(c);
-    }
-    out
+    harness::results::thousands(n as u64)
 }
 
 #[test]

@@ -113,28 +113,13 @@ fn runs_planner(job: &Job) -> bool {
 /// Mean seconds per episode of `rrt_connect` (planning, replanning and stepping) on the first
 /// three episodes of `job`'s test set.
 fn planner_episode_seconds(job: &Job) -> Result<f64, String> {
-    use crate::control::rrt_connect::{EpisodeFeed, RrtConnect, RrtSetting};
-    let sc = &job.scenario;
-    let episodes = sc.episodes(&job.file).map_err(|e| e.to_string())?;
-    let mut cfg = sc.env.clone();
-    cfg.control.mode = SimMode::Kinematic;
-    let mut env = ReachAvoidEnv::new(cfg.clone(), 0).map_err(|e| e.to_string())?;
-    let setting = RrtSetting::from_env(&cfg).map_err(|e| e.to_string())?;
-    let feed = EpisodeFeed::default();
-    let stats = std::rc::Rc::new(std::cell::RefCell::new(Default::default()));
-    let mut planner = RrtConnect::new(
-        sc.rrt_connect,
-        setting,
-        &cfg.observation.layout(),
-        feed.clone(),
-        0,
-        stats.clone(),
-    );
-    let first = &episodes[..episodes.len().min(3)];
-    let t = Instant::now();
-    crate::eval::evaluate_fed(&mut env, first, &mut planner, None, Some(&feed))
+    let episodes = job
+        .scenario
+        .episodes(&job.file)
         .map_err(|e| e.to_string())?;
-    Ok(t.elapsed().as_secs_f64() / first.len().max(1) as f64)
+    let first = &episodes[..episodes.len().min(3)];
+    let b = crate::bench::bench_rrt_on(&job.scenario, first).map_err(|e| e.to_string())?;
+    Ok(b.s_per_episode)
 }
 
 /// Measures the rates the plan's jobs need (about a second; more with physics or the planner).

@@ -12,6 +12,11 @@ A `pooled:<pool>` group takes the names of the scenarios it pools (same cell id 
     python3 scripts/migrate-cells.py --harness target/release/harness --scenarios scenarios \\
         reports/benchmark/summary.json [more.json ...]
 
+With `--legend DIR/cells.toml`: the names come from that file instead (for a measurement made
+before its scenario named its cells: each `[cell-<i>]` table gives `name`, `about` and the
+`overrides` labels it had), and DIR's summary.json, summary.csv and report.md are renamed; a
+label the legend does not list is refused, so a legend cannot name the wrong cell.
+
 With `--compare OLD NEW`: after migrating a copy of OLD (cells here; the success fields with
 scripts/migrate-summary.py first), says whether every group of OLD is in NEW with every value
 equal to the last bit (`step_time_us`, a wall time, excepted), and exits 1 if not.
@@ -24,6 +29,7 @@ import json
 import re
 import subprocess
 import sys
+import tomllib
 from pathlib import Path
 
 CELL = re.compile(r"cell-(\d+)")
@@ -67,10 +73,44 @@ def mapping(groups, names):
     return m
 
 
-def migrate(path, names):
+def legend_mapping(groups, legend, where):
+    """(scenario, old cell id) -> new name, from a legend file; refuses a label it does not list."""
+    m = {}
+    for g in groups:
+        entry = legend.get(g["cell"])
+        if entry is None or g["cell_label"] not in entry["overrides"]:
+            sys.exit(f"{where}: cell {g['cell']} labelled {g['cell_label']!r} is not in the legend")
+        m[(g["scenario"], g["cell"])] = (entry["name"], g["cell_label"])
+    return m
+
+
+REPORT_CELL = re.compile(r"cell-(\d+) \(([^|\n]*)\)(?= \||\n)")
+
+
+def migrate_report(path, legend):
+    """Renames `cell-<i> (short label)` in a report.md, and the bare short labels of its headline."""
+    text = path.read_text()
+    short = {}
+    for match in REPORT_CELL.finditer(text):
+        name = legend[f"cell-{match[1]}"]["name"]
+        # The headline table writes the same short label without its keys.
+        for label in (match[2], re.sub(r"(^|,)[\w.]+=", r"\1", match[2])):
+            short.setdefault(label, set()).add(name)
+    text = REPORT_CELL.sub(lambda mt: legend[f"cell-{mt[1]}"]["name"], text)
+    lines = []
+    for line in text.split("\n"):
+        cols = line.split(" | ")
+        if line.startswith("| ") and len(cols) > 2 and len(short.get(cols[1], ())) == 1:
+            cols[1] = next(iter(short[cols[1]]))
+            line = " | ".join(cols)
+        lines.append(line)
+    path.write_text("\n".join(lines))
+
+
+def migrate(path, names, legend=None):
     text = path.read_text()
     groups = json.loads(text)
-    m = mapping(groups, names)
+    m = legend_mapping(groups, legend, path) if legend else mapping(groups, names)
     if not m:
         return 0
     # Rewrite each group's two fields in place, group by group, as text.
@@ -128,10 +168,19 @@ def main():
     ap.add_argument("--harness", default="target/release/harness")
     ap.add_argument("--scenarios", nargs="+", default=["scenarios"])
     ap.add_argument("--compare", nargs=2, metavar=("OLD", "NEW"))
+    ap.add_argument("--legend", type=Path)
     ap.add_argument("files", nargs="*")
     a = ap.parse_args()
     if a.compare:
         sys.exit(0 if compare(*a.compare) else 1)
+    if a.legend:
+        legend = tomllib.loads(a.legend.read_text())
+        summary = a.legend.parent / "summary.json"
+        print(f"{summary}: {migrate(summary, {}, legend)} cells renamed")
+        report = a.legend.parent / "report.md"
+        if report.exists():
+            migrate_report(report, legend)
+        return
     names = cell_names(a.harness, a.scenarios)
     for f in map(Path, a.files):
         print(f"{f}: {migrate(f, names)} cells renamed")

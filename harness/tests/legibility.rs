@@ -47,7 +47,7 @@ fn no_committed_scenario_line_is_longer_than_120_characters() {
 }
 
 #[test]
-fn every_summary_of_a_current_scenario_names_its_cells_in_at_most_80_characters() {
+fn every_committed_summary_names_its_cells_in_at_most_80_characters() {
     let mut files = Vec::new();
     files_under(&root().join("reports"), "json", &mut files);
     let summaries: Vec<&PathBuf> = files
@@ -55,26 +55,10 @@ fn every_summary_of_a_current_scenario_names_its_cells_in_at_most_80_characters(
         .filter(|f| f.file_name().is_some_and(|n| n == "summary.json"))
         .collect();
     assert!(summaries.len() > 20, "{} summaries", summaries.len());
-    // Measurements of scenario versions before named cells keep the labels they were written
-    // with (their cells are not the current files' cells, so no name is given to them).
-    const HISTORICAL: [&str; 3] = [
-        "reports/benchmark/physics/",
-        "reports/suite-agents/head-arm/",
-        "reports/suite-agents/validation/",
-    ];
-    let current: Vec<&PathBuf> = summaries
-        .into_iter()
-        .filter(|f| {
-            let rel = f
-                .strip_prefix(root())
-                .unwrap_or(f)
-                .to_string_lossy()
-                .replace('\\', "/");
-            !HISTORICAL.iter().any(|h| rel.starts_with(h))
-        })
-        .collect();
-    assert!(current.len() >= 14, "{} current summaries", current.len());
-    for f in current {
+    // Measurements made before their scenario named its cells carry names given after the fact
+    // by a legend beside them (`cells.toml`, scripts/migrate-cells.py --legend), which also keeps
+    // the override labels they were written with.
+    for f in summaries {
         for g in read_summary(f).unwrap() {
             for label in [&g.key.cell, &g.key.cell_label] {
                 assert!(
@@ -255,7 +239,7 @@ fn restricting_a_suite_to_some_controllers_drops_the_other_controllers_rules_wit
     assert!(out.contains("eval: 2 controllers"), "{out}");
     assert!(
         err.contains("warning: benchmark-static: ")
-            && err.contains("about \"two_agent:avoid,reach\" dropped"),
+            && err.contains("about \"paper\" dropped"),
         "{err}"
     );
     assert!(
@@ -275,4 +259,117 @@ fn restricting_a_suite_to_some_controllers_drops_the_other_controllers_rules_wit
     let (code, _, err) = harness(&["validate", f.to_str().unwrap()]);
     assert_eq!(code, 96, "{err}");
     assert!(err.contains("regress[0].controller"), "{err}");
+}
+
+#[test]
+fn a_system_name_labels_results_and_reports_and_changes_no_number() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().to_str().unwrap();
+    let run = |name: &str, sets: &[&str]| {
+        let mut args = vec!["eval", "scenarios/paper/table1.toml"];
+        for s in sets {
+            args.extend(["-s", s]);
+        }
+        args.extend(["--out", out, "--name", name, "--no-figures"]);
+        let (code, stdout, err) = harness(&args);
+        assert_eq!(code, 0, "{err}");
+        stdout
+    };
+    let specs = run(
+        "specs",
+        &[
+            r#"eval.controllers=["two_agent:avoid,reach", "shielded:two_agent:avoid,reach", "straight_line"]"#,
+        ],
+    );
+    let named = run(
+        "named",
+        &[
+            r#"systems={ paper = "two_agent:avoid,reach" }"#,
+            r#"eval.controllers=["paper", "shielded:paper", "straight_line"]"#,
+        ],
+    );
+    assert!(specs.contains("| two_agent:avoid,reach |"), "{specs}");
+    assert!(
+        named.contains("| paper |"),
+        "the CLI's headline names it: {named}"
+    );
+    let report = std::fs::read_to_string(tmp.path().join("named/report.md")).unwrap();
+    assert!(
+        report.contains("`paper` = `two_agent:avoid,reach`"),
+        "the legend: {report}"
+    );
+    assert!(
+        report.contains("| shielded:paper | with_obstacle |"),
+        "{report}"
+    );
+    let a = read_summary(&tmp.path().join("specs/summary.json")).unwrap();
+    let b = read_summary(&tmp.path().join("named/summary.json")).unwrap();
+    assert_eq!(a.len(), b.len());
+    let as_name = |c: &str| c.replace("two_agent:avoid,reach", "paper");
+    for x in &a {
+        let y = b
+            .iter()
+            .find(|y| {
+                y.key.controller == as_name(&x.key.controller) && y.key.variant == x.key.variant
+            })
+            .unwrap_or_else(|| panic!("{:?} has no named twin", x.key));
+        let (mut x, mut y) = (x.clone(), y.clone());
+        x.key.controller.clear();
+        y.key.controller.clear();
+        x.step_time_us = None;
+        y.step_time_us = None;
+        assert_eq!(
+            format!("{x:?}"),
+            format!("{y:?}"),
+            "the same episodes, the same numbers"
+        );
+    }
+}
+
+#[test]
+fn a_system_named_like_a_controller_or_with_a_bad_spec_is_refused_by_field() {
+    for (set, field) in [
+        (
+            r#"systems={ rrt_connect = "two_agent:avoid,reach" }"#,
+            "systems.rrt_connect",
+        ),
+        (r#"systems={ paper = "two_agent:avoid" }"#, "systems.paper"),
+    ] {
+        let (code, _, err) = harness(&["validate", "scenarios/paper/table1.toml", "-s", set]);
+        assert_eq!(code, 96, "{err}");
+        assert!(err.contains(field), "{err}");
+    }
+}
+
+#[test]
+fn every_committed_report_table_names_its_cells_in_at_most_80_characters() {
+    let mut files = Vec::new();
+    files_under(&root().join("reports"), "md", &mut files);
+    let reports: Vec<&PathBuf> = files
+        .iter()
+        .filter(|f| {
+            f.file_name()
+                .and_then(|n| n.to_str())
+                .is_some_and(|n| n.starts_with("report") || n == "pooled.md")
+        })
+        .collect();
+    assert!(reports.len() > 20, "{} reports", reports.len());
+    let mut long = Vec::new();
+    for f in reports {
+        let text = std::fs::read_to_string(f).unwrap();
+        let mut cell_column = false;
+        for (i, line) in text.lines().enumerate() {
+            let cols: Vec<&str> = line.split(" | ").collect();
+            if line.starts_with("|---") {
+                continue;
+            } else if !line.starts_with("| ") {
+                cell_column = false;
+            } else if line.starts_with("| scenario | ") {
+                cell_column = cols.get(1) == Some(&"cell");
+            } else if cell_column && cols.len() > 2 && cols[1].chars().count() > 80 {
+                long.push(format!("{}:{}: {}", f.display(), i + 1, cols[1]));
+            }
+        }
+    }
+    assert!(long.is_empty(), "{}", long.join("\n"));
 }

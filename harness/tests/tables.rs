@@ -132,7 +132,8 @@ fn the_difference_to_the_paper_is_given_only_on_rows_the_paper_reports() {
 #[test]
 fn a_scenario_that_names_its_headline_controller_gets_it_and_the_others_keep_the_default() {
     let bench = committed("benchmark");
-    let suite = "two_agent:avoid_suite,reach_suite";
+    // The suites name their systems (`[systems]`): the suite system is `suite`.
+    let suite = "suite";
     let named = Headlines::from([
         ("benchmark-static".to_string(), suite.to_string()),
         ("pooled:benchmark".to_string(), suite.to_string()),
@@ -149,11 +150,15 @@ fn a_scenario_that_names_its_headline_controller_gets_it_and_the_others_keep_the
         assert_eq!(r.len(), 5, "five cells:\n{h}");
         assert!(r.iter().all(|l| l.contains(&format!("| {suite} |"))), "{h}");
     }
-    // Not named: the first two-agent controller by name, the paper's system.
-    let r = rows("benchmark-sudden");
+    // Not named: the first two-agent controller by its spec (a scenario with systems has its
+    // default written into its records instead: `Scenario::default_headline`).
+    let tables = committed("tables");
+    let h2 = headline(&tables, &named);
     assert!(
-        r.iter().all(|l| l.contains("| two_agent:avoid,reach |")),
-        "{h}"
+        h2.lines()
+            .filter(|l| l.starts_with("| table1 |"))
+            .all(|l| l.contains("| two_agent:avoid,reach |")),
+        "{h2}"
     );
     // The pooled headline is computed over the six suites: a cell's contacts are their sum.
     let pooled_cell0 = bench

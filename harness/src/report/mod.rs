@@ -69,8 +69,13 @@ pub struct Written {
 /// what it wrote.
 pub fn write_report(run_dir: &Path) -> Result<Written, ReportError> {
     let stats = summarize(run_dir)?;
-    let headlines = crate::results::record::headlines_of_run(run_dir)?;
-    let md = markdown(&stats, &headlines);
+    let records: Vec<_> = crate::results::record::read_records(run_dir)?
+        .into_iter()
+        .map(|(_, r)| r)
+        .collect();
+    let headlines = crate::results::record::headlines_of(&records);
+    let legend = tables::systems_legend(&crate::results::record::systems_of(&records));
+    let md = legend + &markdown(&stats, &headlines);
     write_atomic(&run_dir.join("report.md"), &md)?;
     write_summary(run_dir, &stats)?;
     Ok(Written {

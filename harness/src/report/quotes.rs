@@ -4,8 +4,8 @@
 //! when rendered:
 //!
 //! - `<!--q-from reports/benchmark/summary.json scenario=pooled:benchmark;variant=with_obstacle-->`
-//!   sets the artifact (a JSON array of records, path from the repository root) and the record
-//!   fields every following marker matches, until the next `q-from`;
+//!   sets the artifact (a JSON array of records or one object, path from the repository root)
+//!   and the record fields every following marker matches, until the next `q-from`;
 //! - `98.2 %<!--q cell=head-arm;controller=straight_line success_rate%-->` says the number
 //!   before it is the `success_rate` (× 100 for `%`) of the one record whose fields match the
 //!   `q-from` fields and these (`key=value`, `;` between them; a value may hold commas). A
@@ -115,7 +115,7 @@ fn last_number(text: &str) -> Option<(f64, usize, String)> {
     Some((if negative { -value } else { value }, decimals, written))
 }
 
-/// Reads a JSON array of records, once per path.
+/// Reads a JSON array of records (an object is one record), once per path.
 fn records<'a>(
     cache: &'a mut BTreeMap<PathBuf, Result<Vec<serde_json::Value>, String>>,
     root: &Path,
@@ -126,7 +126,12 @@ fn records<'a>(
         .entry(path.clone())
         .or_insert_with(|| {
             let text = std::fs::read_to_string(&path).map_err(|e| format!("{file}: {e}"))?;
-            serde_json::from_str(&text).map_err(|e| format!("{file}: not a JSON array: {e}"))
+            match serde_json::from_str(&text) {
+                Ok(serde_json::Value::Array(records)) => Ok(records),
+                Ok(record @ serde_json::Value::Object(_)) => Ok(vec![record]),
+                Ok(_) => Err(format!("{file}: neither a JSON array nor an object")),
+                Err(e) => Err(format!("{file}: not JSON: {e}")),
+            }
         })
         .as_deref()
         .map_err(|e| e.clone())

@@ -267,6 +267,28 @@ pub fn headline(stats: &[GroupStats], named: &Headlines) -> String {
     )
 }
 
+/// The legend of the system names the tables use (`[systems]`), as a paragraph; empty where
+/// the records name none.
+pub fn systems_legend(
+    systems: &std::collections::BTreeMap<String, std::collections::BTreeSet<String>>,
+) -> String {
+    if systems.is_empty() {
+        return String::new();
+    }
+    let entries: Vec<String> = systems
+        .iter()
+        .map(|(name, specs)| {
+            let specs: Vec<String> = specs.iter().map(|s| format!("`{s}`")).collect();
+            format!("`{name}` = {}", specs.join(" or "))
+        })
+        .collect();
+    format!(
+        "Systems (the names the tables give controllers; `shielded:<name>` is the same inside \
+         the shield): {}.\n\n",
+        entries.join(" · ")
+    )
+}
+
 /// What a sweep prints on the terminal: with `wide` the whole report, else the headline table
 /// and where the rest is (the whole report when there is no headline).
 pub fn terminal(

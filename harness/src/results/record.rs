@@ -161,6 +161,10 @@ pub struct JobRecord {
     /// jobs; absent for the default choice).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub headline: Option<String>,
+    /// The scenario's `[systems]` (name → controller spec; eval jobs): the legend of the names
+    /// its results carry. Absent where it names none.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub systems: BTreeMap<String, String>,
     /// Where the binary came from.
     #[serde(flatten)]
     pub provenance: Provenance,
@@ -230,6 +234,18 @@ pub fn headlines_of(records: &[JobRecord]) -> BTreeMap<String, String> {
         }
         out.entry(scenario.to_string())
             .or_insert_with(|| controller.to_string());
+    }
+    out
+}
+
+/// The systems the eval records name (`[systems]`): name → the specs it stands for (one, unless
+/// two scenarios give one name different specs).
+pub fn systems_of(records: &[JobRecord]) -> BTreeMap<String, std::collections::BTreeSet<String>> {
+    let mut out = BTreeMap::<String, std::collections::BTreeSet<String>>::new();
+    for r in records {
+        for (name, spec) in &r.systems {
+            out.entry(name.clone()).or_default().insert(spec.clone());
+        }
     }
     out
 }

@@ -138,7 +138,11 @@ impl Job {
     fn report_spec(&self) -> ReportSpec {
         match self.kind {
             JobKind::Train { .. } => ReportSpec::default(),
-            JobKind::Eval => self.scenario.report.clone(),
+            JobKind::Eval => {
+                let mut r = self.scenario.report.clone();
+                r.headline = r.headline.or_else(|| self.scenario.default_headline());
+                r
+            }
         }
     }
 
@@ -875,7 +879,7 @@ fn run_eval(job: &Job, progress: &dyn Progress) -> Result<Option<String>, String
             observation: controller.observation_for(&sc.env.observation),
             ..sc.env.clone()
         };
-        let controller = controller.to_string();
+        let controller = sc.controller_label(controller);
         for (variant, eps) in &variants {
             let mut st = Vec::new();
             let rec = sc.eval.record_steps.then_some(&mut st);
@@ -1092,6 +1096,10 @@ fn run_job(
         },
         pool: report.pool,
         headline: report.headline,
+        systems: match job.kind {
+            JobKind::Train { .. } => Default::default(),
+            JobKind::Eval => job.scenario.systems.clone(),
+        },
         provenance: provenance.clone(),
         wall_s: 0.0,
         error: None,

@@ -8,6 +8,7 @@
 
 pub mod benchmark;
 pub mod reference;
+pub mod systems;
 pub mod testset;
 
 use serde::{Deserialize, Serialize};
@@ -19,11 +20,12 @@ use crate::control::potential_field::PotentialFieldConfig;
 use crate::control::process::ProcessPolicyConfig;
 use crate::control::rrt_connect::RrtConfig;
 use crate::control::shield::ShieldConfig;
-use crate::control::ControllerSpec;
+use crate::control::{ControllerSpec, SHIELDED_PREFIX};
 use crate::env::EpisodeSpec;
 pub use crate::results::record::{Direction, RegressRule, Tolerance, METRICS, STATS};
 use agents::train::TrainConfig;
 pub use benchmark::TrainEpisodes;
+pub use systems::Systems;
 
 /// Schema version this harness reads.
 pub const SCHEMA_VERSION: u32 = 1;
@@ -367,6 +369,11 @@ pub struct Scenario {
     /// default.
     #[serde(default, skip_serializing_if = "ProcessPolicyConfig::is_default")]
     pub process_policy: ProcessPolicyConfig,
+    /// `[systems]`: short names for controller specs (`suite =
+    /// "two_agent:avoid_suite,reach_suite"`), usable wherever a controller is named; results
+    /// and reports carry the name (see [`systems`]).
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub systems: BTreeMap<String, String>,
     /// Regression rules.
     #[serde(default)]
     pub regress: Vec<RegressRule>,
@@ -571,16 +578,6 @@ fn load_value_depth(path: &Path, depth: usize) -> Result<toml::Value, ScenarioEr
     }
     let text = std::fs::read_to_string(path)
         .map_err(|e| ScenarioError::new(path, "<file>", "a readable TOML file", e))?;
-    // Typed parse of this file alone: unknown fields and wrong types, with line and column.
-    let check: Result<Scenario, _> = toml::from_str(&text);
-    if let Err(e) = &check {
-        // A file that is only a fragment of a chain may lack required fields such as `schema`;
-        // report only unknown-field and type errors here.
-        let msg = e.message();
-        if !msg.starts_with("missing field") {
-            return Err(toml_error(path, &text, e));
-        }
-    }
     let value: toml::Value = toml::from_str(&text).map_err(|e| toml_error(path, &text, &e))?;
     let mut base = match value.get("extends").and_then(|v| v.as_str()) {
         Some(rel) => {
@@ -589,6 +586,15 @@ fn load_value_depth(path: &Path, depth: usize) -> Result<toml::Value, ScenarioEr
         }
         None => toml::Value::Table(Default::default()),
     };
+    // Typed parse of this file alone: unknown fields and wrong types, with line and column.
+    // A file that is only a fragment of a chain may lack required fields such as `schema`, and
+    // may name systems its base defines: report only the errors that remain without those.
+    let fragment_ok = |e: &toml::de::Error| e.message().starts_with("missing field");
+    if let Err(e) = toml::from_str::<Scenario>(&text) {
+        if !fragment_ok(&e) && !valid_with_inherited_systems(&base, &value, &fragment_ok) {
+            return Err(toml_error(path, &text, &e));
+        }
+    }
     // Relative test-set files are relative to the file that names them.
     let mut value = value;
     if let Some(f) = value
@@ -609,6 +615,26 @@ fn load_value_depth(path: &Path, depth: usize) -> Result<toml::Value, ScenarioEr
     merge_cells(&mut base, &mut value);
     merge(&mut base, value);
     Ok(base)
+}
+
+/// Whether a file's own value types once the system names it uses, defined by it or its base,
+/// stand for their specs (`ok` forgives the errors a fragment may have).
+fn valid_with_inherited_systems(
+    base: &toml::Value,
+    file: &toml::Value,
+    ok: &dyn Fn(&toml::de::Error) -> bool,
+) -> bool {
+    let mut systems = toml::Value::Table(Default::default());
+    for v in [base, file] {
+        if let Some(s) = v.get("systems") {
+            merge(&mut systems, s.clone());
+        }
+    }
+    let with = toml::Value::Table(toml::Table::from_iter([("systems".to_string(), systems)]));
+    let mut own = file.clone();
+    Systems::of_value(&with).apply(&mut own);
+    toml::to_string(&own)
+        .is_ok_and(|text| toml::from_str::<Scenario>(&text).map_or_else(|e| ok(&e), |_| true))
 }
 
 /// `extends` and `[[cells]]`: a file's cells are merged into its base's by name (a cell of the
@@ -660,6 +686,8 @@ fn typed(file: &Path, value: &toml::Value) -> Result<Scenario, ScenarioError> {
 /// Turns a merged value into a typed, validated scenario. `file` is used in errors and for the
 /// default name.
 pub fn resolve(file: &Path, mut value: toml::Value) -> Result<Scenario, ScenarioError> {
+    // System names become specs where the runner builds controllers, labels elsewhere.
+    Systems::of_value(&value).apply(&mut value);
     // Typed check before the scenario's env is copied into every agent: a bad `env` field is
     // reported as `env.…`, not as the first agent's copy of it.
     typed(file, &value)?;
@@ -730,6 +758,7 @@ pub fn load(path: &Path, overrides: &[(String, toml::Value)]) -> Result<Scenario
         set_path(&mut v, k, val.clone())
             .map_err(|e| ScenarioError::new(path, k.clone(), "an existing field path", e))?;
     }
+    Systems::of_value(&v).apply(&mut v);
     let dropped = if overrides.iter().any(|(k, _)| k == "eval.controllers") {
         drop_rules_of_absent_controllers(&mut v)
     } else {
@@ -753,11 +782,9 @@ fn drop_rules_of_absent_controllers(v: &mut toml::Value) -> Vec<String> {
                 .collect()
         })
         .unwrap_or_default();
-    // Compare as controller specs parse them (`shielded:` spelled alike either way).
-    let canonical = |c: &str| {
-        c.parse::<ControllerSpec>()
-            .map_or(c.to_string(), |s| s.to_string())
-    };
+    // Compare as labels (a system's name, else the spec as the parser writes it).
+    let systems = Systems::of_value(v);
+    let canonical = |c: &str| systems.label(c);
     let kept: BTreeSet<String> = controllers.iter().map(|c| canonical(c)).collect();
     let Some(rules) = v.get_mut("regress").and_then(|r| r.as_array_mut()) else {
         return Vec::new();
@@ -801,6 +828,41 @@ fn invalid(
 }
 
 impl Scenario {
+    /// The name results and reports give the controller `c`: its system's name (`[systems]`),
+    /// else its spec.
+    pub fn controller_label(&self, c: &ControllerSpec) -> String {
+        Systems::new(&self.systems).label(&c.to_string())
+    }
+
+    /// Where systems are named, the headline the reports would otherwise choose by the spec's
+    /// kind (the first two-agent system, else a shielded one, else a single agent), as a label:
+    /// the label alone no longer says the kind. None without systems (the reports choose).
+    pub fn default_headline(&self) -> Option<String> {
+        if self.systems.is_empty() {
+            return None;
+        }
+        let specs: Vec<String> = self
+            .eval
+            .controllers
+            .iter()
+            .map(|c| c.to_string())
+            .collect();
+        ["two_agent:", "shielded:two_agent:", "agent:"]
+            .iter()
+            .find_map(|p| specs.iter().find(|s| s.starts_with(p)))
+            .map(|s| Systems::new(&self.systems).label(s))
+    }
+
+    /// The labels of `eval.controllers`, in order.
+    pub fn controller_labels(&self) -> Vec<String> {
+        let systems = Systems::new(&self.systems);
+        self.eval
+            .controllers
+            .iter()
+            .map(|c| systems.label(&c.to_string()))
+            .collect()
+    }
+
     /// Checks values that types alone cannot, section by section; the error names the field.
     pub fn validate(&self, file: &Path) -> Result<(), ScenarioError> {
         if self.schema != SCHEMA_VERSION {
@@ -831,8 +893,9 @@ impl Scenario {
             self.process_policy.validate(),
             validate_sweep(&self.sweep),
             validate_cells(&self.cells, &self.presets),
-            validate_regress(&self.regress, &self.eval.controllers),
-            validate_report(&self.report),
+            Systems::check(&self.systems),
+            validate_regress(&self.regress, &self.controller_labels()),
+            validate_report(&self.report, &self.systems),
         ]
         .into_iter()
         .collect::<Result<(), Invalid>>()
@@ -1189,7 +1252,7 @@ fn validate_cells(
 /// A pool's name is a plain name; a headline controller must be one a scenario could run (one
 /// this scenario's `eval.controllers` leaves out, as a `-s` that evaluates baselines only
 /// does, leaves the default).
-fn validate_report(report: &ReportSpec) -> Result<(), Invalid> {
+fn validate_report(report: &ReportSpec, systems: &BTreeMap<String, String>) -> Result<(), Invalid> {
     if let Some(pool) = report.pool.as_ref().filter(|p| !valid_name(p)) {
         return Err(invalid(
             "report.pool",
@@ -1198,18 +1261,23 @@ fn validate_report(report: &ReportSpec) -> Result<(), Invalid> {
         ));
     }
     match &report.headline {
-        Some(h) if h.parse::<ControllerSpec>().is_err() => Err(invalid(
-            "report.headline",
-            "a controller as eval.controllers names them",
-            format!("{h:?}"),
-        )),
+        Some(h)
+            if h.parse::<ControllerSpec>().is_err()
+                && !systems.contains_key(h.strip_prefix(SHIELDED_PREFIX).unwrap_or(h)) =>
+        {
+            Err(invalid(
+                "report.headline",
+                "a controller as eval.controllers names them",
+                format!("{h:?}"),
+            ))
+        }
         _ => Ok(()),
     }
 }
 
-fn validate_regress(rules: &[RegressRule], controllers: &[ControllerSpec]) -> Result<(), Invalid> {
+fn validate_regress(rules: &[RegressRule], controllers: &[String]) -> Result<(), Invalid> {
     for (i, r) in rules.iter().enumerate() {
-        if !controllers.iter().any(|c| c.to_string() == r.controller) {
+        if !controllers.contains(&r.controller) {
             return Err(invalid(
                 format!("regress[{i}].controller"),
                 "one of eval.controllers",

@@ -381,12 +381,7 @@ pub fn load_spec(file: &Path, set: &[(String, toml::Value)]) -> Result<TuneSpec,
             format!("{:?}", spec.objective.metric),
         ));
     }
-    if !sc
-        .eval
-        .controllers
-        .iter()
-        .any(|c| c.to_string() == spec.objective.controller)
-    {
+    if !sc.controller_labels().contains(&spec.objective.controller) {
         return Err(invalid(
             file,
             "tune.objective.controller",

@@ -72,13 +72,7 @@ impl ErrorBoxFigure {
     /// Width of the row-label column (px): the longest label at ~0.55 em per character, so
     /// long cell labels are not cut at the left edge.
     fn label_area_px(&self) -> u32 {
-        let chars = self
-            .groups
-            .iter()
-            .map(|g| g.label.chars().count())
-            .max()
-            .unwrap_or(0) as u32;
-        (chars * LABEL_PX * 11 / 20 + 24).max(200)
+        super::label_area_px(self.groups.iter().map(|g| g.label.as_str()), 200)
     }
 }
 
@@ -110,15 +104,7 @@ impl Plot for ErrorBoxFigure {
             .y_label_area_size(self.label_area_px())
             .build_cartesian_2d(xr, -0.5..(n as f64 - 0.5))
             .map_err(err)?;
-        let row_label = |v: &f64| {
-            let i = v.round();
-            if (v - i).abs() < 1e-6 && i >= 0.0 && (i as usize) < labels.len() {
-                // Top row first.
-                labels[labels.len() - 1 - i as usize].clone()
-            } else {
-                String::new()
-            }
-        };
+        let row_label = |v: &f64| super::row_label(&labels, *v);
         chart
             .configure_mesh()
             .x_desc(format!(
@@ -201,7 +187,7 @@ pub struct SweepFigure {
     pub title: String,
     /// The parameter (its scenario path).
     pub parameter: String,
-    /// Series (at most seven are drawn, one per palette colour).
+    /// Series (at most eight are drawn, one per palette colour).
     pub series: Vec<SweepSeries>,
 }
 

@@ -52,13 +52,7 @@ pub struct LeaderboardFigure {
 
 impl LeaderboardFigure {
     fn label_area_px(&self) -> u32 {
-        let chars = self
-            .rows
-            .iter()
-            .map(|r| r.label.chars().count())
-            .max()
-            .unwrap_or(0) as u32;
-        (chars * LABEL_PX * 11 / 20 + 24).max(160)
+        super::label_area_px(self.rows.iter().map(|r| r.label.as_str()), 160)
     }
 }
 
@@ -97,13 +91,10 @@ impl super::Plot for LeaderboardFigure {
                 .y_label_area_size(if first { self.label_area_px() } else { 10 })
                 .build_cartesian_2d(0.0..100.0, -0.5..(n as f64 - 0.5))
                 .map_err(err)?;
-            let row_label = |v: &f64| {
-                let i = v.round();
-                if first && (v - i).abs() < 1e-6 && i >= 0.0 && (i as usize) < labels.len() {
-                    labels[labels.len() - 1 - i as usize].clone()
-                } else {
-                    String::new()
-                }
+            // Labels on the left panel only.
+            let row_label = |v: &f64| match first {
+                true => super::row_label(&labels, *v),
+                false => String::new(),
             };
             chart
                 .configure_mesh()

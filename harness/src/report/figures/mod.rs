@@ -29,8 +29,8 @@ use crate::results::record::Assignment;
 pub const AGENT1: RGBColor = RGBColor(140, 40, 170);
 /// Agent#2 (reach, `a_dtr`): the paper's cyan.
 pub const AGENT2: RGBColor = RGBColor(0, 175, 200);
-/// Okabe–Ito palette (without black), for series that are not the two agents.
-pub const OKABE_ITO: [RGBColor; 7] = [
+/// Okabe–Ito palette (black last), for series that are not the two agents.
+pub const OKABE_ITO: [RGBColor; 8] = [
     RGBColor(230, 159, 0),
     RGBColor(86, 180, 233),
     RGBColor(0, 158, 115),
@@ -38,6 +38,7 @@ pub const OKABE_ITO: [RGBColor; 7] = [
     RGBColor(213, 94, 0),
     RGBColor(204, 121, 167),
     RGBColor(240, 228, 66),
+    RGBColor(0, 0, 0),
 ];
 /// Paul Tol's "muted" palette (nine colours and pale grey), one per sensor of the head.
 pub const TOL_MUTED: [RGBColor; 10] = [
@@ -142,6 +143,24 @@ pub fn save(
         png: png.then_some(png_path),
         size,
     })
+}
+
+/// Width of a row-label column (px) for these labels: the longest at ~0.55 em per character,
+/// so long labels are not cut at the left edge; at least `min`.
+pub fn label_area_px<'a>(labels: impl Iterator<Item = &'a str>, min: u32) -> u32 {
+    let chars = labels.map(|l| l.chars().count()).max().unwrap_or(0) as u32;
+    (chars * LABEL_PX * 11 / 20 + 24).max(min)
+}
+
+/// The label of a row axis value `v` for rows drawn top to bottom in `labels`' order (row 0
+/// at the top, at y = n − 1); empty between rows.
+pub fn row_label(labels: &[String], v: f64) -> String {
+    let i = v.round();
+    if (v - i).abs() < 1e-6 && i >= 0.0 && (i as usize) < labels.len() {
+        labels[labels.len() - 1 - i as usize].clone()
+    } else {
+        String::new()
+    }
 }
 
 /// File-name-safe form of a label.

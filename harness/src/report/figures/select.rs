@@ -489,6 +489,13 @@ fn assignments_of(records: &[JobRecord], g: &GroupStats) -> Vec<(String, String)
 }
 
 /// Mean e and collision rate against each numeric cell parameter with two or more values.
+/// The scenarios of these groups, in their order, each once.
+fn scenarios_of(stats: &[GroupStats]) -> Vec<&str> {
+    let mut scenarios: Vec<&str> = stats.iter().map(|g| g.key.scenario.as_str()).collect();
+    scenarios.dedup();
+    scenarios
+}
+
 fn sweep_figures(
     stats: &[GroupStats],
     records: &[JobRecord],
@@ -497,8 +504,7 @@ fn sweep_figures(
     opts: FigureOptions,
 ) -> Result<Vec<Figure>, ReportError> {
     let mut figs = Vec::new();
-    let mut scenarios: Vec<&str> = stats.iter().map(|g| g.key.scenario.as_str()).collect();
-    scenarios.dedup();
+    let scenarios = scenarios_of(stats);
     for scenario in scenarios {
         let groups: Vec<&GroupStats> = stats
             .iter()
@@ -576,8 +582,7 @@ fn leaderboard_figures(
     opts: FigureOptions,
 ) -> Result<Vec<Figure>, ReportError> {
     let mut figs = Vec::new();
-    let mut scenarios: Vec<&str> = stats.iter().map(|g| g.key.scenario.as_str()).collect();
-    scenarios.dedup();
+    let scenarios = scenarios_of(stats);
     let mut controllers: Vec<&str> = stats.iter().map(|g| g.key.controller.as_str()).collect();
     controllers.sort();
     controllers.dedup();

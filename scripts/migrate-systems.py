@@ -1,13 +1,13 @@
 #!/usr/bin/env python3
 """Renames the controllers of summaries written before their scenario named its systems.
 
-A scenario's `[systems]` table gives controller specs short names (`suite =
+A scenario's `[systems]` table gives controller specs short names (`suite-system =
 "two_agent:avoid_suite,reach_suite"`); results then carry the name (`shielded:<name>` for the
 shielded spec). This rewrites the `"controller"` values of summary.json files as text, and the
 `controller` column of the summary.csv beside each, so every number keeps its bytes:
 
-    python3 scripts/migrate-systems.py --system suite=two_agent:avoid_suite,reach_suite \\
-        --system paper=two_agent:avoid,reach reports/benchmark/summary.json
+    python3 scripts/migrate-systems.py --system suite-system=two_agent:avoid_suite,reach_suite \\
+        --system paper-system=two_agent:avoid,reach reports/benchmark/summary.json
 
 Only give it the summaries of scenarios that name those systems. Standard library only.
 """

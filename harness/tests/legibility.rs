@@ -239,7 +239,7 @@ fn restricting_a_suite_to_some_controllers_drops_the_other_controllers_rules_wit
     assert!(out.contains("eval: 2 controllers"), "{out}");
     assert!(
         err.contains("warning: benchmark-static: ")
-            && err.contains("about \"paper\" dropped"),
+            && err.contains("about \"paper-system\" dropped"),
         "{err}"
     );
     assert!(

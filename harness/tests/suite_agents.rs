@@ -269,8 +269,8 @@ fn the_suites_agent2_settles_at_goals_beside_an_obstacle_where_the_committed_one
     assert_eq!(code, 0, "{err}");
     let counts = circling(&tmp.path().join("c"));
     eprintln!("episodes circling the goal: {counts:?}");
-    // The validation draws inherit the suites' `[systems]`: the suite system is `suite`.
-    let suite = counts["suite"];
+    // The validation draws inherit the suites' `[systems]`: the suite system is `suite-system`.
+    let suite = counts["suite-system"];
     let committed = counts["two_agent:avoid_suite,reach"];
     assert_eq!(suite.1, 600, "six validation draws of 100");
     assert!(suite.0 <= CIRCLING_SUITE, "the suites' Agent#2: {suite:?}");

@@ -132,8 +132,8 @@ fn the_difference_to_the_paper_is_given_only_on_rows_the_paper_reports() {
 #[test]
 fn a_scenario_that_names_its_headline_controller_gets_it_and_the_others_keep_the_default() {
     let bench = committed("benchmark");
-    // The suites name their systems (`[systems]`): the suite system is `suite`.
-    let suite = "suite";
+    // The suites name their systems (`[systems]`): the suite system is `suite-system`.
+    let suite = "suite-system";
     let named = Headlines::from([
         ("benchmark-static".to_string(), suite.to_string()),
         ("pooled:benchmark".to_string(), suite.to_string()),

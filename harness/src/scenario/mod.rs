@@ -369,7 +369,7 @@ pub struct Scenario {
     /// default.
     #[serde(default, skip_serializing_if = "ProcessPolicyConfig::is_default")]
     pub process_policy: ProcessPolicyConfig,
-    /// `[systems]`: short names for controller specs (`suite =
+    /// `[systems]`: short names for controller specs (`suite-system =
     /// "two_agent:avoid_suite,reach_suite"`), usable wherever a controller is named; results
     /// and reports carry the name (see [`systems`]).
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]

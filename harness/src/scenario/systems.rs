@@ -1,4 +1,5 @@
-//! `[systems]`: short names for controller specs (`suite = "two_agent:avoid_suite,reach_suite"`).
+//! `[systems]`: short names for controller specs
+//! (`suite-system = "two_agent:avoid_suite,reach_suite"`).
 //!
 //! A scenario names a system wherever it names a controller: `eval.controllers`, `[[regress]]
 //! controller`, `report.headline`, `tune.objective.controller`, also as `shielded:<name>`.

@@ -156,7 +156,7 @@ pub fn evaluate_observed<B: Backend>(
                 .map(|i| (r.tcp_m[i] - ep.goal_m[i]).powi(2))
                 .sum::<f64>()
                 .sqrt();
-            if steps_to_goal.is_none() && dist < 0.01 {
+            if steps_to_goal.is_none() && dist < crate::results::SUCCESS_M {
                 steps_to_goal = Some(r.t);
             }
             if r.meas.present > present {

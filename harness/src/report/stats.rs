@@ -269,7 +269,12 @@ fn group_stats(key: GroupKey, eps: &[Ep]) -> GroupStats {
         collision_ci95_lo: collision_ci.0,
         collision_ci95_hi: collision_ci.1,
         success_rate: Some(eps.iter().filter(|x| x.reached && !x.collision).count() as f64 / n),
-        stuck_rate: Some(eps.iter().filter(|x| x.e > 50.0).count() as f64 / n),
+        stuck_rate: Some(
+            eps.iter()
+                .filter(|x| x.e > crate::results::STUCK_M * 1000.0)
+                .count() as f64
+                / n,
+        ),
         e_mean_clear_mm: (!clear_e.is_empty())
             .then(|| clear_e.iter().sum::<f64>() / clear_e.len() as f64),
         e_max_clear_mm: clear_e.iter().cloned().reduce(f64::max),

@@ -21,6 +21,9 @@ pub use io::{write_atomic, ResultsError};
 /// paper's worst case, 8.39 mm, sits under it).
 pub const SUCCESS_M: f64 = 0.01;
 
+/// Final error (m) above which an episode counts as stuck (or lost): `stuck_rate`.
+pub const STUCK_M: f64 = 0.05;
+
 /// `n` with a comma between groups of three digits (`2,496,000`).
 pub fn thousands(n: u64) -> String {
     let digits = n.to_string();

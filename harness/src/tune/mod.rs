@@ -50,10 +50,10 @@ pub enum SamplerSpec {
     /// Optuna's TPE (univariate, or multivariate with `multivariate = true`).
     Tpe {
         /// Random trials before TPE starts.
-        #[serde(default = "ten")]
+        #[serde(default = "tpe_startup_trials")]
         n_startup_trials: usize,
         /// Candidates per suggestion.
-        #[serde(default = "twenty_four")]
+        #[serde(default = "tpe_ei_candidates")]
         n_ei_candidates: usize,
         /// One joint estimator over every parameter (Optuna's `multivariate=True`).
         #[serde(default)]
@@ -63,10 +63,12 @@ pub enum SamplerSpec {
     Random,
 }
 
-fn ten() -> usize {
+/// Optuna's default `n_startup_trials` for TPE.
+fn tpe_startup_trials() -> usize {
     10
 }
-fn twenty_four() -> usize {
+/// Optuna's default `n_ei_candidates`.
+fn tpe_ei_candidates() -> usize {
     24
 }
 
@@ -145,13 +147,13 @@ pub enum PrunerSpec {
     /// the same step.
     Median {
         /// Complete trials needed before any trial is pruned.
-        #[serde(default = "five")]
+        #[serde(default = "median_startup_trials")]
         n_startup_trials: usize,
         /// No pruning before this training step.
         #[serde(default)]
         n_warmup_steps: u64,
         /// Judge every this many steps after the warm-up (a multiple of `train.eval_every`).
-        #[serde(default = "one")]
+        #[serde(default = "every_evaluation")]
         interval_steps: u64,
         /// What the intermediate value is; it must improve in the study's `direction`.
         #[serde(default)]
@@ -162,10 +164,12 @@ pub enum PrunerSpec {
     },
 }
 
-fn five() -> usize {
+/// Optuna's default `n_startup_trials` for the median pruner.
+fn median_startup_trials() -> usize {
     5
 }
-fn one() -> u64 {
+/// Judge at every evaluation after the warm-up.
+fn every_evaluation() -> u64 {
     1
 }
 

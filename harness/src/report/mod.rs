@@ -74,8 +74,7 @@ pub fn write_report(run_dir: &Path) -> Result<Written, ReportError> {
         .map(|(_, r)| r)
         .collect();
     let headlines = crate::results::record::headlines_of(&records);
-    let legend = tables::systems_legend(&crate::results::record::systems_of(&records));
-    let md = legend + &markdown(&stats, &headlines);
+    let md = tables::with_legend(&records, markdown(&stats, &headlines));
     write_atomic(&run_dir.join("report.md"), &md)?;
     write_summary(run_dir, &stats)?;
     Ok(Written {

@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 
 use super::{figures, html, stats::summarize, tables, tables::markdown, ReportError};
 use crate::results::io::write_atomic;
-use crate::results::record::{headlines_of, read_records, systems_of};
+use crate::results::record::{headlines_of, read_records};
 use crate::results::summary::write_summary;
 
 /// What [`write_page`] wrote.
@@ -50,8 +50,7 @@ pub fn write_page(
     for dir in run_dirs {
         let stats = summarize(dir)?;
         let records: Vec<_> = read_records(dir)?.into_iter().map(|(_, r)| r).collect();
-        let legend = tables::systems_legend(&systems_of(&records));
-        let md = legend + &markdown(&stats, &headlines_of(&records));
+        let md = tables::with_legend(&records, markdown(&stats, &headlines_of(&records)));
         let prefix = if run_dirs.len() > 1 {
             format!("{}-", figures::slug(&run_name(dir)))
         } else {

@@ -177,7 +177,7 @@ pub fn paper_row(g: &GroupStats) -> Option<PaperRow> {
 }
 
 /// Per scenario (or `pooled:<pool>`), the controller its headline shows (`report.headline`;
-/// [`crate::results::record::headlines_of_run`]).
+/// [`crate::results::record::headlines_of`]).
 pub type Headlines = std::collections::BTreeMap<String, String>;
 
 /// The group a scenario cell's headline shows, with the obstacle: the controller the scenario
@@ -197,9 +197,9 @@ fn headline_group<'a>(groups: &[&'a GroupStats], named: Option<&str>) -> Option<
             .find(|g| g.key.controller.starts_with(prefix))
             .copied()
     };
-    pick("two_agent:")
-        .or_else(|| pick("shielded:two_agent:"))
-        .or_else(|| pick("agent:"))
+    crate::results::record::HEADLINE_KINDS
+        .iter()
+        .find_map(|p| pick(p))
 }
 
 /// The compact table a run's report starts with: per scenario and cell, the learned system
@@ -287,6 +287,11 @@ pub fn systems_legend(
          the shield): {}.\n\n",
         entries.join(" · ")
     )
+}
+
+/// A run's Markdown report preceded by the legend of the systems its records name.
+pub fn with_legend(records: &[crate::results::record::JobRecord], markdown: String) -> String {
+    systems_legend(&crate::results::record::systems_of(records)) + &markdown
 }
 
 /// What a sweep prints on the terminal: with `wide` the whole report, else the headline table

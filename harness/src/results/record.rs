@@ -207,12 +207,10 @@ pub fn pools_of_run(run_dir: &Path) -> Result<BTreeMap<String, String>, ResultsE
         .collect())
 }
 
-/// The controller each scenario of a run directory's eval records names for its report's
-/// headline (`report.headline`): [`headlines_of`] its records.
-pub fn headlines_of_run(run_dir: &Path) -> Result<BTreeMap<String, String>, ResultsError> {
-    let records: Vec<JobRecord> = read_records(run_dir)?.into_iter().map(|(_, r)| r).collect();
-    Ok(headlines_of(&records))
-}
+/// The order in which a headline is chosen where a scenario names none: the first controller of
+/// each of these kinds by spec prefix, a two-agent system before a shielded one before a
+/// single agent.
+pub const HEADLINE_KINDS: [&str; 3] = ["two_agent:", "shielded:two_agent:", "agent:"];
 
 /// The controller each scenario of these records names for its report's headline
 /// (`report.headline`), by scenario name, and for each pool (`pooled:<pool>`) the one its

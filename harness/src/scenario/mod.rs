@@ -847,7 +847,7 @@ impl Scenario {
             .iter()
             .map(|c| c.to_string())
             .collect();
-        ["two_agent:", "shielded:two_agent:", "agent:"]
+        crate::results::record::HEADLINE_KINDS
             .iter()
             .find_map(|p| specs.iter().find(|s| s.starts_with(p)))
             .map(|s| Systems::new(&self.systems).label(s))

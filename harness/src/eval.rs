@@ -8,7 +8,7 @@ use serde::Serialize;
 use crate::backend::Backend;
 use crate::control::rrt_connect::EpisodeFeed;
 use crate::control::Policy;
-use crate::env::{EpisodeSpec, ReachAvoidEnv};
+use crate::env::{EpisodeSpec, ReachAvoidEnv, StepRecord};
 use crate::results::rows::{HeadReading, StepRow};
 
 /// Outcome of one evaluation episode.
@@ -96,21 +96,8 @@ pub fn evaluate_observed<B: Backend>(
     for (id, ep) in episodes.iter().enumerate() {
         let t0 = std::time::Instant::now();
         let mut obs = env.reset_to(ep.clone())?;
-        let mut contact = false;
-        let mut min_d = f64::INFINITY;
-        let mut min_l = f64::INFINITY;
-        let mut path = 0.0;
-        let mut prev = env.record().tcp_m;
         let dt_s = env.config().control.control_dt_s;
-        let mut steps = 0;
-        let mut diverged = false;
-        let mut agent_steps = [0u32; 2];
-        let mut d_tr_sum = 0.0;
-        let mut steps_to_goal = None;
-        // Obstacles never disappear: each rise of the present count is one appearance.
-        let mut present = env.record().meas.present;
-        let mut appeared_steps = vec![0; present];
-        let start = env.record().tcp_m;
+        let mut tally = Tally::new(env.record());
         if let Some(f) = feed {
             *f.borrow_mut() = Some(ep.clone());
         }
@@ -124,99 +111,168 @@ pub fn evaluate_observed<B: Backend>(
             }
             let acting = ctrl.acting().unwrap_or(0);
             if (1..=2).contains(&acting) {
-                agent_steps[acting as usize - 1] += 1;
+                tally.agent_steps[acting as usize - 1] += 1;
             }
             let s = match env.step(&a) {
                 Ok(s) => s,
                 Err(EnvError::Failed(_)) | Err(EnvError::InvalidAction(_)) => {
                     // A non-finite action or state marks the episode, never the whole run.
-                    diverged = true;
+                    tally.diverged = true;
                     break;
                 }
                 Err(e) => return Err(e),
             };
-            steps += 1;
             let r = env.record();
-            contact |= r.meas.contact;
-            min_d = min_d.min(r.d_obs_truth_m);
-            min_l = min_l.min(r.meas.min_link_dist_m);
-            path += (0..3)
-                .map(|i| (r.tcp_m[i] - prev[i]).powi(2))
-                .sum::<f64>()
-                .sqrt();
-            let before = prev;
-            prev = r.tcp_m;
-            let f = |v: [f64; 3]| v.map(|x| x as f32);
-            d_tr_sum += f64::from(crate::env::reward::d_tr(
-                &f(start),
-                &f(ep.goal_m),
-                &f(r.tcp_m),
-            ));
-            let dist = (0..3)
-                .map(|i| (r.tcp_m[i] - ep.goal_m[i]).powi(2))
-                .sum::<f64>()
-                .sqrt();
-            if steps_to_goal.is_none() && dist < crate::results::SUCCESS_M {
-                steps_to_goal = Some(r.t);
-            }
-            if r.meas.present > present {
-                appeared_steps.extend(std::iter::repeat_n(r.t, r.meas.present - present));
-                present = r.meas.present;
-            }
+            let before = tally.step(r, ep);
             if let Some(rows) = steps_out.as_deref_mut() {
-                rows.push(StepRow {
-                    episode: id,
-                    t: r.t,
-                    time_s: f64::from(r.t) * dt_s,
-                    action: a,
-                    command_m: [0, 1, 2].map(|i| r.target_m[i] - before[i]),
-                    q_rad: r.q.clone(),
-                    tcp_m: r.tcp_m,
-                    d_obs_m: r.meas.d_obs_m,
-                    d_obs_truth_m: r.d_obs_truth_m,
-                    head: r
-                        .head
-                        .iter()
-                        .map(|h| HeadReading {
-                            range_m: h.range_m,
-                            status: h.status,
-                            point_m: h.point_m(),
-                        })
-                        .collect(),
-                    contact: r.meas.contact,
-                    min_link_dist_m: r.meas.min_link_dist_m,
-                    reward: s.reward,
-                    acting,
-                    obstacles_present: r.meas.present as u32,
-                });
+                rows.push(step_row(id, r, a, before, dt_s, s.reward, acting));
             }
             obs = s.obs;
             if s.terminated || s.truncated {
                 break;
             }
         }
-        let p = env.record().tcp_m;
+        out.push(tally.result(id, ep, env.record().tcp_m, t0.elapsed().as_secs_f64()));
+        finished(out.len());
+    }
+    Ok(out)
+}
+
+/// What an episode's steps add up to while it runs.
+struct Tally {
+    contact: bool,
+    /// Smallest true distance to an obstacle (m).
+    min_d: f64,
+    /// Smallest clearance of the arm's links (m).
+    min_l: f64,
+    /// TCP path length (m).
+    path: f64,
+    /// TCP position at the step before (m).
+    prev: [f64; 3],
+    steps: u32,
+    diverged: bool,
+    agent_steps: [u32; 2],
+    /// Sum of d_tr over the steps (m).
+    d_tr_sum: f64,
+    steps_to_goal: Option<u32>,
+    /// Obstacles present now; obstacles never disappear, so each rise is one appearance.
+    present: usize,
+    appeared_steps: Vec<u32>,
+    /// TCP position at the episode's start (m).
+    start: [f64; 3],
+}
+
+impl Tally {
+    fn new(r: &StepRecord) -> Self {
+        Tally {
+            contact: false,
+            min_d: f64::INFINITY,
+            min_l: f64::INFINITY,
+            path: 0.0,
+            prev: r.tcp_m,
+            steps: 0,
+            diverged: false,
+            agent_steps: [0; 2],
+            d_tr_sum: 0.0,
+            steps_to_goal: None,
+            present: r.meas.present,
+            appeared_steps: vec![0; r.meas.present],
+            start: r.tcp_m,
+        }
+    }
+
+    /// Adds the step that left the record `r` in episode `ep`; the TCP position before it.
+    fn step(&mut self, r: &StepRecord, ep: &EpisodeSpec) -> [f64; 3] {
+        self.steps += 1;
+        self.contact |= r.meas.contact;
+        self.min_d = self.min_d.min(r.d_obs_truth_m);
+        self.min_l = self.min_l.min(r.meas.min_link_dist_m);
+        self.path += (0..3)
+            .map(|i| (r.tcp_m[i] - self.prev[i]).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        let before = self.prev;
+        self.prev = r.tcp_m;
+        let f = |v: [f64; 3]| v.map(|x| x as f32);
+        self.d_tr_sum += f64::from(crate::env::reward::d_tr(
+            &f(self.start),
+            &f(ep.goal_m),
+            &f(r.tcp_m),
+        ));
+        let dist = (0..3)
+            .map(|i| (r.tcp_m[i] - ep.goal_m[i]).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        if self.steps_to_goal.is_none() && dist < crate::results::SUCCESS_M {
+            self.steps_to_goal = Some(r.t);
+        }
+        if r.meas.present > self.present {
+            self.appeared_steps
+                .extend(std::iter::repeat_n(r.t, r.meas.present - self.present));
+            self.present = r.meas.present;
+        }
+        before
+    }
+
+    /// The result of episode `id` (`ep`), ended with the TCP at `p` (m) after `wall_s` s.
+    fn result(self, id: usize, ep: &EpisodeSpec, p: [f64; 3], wall_s: f64) -> EpisodeResult {
         let off = [0, 1, 2].map(|i| p[i] - ep.goal_m[i]);
-        out.push(EpisodeResult {
+        EpisodeResult {
             id,
             obstacle: !ep.obstacles.is_empty(),
             final_tcp_m: p,
             final_offset_m: off,
             final_error_m: (off[0] * off[0] + off[1] * off[1] + off[2] * off[2]).sqrt(),
-            contact,
-            min_d_obs_m: min_d,
-            min_link_dist_m: min_l,
-            path_length_m: path,
-            steps,
-            diverged,
-            wall_s: t0.elapsed().as_secs_f64(),
-            agent_steps,
-            mean_d_tr_m: d_tr_sum / f64::from(steps.max(1)),
-            steps_to_goal,
-            never_appeared: ep.obstacles.len().saturating_sub(appeared_steps.len()) as u32,
-            appeared_steps,
-        });
-        finished(out.len());
+            contact: self.contact,
+            min_d_obs_m: self.min_d,
+            min_link_dist_m: self.min_l,
+            path_length_m: self.path,
+            steps: self.steps,
+            diverged: self.diverged,
+            wall_s,
+            agent_steps: self.agent_steps,
+            mean_d_tr_m: self.d_tr_sum / f64::from(self.steps.max(1)),
+            steps_to_goal: self.steps_to_goal,
+            never_appeared: ep.obstacles.len().saturating_sub(self.appeared_steps.len()) as u32,
+            appeared_steps: self.appeared_steps,
+        }
     }
-    Ok(out)
+}
+
+/// The step row of the step of episode `id` that took action `a` from the TCP position
+/// `before` (m) and left the record `r` (control period `dt_s`, s).
+fn step_row(
+    id: usize,
+    r: &StepRecord,
+    a: [f32; 3],
+    before: [f64; 3],
+    dt_s: f64,
+    reward: f32,
+    acting: u8,
+) -> StepRow {
+    StepRow {
+        episode: id,
+        t: r.t,
+        time_s: f64::from(r.t) * dt_s,
+        action: a,
+        command_m: [0, 1, 2].map(|i| r.target_m[i] - before[i]),
+        q_rad: r.q.clone(),
+        tcp_m: r.tcp_m,
+        d_obs_m: r.meas.d_obs_m,
+        d_obs_truth_m: r.d_obs_truth_m,
+        head: r
+            .head
+            .iter()
+            .map(|h| HeadReading {
+                range_m: h.range_m,
+                status: h.status,
+                point_m: h.point_m(),
+            })
+            .collect(),
+        contact: r.meas.contact,
+        min_link_dist_m: r.meas.min_link_dist_m,
+        reward,
+        acting,
+        obstacles_present: r.meas.present as u32,
+    }
 }

@@ -331,8 +331,7 @@ fn the_shield_keeps_the_sensor_head_system_off_the_pillar_it_touched_unshielded(
         env_cfg.observation = spec.observation_for(&sc.env.observation);
         let mut env = ReachAvoidEnv::new(env_cfg, job.seed).unwrap();
         let feed = Default::default();
-        let mut ctrl =
-            harness::runner::build_controller(sc, &job.file, &job.dir, &spec, &feed, 0).unwrap();
+        let mut ctrl = sc.controller(&job.file, &job.dir, &spec, &feed, 0).unwrap();
         evaluate(&mut env, &episodes, ctrl.as_mut()).unwrap()
     };
     let plain = run("two_agent:avoid,reach");

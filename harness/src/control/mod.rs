@@ -3,9 +3,11 @@
 //! `eval.controllers` ([`ControllerSpec`]) and built here from the scenario's settings; each
 //! kind lives in its own file: the scripted [`straight_line`], the [`learned`] agents and the
 //! two-agent system, external policies in another [`process`], the classical
-//! [`potential_field`], the [`rrt_connect`] planner, and the [`shield`] that wraps any of them. Controllers read observations
-//! through [`ObservationLayout`], never by literal index.
+//! [`potential_field`], the [`rrt_connect`] planner, and the [`shield`] that wraps any of them;
+//! [`agent`] loads an agent's networks (an ensemble's too) or starts its process. Controllers
+//! read observations through [`ObservationLayout`], never by literal index.
 
+pub mod agent;
 pub mod learned;
 pub mod potential_field;
 pub mod process;
@@ -19,9 +21,6 @@ pub use spec::{ControllerSpec, SHIELDED_PREFIX};
 
 use crate::config::ObservationLayout;
 use agents::decision::DecisionConfig;
-
-/// Builds the policy of the `[[agents]]` entry with the given name, or says why it cannot.
-pub type AgentSource<'a> = dyn Fn(&str) -> Result<Box<dyn Policy>, String> + 'a;
 
 /// What building a controller needs from the scenario.
 pub struct BuildContext<'a> {
@@ -45,13 +44,33 @@ pub struct BuildContext<'a> {
     pub feed: rrt_connect::EpisodeFeed,
     /// Seed of the controllers' own random draws.
     pub seed: u64,
-    /// The policy of the agent with this name: its actor network (checked against the
-    /// layout's length) or its external process.
-    pub agent: &'a AgentSource<'a>,
+    /// Where each `[[agents]]` entry's policy comes from, by name.
+    pub agents: &'a [(String, agent::AgentSource)],
+    /// The observation agents read: the scenario's, without the clearance gradient a shield
+    /// adds (an actor's input length is checked against it).
+    pub agent_layout: &'a ObservationLayout,
     /// How long external policies may take to answer.
     pub process: process::ProcessPolicyConfig,
     /// The folder external policies start in (the scenario file's).
     pub cwd: &'a std::path::Path,
+}
+
+impl BuildContext<'_> {
+    /// The policy of the agent `name`.
+    fn agent(&self, name: &str) -> Result<Box<dyn Policy>, String> {
+        let (_, source) = self
+            .agents
+            .iter()
+            .find(|(n, _)| n == name)
+            .ok_or_else(|| format!("no agent named {name:?}"))?;
+        let setting = agent::AgentSetting {
+            layout: self.agent_layout,
+            max_step_m: self.max_step_m,
+            process: self.process,
+            cwd: self.cwd,
+        };
+        agent::agent_policy(name, source, &setting)
+    }
 }
 
 /// Builds the controller `spec` names.
@@ -76,12 +95,12 @@ pub fn build(spec: &ControllerSpec, ctx: &BuildContext) -> Result<Box<dyn Policy
                 Default::default(),
             ))
         }
-        ControllerSpec::Agent(name) => (ctx.agent)(name)?,
+        ControllerSpec::Agent(name) => ctx.agent(name)?,
         ControllerSpec::TwoAgent { avoider, reacher } => Box::new(learned::decision_block(
             ctx.decision,
             &ctx.layout,
-            (ctx.agent)(avoider)?,
-            (ctx.agent)(reacher)?,
+            ctx.agent(avoider)?,
+            ctx.agent(reacher)?,
         )),
         ControllerSpec::Process(argv) => Box::new(process::ProcessPolicy::start(
             argv,

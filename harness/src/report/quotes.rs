@@ -137,6 +137,9 @@ fn records<'a>(
         .map_err(|e| e.clone())
 }
 
+/// Artifacts read so far: file → its records, or why it could not be read.
+type Cache = BTreeMap<PathBuf, Result<Vec<serde_json::Value>, String>>;
+
 /// Checks every marker of the Markdown document `doc` (its text `text`), artifacts read from
 /// `root`.
 pub fn check_document(root: &Path, doc: &Path, text: &str) -> QuoteCheck {
@@ -168,18 +171,10 @@ pub fn check_document(root: &Path, doc: &Path, text: &str) -> QuoteCheck {
             .trim_start()
             .strip_prefix("<!--generated: suites-table ")
         {
-            match generated_block(root, &lines, i, rest, &mut cache) {
-                Ok((end, table)) => {
-                    let old = lines[i..end].join("\n");
-                    let header: Vec<&str> = lines[i..end]
-                        .iter()
-                        .take_while(|l| !l.starts_with('|'))
-                        .copied()
-                        .collect();
-                    let new = format!("{}\n{}", header.join("\n"), table.trim_end());
-                    // Each entry holds two numbers, contacts and success.
-                    out.checked += 2 * table.matches(" · ").count();
-                    if old != new {
+            match regenerate_table(root, &lines, i, rest, &mut cache) {
+                Ok((end, new, checked, differs)) => {
+                    out.checked += checked;
+                    if let Some(table) = differs {
                         out.drifts.push(drift(format!(
                             "the generated table differs from its artifact; it is now:\n{table}"
                         )));
@@ -224,13 +219,36 @@ pub fn check_document(root: &Path, doc: &Path, text: &str) -> QuoteCheck {
     out
 }
 
+/// The generated table whose marker opens line `i` (after the marker's name: `rest`),
+/// rebuilt from its artifact: (its last line, the block as it should read, the numbers it
+/// holds, the new table where the document's differs).
+fn regenerate_table(
+    root: &Path,
+    lines: &[&str],
+    i: usize,
+    rest: &str,
+    cache: &mut Cache,
+) -> Result<(usize, String, usize, Option<String>), String> {
+    let (end, table) = generated_block(root, lines, i, rest, cache)?;
+    let old = lines[i..end].join("\n");
+    let header: Vec<&str> = lines[i..end]
+        .iter()
+        .take_while(|l| !l.starts_with('|'))
+        .copied()
+        .collect();
+    let new = format!("{}\n{}", header.join("\n"), table.trim_end());
+    // Each entry holds two numbers, contacts and success.
+    let checked = 2 * table.matches(" · ").count();
+    Ok((end, new.clone(), checked, (old != new).then_some(table)))
+}
+
 /// Checks one `<!--q …-->` marker (`body` after `q`) against the number ending `before`.
 fn check_marker(
     root: &Path,
     body: &str,
     before: &str,
     from: Option<&(String, Where)>,
-    cache: &mut BTreeMap<PathBuf, Result<Vec<serde_json::Value>, String>>,
+    cache: &mut Cache,
 ) -> Result<(), String> {
     let mut tokens: Vec<&str> = body.split_whitespace().collect();
     let field = tokens.pop().ok_or("a marker without a field")?;
@@ -273,7 +291,7 @@ fn generated_block(
     lines: &[&str],
     start: usize,
     rest: &str,
-    cache: &mut BTreeMap<PathBuf, Result<Vec<serde_json::Value>, String>>,
+    cache: &mut Cache,
 ) -> Result<(usize, String), String> {
     let file = rest.trim().trim_end_matches("-->").trim().to_string();
     let mut cell = String::new();

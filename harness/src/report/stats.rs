@@ -220,6 +220,22 @@ fn across_seeds(eps: &[Ep]) -> Option<AcrossSeeds> {
     })
 }
 
+/// The share of the two agents' steps that Agent#1 took (0 when neither acted).
+fn agent1_share(eps: &[Ep]) -> f64 {
+    let (a1, a2) = eps.iter().fold((0u64, 0u64), |(a, b), x| {
+        (
+            a + u64::from(x.agent_steps[0]),
+            b + u64::from(x.agent_steps[1]),
+        )
+    });
+    if a1 + a2 > 0 {
+        a1 as f64 / (a1 + a2) as f64
+    } else {
+        0.0
+    }
+}
+
+/// The statistics of one group's episodes (e in mm).
 fn group_stats(key: GroupKey, eps: &[Ep]) -> GroupStats {
     let e: Vec<f64> = eps.iter().map(|x| x.e).collect();
     let (m, s) = mean_std(&e);
@@ -236,18 +252,14 @@ fn group_stats(key: GroupKey, eps: &[Ep]) -> GroupStats {
         .filter(|x| x.to_goal >= 0)
         .map(|x| x.to_goal as f64)
         .collect();
-    let (a1, a2) = eps.iter().fold((0u64, 0u64), |(a, b), x| {
-        (
-            a + u64::from(x.agent_steps[0]),
-            b + u64::from(x.agent_steps[1]),
-        )
-    });
     let ci = bootstrap_ci(&e);
     let collision_ci = wilson95(collisions, eps.len());
     let clear_e: Vec<f64> = eps.iter().filter(|x| !x.collision).map(|x| x.e).collect();
     let across = across_seeds(eps);
     let pick = |f: fn(&AcrossSeeds) -> (f64, f64)| across.as_ref().map(f);
     let n = eps.len() as f64;
+    let share = |f: &dyn Fn(&Ep) -> bool| eps.iter().filter(|x| f(x)).count() as f64 / n;
+    let mean_of = |f: &dyn Fn(&Ep) -> f64| eps.iter().map(f).sum::<f64>() / n;
     GroupStats {
         key,
         episodes: eps.len(),
@@ -263,36 +275,27 @@ fn group_stats(key: GroupKey, eps: &[Ep]) -> GroupStats {
         ey_std_mm: axis[1].1,
         ez_mean_mm: axis[2].0,
         ez_std_mm: axis[2].1,
-        reached_rate: eps.iter().filter(|x| x.reached).count() as f64 / n,
+        reached_rate: share(&|x| x.reached),
         collisions,
         collision_rate: collisions as f64 / n,
         collision_ci95_lo: collision_ci.0,
         collision_ci95_hi: collision_ci.1,
-        success_rate: Some(eps.iter().filter(|x| x.reached && !x.collision).count() as f64 / n),
-        stuck_rate: Some(
-            eps.iter()
-                .filter(|x| x.e > crate::results::STUCK_M * 1000.0)
-                .count() as f64
-                / n,
-        ),
+        success_rate: Some(share(&|x| x.reached && !x.collision)),
+        stuck_rate: Some(share(&|x| x.e > crate::results::STUCK_M * 1000.0)),
         e_mean_clear_mm: (!clear_e.is_empty())
             .then(|| clear_e.iter().sum::<f64>() / clear_e.len() as f64),
         e_max_clear_mm: clear_e.iter().cloned().reduce(f64::max),
         min_clearance_mm: clear.is_finite().then_some(clear),
-        mean_d_tr_mm: eps.iter().map(|x| x.d_tr).sum::<f64>() / n,
-        path_length_mm: eps.iter().map(|x| x.path).sum::<f64>() / n,
+        mean_d_tr_mm: mean_of(&|x| x.d_tr),
+        path_length_mm: mean_of(&|x| x.path),
         steps_to_goal: (!reached.is_empty())
             .then(|| reached.iter().sum::<f64>() / reached.len() as f64),
         never_appeared: eps
             .iter()
             .map(|x| x.hidden.map(usize::from))
             .sum::<Option<usize>>(),
-        step_time_us: Some(eps.iter().map(|x| x.step_us).sum::<f64>() / n),
-        agent1_share: if a1 + a2 > 0 {
-            a1 as f64 / (a1 + a2) as f64
-        } else {
-            0.0
-        },
+        step_time_us: Some(mean_of(&|x| x.step_us)),
+        agent1_share: agent1_share(eps),
         seeds_e_mean_mm: pick(|a| a.e_mean).map(|v| v.0),
         seeds_e_mean_hw_mm: pick(|a| a.e_mean).map(|v| v.1),
         seeds_e_max_mm: pick(|a| a.e_max).map(|v| v.0),

@@ -3,12 +3,13 @@
 //! Everything a run leaves on disk is defined here: per-episode and per-step rows
 //! ([`rows`]), the obstacle outlines figures draw ([`obstacles`]), the job record with its
 //! provenance, cell assignments and regression rules ([`record`]), the jobs a run was planned
-//! with ([`plan`]), and the statistics of a
-//! report ([`summary`]). [`io`] writes them atomically as CSV, Parquet or JSON and reads them
+//! with ([`plan`]), where a job folder keeps its checkpoints ([`layout`]), and the statistics
+//! of a report ([`summary`]). [`io`] writes them atomically as CSV, Parquet or JSON and reads them
 //! back. This module imports nothing else of the crate, so that reports can depend on it alone.
 //! Column names and units are listed in `docs/results.md`.
 
 pub mod io;
+pub mod layout;
 pub mod obstacles;
 pub mod plan;
 pub mod record;

@@ -159,13 +159,24 @@ pub fn admit(
     Ok(out)
 }
 
+/// Errors of drawing episodes (a test set, a filtered benchmark draw).
+#[derive(Debug, thiserror::Error)]
+pub enum DrawError {
+    /// The environment could not be built.
+    #[error(transparent)]
+    Build(#[from] crate::config::BuildError),
+    /// Sampling failed.
+    #[error(transparent)]
+    Env(#[from] agents::EnvError),
+}
+
 /// Draws episodes with Algorithm 1 from `seed` until `n` pass the filter.
 pub fn generate(
     cfg: &EnvConfig,
     n: usize,
     seed: u64,
     filter: &EpisodeFilter,
-) -> Result<(Vec<EpisodeSpec>, DrawReport), super::testset::TestsetError> {
+) -> Result<(Vec<EpisodeSpec>, DrawReport), DrawError> {
     let mut env = ReachAvoidEnv::new(cfg.clone(), seed)?;
     let mut reference = ReferenceModel::new(cfg)?;
     let mut kept = Vec::with_capacity(n);
@@ -176,13 +187,11 @@ pub fn generate(
     let limit = 1000 * n.max(1);
     while kept.len() < n {
         if candidates >= limit {
-            return Err(super::testset::TestsetError::Env(agents::EnvError::Failed(
-                format!(
-                    "only {} of {n} episodes passed the filter in {candidates} candidates \
+            return Err(DrawError::Env(agents::EnvError::Failed(format!(
+                "only {} of {n} episodes passed the filter in {candidates} candidates \
                      ({reasons:?}); relax the filter or the episode rules",
-                    kept.len()
-                ),
-            )));
+                kept.len()
+            ))));
         }
         let ep = env.sample_episode()?;
         candidates += 1;

@@ -7,6 +7,7 @@
 //! are validated with the field path.
 
 pub mod benchmark;
+mod controllers;
 pub mod reference;
 pub mod systems;
 pub mod testset;
@@ -16,6 +17,7 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
 use crate::config::{ConfigError, EnvConfig};
+pub use crate::control::agent::EnsembleVote;
 use crate::control::potential_field::PotentialFieldConfig;
 use crate::control::process::ProcessPolicyConfig;
 use crate::control::rrt_connect::RrtConfig;
@@ -150,27 +152,8 @@ pub struct AgentSpec {
     pub ensemble_vote_margin: f32,
 }
 
-/// How an ensemble's members agree on one action (`agents.<name>.ensemble_vote`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum EnsembleVote {
-    /// The mean of the members' actions.
-    #[default]
-    Mean,
-    /// The proposal with the highest mean of the members' Q(s, a).
-    CriticsMean,
-    /// The proposal with the highest smallest Q(s, a) over the members.
-    CriticsMin,
-}
-
 fn is_zero(x: &f32) -> bool {
     *x == 0.0
-}
-
-impl EnsembleVote {
-    fn is_mean(&self) -> bool {
-        *self == EnsembleVote::Mean
-    }
 }
 
 /// `path` as named in the scenario file `file`: absolute, or relative to the file's folder.

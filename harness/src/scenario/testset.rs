@@ -1,11 +1,11 @@
 //! Fixed test sets: generated with Algorithm 1 from a scenario's `env.episode` rules, stored as
 //! CSV (metres), one episode per row, and read back with validation.
 
-use agents::EnvError;
 use std::path::{Path, PathBuf};
 
+use super::benchmark::DrawError;
 use super::ScenarioError;
-use crate::config::{BuildError, EnvConfig};
+use crate::config::EnvConfig;
 use crate::env::{EpisodeSpec, ReachAvoidEnv};
 use crate::sim::obstacle::ObstacleSpec;
 
@@ -341,10 +341,10 @@ pub fn generate_testset(
     cfg: &EnvConfig,
     n: usize,
     seed: u64,
-) -> Result<Vec<EpisodeSpec>, TestsetError> {
+) -> Result<Vec<EpisodeSpec>, DrawError> {
     let mut env = ReachAvoidEnv::new(cfg.clone(), seed)?;
     (0..n)
-        .map(|_| env.sample_episode().map_err(TestsetError::from))
+        .map(|_| env.sample_episode().map_err(DrawError::from))
         .collect()
 }
 
@@ -353,22 +353,11 @@ pub fn redraw_testset_obstacles(
     cfg: &EnvConfig,
     set: &[EpisodeSpec],
     seed: u64,
-) -> Result<Vec<EpisodeSpec>, TestsetError> {
+) -> Result<Vec<EpisodeSpec>, DrawError> {
     let mut env = ReachAvoidEnv::new(cfg.clone(), seed)?;
     set.iter()
-        .map(|e| env.redraw_obstacles(e).map_err(TestsetError::from))
+        .map(|e| env.redraw_obstacles(e).map_err(DrawError::from))
         .collect()
-}
-
-/// Why a test set could not be generated.
-#[derive(Debug, thiserror::Error)]
-pub enum TestsetError {
-    /// The environment could not be built.
-    #[error(transparent)]
-    Build(#[from] BuildError),
-    /// Sampling failed.
-    #[error(transparent)]
-    Env(#[from] EnvError),
 }
 
 /// `harness testset`: which rules, how many episodes, and where to.
@@ -458,7 +447,7 @@ pub fn generate(a: &TestsetArgs) -> Result<Generated, ScenarioError> {
         .scenario
         .clone()
         .unwrap_or_else(|| PathBuf::from("<paper defaults>"));
-    let failed = |e: TestsetError| {
+    let failed = |e: DrawError| {
         ScenarioError::new(
             &origin,
             "env.episode",

@@ -4,7 +4,7 @@
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use super::trajectory::{equal_aspect, ObstacleDraw, TrajPoint};
+use super::trajectory::{equal_aspect, Chart, ObstacleDraw, TrajPoint};
 use super::{
     actor_style, err, padded, Plot, CAPTION_PX, FONT, LABEL_PX, OBSTACLE, TITLE_PX, TOL_MUTED,
 };
@@ -88,6 +88,19 @@ impl Plot for CloudFigure {
             .light_line_style(WHITE.mix(0.0))
             .draw()
             .map_err(err)?;
+        self.draw_series(&mut chart, &mut legend)?;
+        self.draw_legend(&side, &legend)
+    }
+}
+
+impl CloudFigure {
+    /// The obstacles' outlines, the TCP path coloured by the acting agent, the goal and each
+    /// sensor's points; what they are goes on `legend`.
+    fn draw_series<DB: DrawingBackend>(
+        &self,
+        chart: &mut Chart<'_, DB>,
+        legend: &mut Vec<(Marker, String)>,
+    ) -> Result<(), String> {
         for o in &self.obstacles {
             let mut parts = o.end_xy.clone();
             for p in &mut parts {
@@ -156,11 +169,20 @@ impl Plot for CloudFigure {
                 format!("sensor {i}: {} points", pts.len()),
             ));
         }
+        Ok(())
+    }
+
+    /// The legend and the note on what a point is, in the column beside the plot.
+    fn draw_legend<DB: DrawingBackend>(
+        &self,
+        side: &DrawingArea<DB, Shift>,
+        legend: &[(Marker, String)],
+    ) -> Result<(), String> {
         let total: usize = self.hits.iter().map(Vec::len).sum();
         let mut y = 40;
         let text =
             |s: &str, y: i32| side.draw(&Text::new(s.to_string(), (40, y - 8), (FONT, LABEL_PX)));
-        for (m, label) in &legend {
+        for (m, label) in legend {
             let at = (18, y);
             match m {
                 Marker::Line => side.draw(&PathElement::new(

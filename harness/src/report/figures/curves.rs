@@ -6,6 +6,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::collections::BTreeMap;
 
+use super::trajectory::Chart;
 use super::{err, padded, Plot, CAPTION_PX, FONT, LABEL_PX, OKABE_ITO, TITLE_PX};
 use crate::report::read::{CurvePoint, TrainCurves};
 
@@ -110,93 +111,116 @@ impl Plot for CurvesFigure {
                 ),
             ];
             for (j, (what, train, eval, ydesc)) in panel_specs.iter().enumerate() {
-                let all = train.points.iter().chain(&eval.points);
-                let xr = 0.0..all.clone().map(|p| p.0).fold(1.0, f64::max) * 1.02;
-                let yr = padded(all.flat_map(|p| [p.1 - p.2, p.1 + p.2]), 1e-6);
-                let mut chart = ChartBuilder::on(&panels[i * 2 + j])
-                    .caption(
-                        format!(
-                            "{}: {what} ({} seed{})",
-                            a.agent,
-                            a.seeds,
-                            if a.seeds == 1 { "" } else { "s" }
-                        ),
-                        (FONT, CAPTION_PX),
-                    )
-                    .margin(12)
-                    .x_label_area_size(45)
-                    .y_label_area_size(75)
-                    .build_cartesian_2d(xr, yr)
-                    .map_err(err)?;
-                chart
-                    .configure_mesh()
-                    .x_desc("environment steps")
-                    .y_desc(*ydesc)
-                    .x_label_formatter(&|v| format!("{:.0}k", v / 1e3))
-                    .label_style((FONT, LABEL_PX))
-                    .axis_desc_style((FONT, LABEL_PX))
-                    .light_line_style(WHITE.mix(0.0))
-                    .draw()
-                    .map_err(err)?;
-                for (band, color, label, marker) in [
-                    (
-                        *train,
-                        OKABE_ITO[3],
-                        "training episodes (mean ± σ over seeds)",
-                        false,
-                    ),
-                    (
-                        *eval,
-                        OKABE_ITO[0],
-                        "deterministic evaluation (mean ± σ)",
-                        true,
-                    ),
-                ] {
-                    if band.points.is_empty() {
-                        continue;
-                    }
-                    let upper = band.points.iter().map(|p| (p.0, p.1 + p.2));
-                    let lower = band.points.iter().rev().map(|p| (p.0, p.1 - p.2));
-                    chart
-                        .draw_series(std::iter::once(Polygon::new(
-                            upper.chain(lower).collect::<Vec<_>>(),
-                            color.mix(0.2).filled(),
-                        )))
-                        .map_err(err)?;
-                    chart
-                        .draw_series(LineSeries::new(
-                            band.points.iter().map(|p| (p.0, p.1)),
-                            color.stroke_width(2),
-                        ))
-                        .map_err(err)?
-                        .label(label)
-                        .legend(move |(x, y)| {
-                            PathElement::new([(x - 10, y), (x + 10, y)], color.stroke_width(2))
-                        });
-                    if marker {
-                        chart
-                            .draw_series(
-                                band.points
-                                    .iter()
-                                    .map(|p| Circle::new((p.0, p.1), 4, color.filled())),
-                            )
-                            .map_err(err)?;
-                    }
-                }
-                chart
-                    .configure_series_labels()
-                    .position(if j == 0 {
-                        SeriesLabelPosition::LowerRight
-                    } else {
-                        SeriesLabelPosition::UpperRight
-                    })
-                    .background_style(WHITE.mix(0.85))
-                    .border_style(BLACK.mix(0.4))
-                    .label_font((FONT, LABEL_PX))
-                    .draw()
-                    .map_err(err)?;
+                let title = format!(
+                    "{}: {what} ({} seed{})",
+                    a.agent,
+                    a.seeds,
+                    if a.seeds == 1 { "" } else { "s" }
+                );
+                let corner = if j == 0 {
+                    SeriesLabelPosition::LowerRight
+                } else {
+                    SeriesLabelPosition::UpperRight
+                };
+                panel(&panels[i * 2 + j], &title, (train, eval), ydesc, corner)?;
             }
         }
         Ok(())
     }
+}
+
+/// One panel: a quantity's training and evaluation curves (mean ± σ over seeds) against
+/// environment steps, the legend in `corner`.
+fn panel<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    title: &str,
+    (train, eval): (&Band, &Band),
+    ydesc: &str,
+    corner: SeriesLabelPosition,
+) -> Result<(), String> {
+    let all = train.points.iter().chain(&eval.points);
+    let xr = 0.0..all.clone().map(|p| p.0).fold(1.0, f64::max) * 1.02;
+    let yr = padded(all.flat_map(|p| [p.1 - p.2, p.1 + p.2]), 1e-6);
+    let mut chart = ChartBuilder::on(area)
+        .caption(title, (FONT, CAPTION_PX))
+        .margin(12)
+        .x_label_area_size(45)
+        .y_label_area_size(75)
+        .build_cartesian_2d(xr, yr)
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .x_desc("environment steps")
+        .y_desc(ydesc)
+        .x_label_formatter(&|v| format!("{:.0}k", v / 1e3))
+        .label_style((FONT, LABEL_PX))
+        .axis_desc_style((FONT, LABEL_PX))
+        .light_line_style(WHITE.mix(0.0))
+        .draw()
+        .map_err(err)?;
+    for (band, color, label, marker) in [
+        (
+            train,
+            OKABE_ITO[3],
+            "training episodes (mean ± σ over seeds)",
+            false,
+        ),
+        (
+            eval,
+            OKABE_ITO[0],
+            "deterministic evaluation (mean ± σ)",
+            true,
+        ),
+    ] {
+        if band.points.is_empty() {
+            continue;
+        }
+        draw_band(&mut chart, band, color, label, marker)?;
+    }
+    chart
+        .configure_series_labels()
+        .position(corner)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK.mix(0.4))
+        .label_font((FONT, LABEL_PX))
+        .draw()
+        .map_err(err)?;
+    Ok(())
+}
+
+/// One curve: its ±σ band, its mean line (on the legend as `label`), and dots at the points
+/// when `marker`.
+fn draw_band<DB: DrawingBackend>(
+    chart: &mut Chart<'_, DB>,
+    band: &Band,
+    color: RGBColor,
+    label: &str,
+    marker: bool,
+) -> Result<(), String> {
+    let upper = band.points.iter().map(|p| (p.0, p.1 + p.2));
+    let lower = band.points.iter().rev().map(|p| (p.0, p.1 - p.2));
+    chart
+        .draw_series(std::iter::once(Polygon::new(
+            upper.chain(lower).collect::<Vec<_>>(),
+            color.mix(0.2).filled(),
+        )))
+        .map_err(err)?;
+    chart
+        .draw_series(LineSeries::new(
+            band.points.iter().map(|p| (p.0, p.1)),
+            color.stroke_width(2),
+        ))
+        .map_err(err)?
+        .label(label)
+        .legend(move |(x, y)| PathElement::new([(x - 10, y), (x + 10, y)], color.stroke_width(2)));
+    if marker {
+        chart
+            .draw_series(
+                band.points
+                    .iter()
+                    .map(|p| Circle::new((p.0, p.1), 4, color.filled())),
+            )
+            .map_err(err)?;
+    }
+    Ok(())
 }

@@ -4,6 +4,7 @@
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
+use super::trajectory::Chart;
 use super::{err, padded, Plot, CAPTION_PX, FONT, LABEL_PX, OKABE_ITO, TITLE_PX};
 
 /// One box: label, colour index and the final errors (mm).
@@ -121,48 +122,7 @@ impl Plot for ErrorBoxFigure {
             .map_err(err)?;
         for (i, g) in self.groups.iter().enumerate() {
             let y = (n - 1 - i) as f64;
-            let color = OKABE_ITO[g.color % OKABE_ITO.len()];
-            let lg = |v: f64| v.max(E_FLOOR_MM).log10();
-            let (q1, med, q3, lo, hi, out) = box_stats(&g.e_mm);
-            if !q1.is_finite() {
-                continue;
-            }
-            chart
-                .draw_series([
-                    Rectangle::new(
-                        [(lg(q1), y - 0.3), (lg(q3), y + 0.3)],
-                        color.mix(0.5).filled(),
-                    ),
-                    Rectangle::new(
-                        [(lg(q1), y - 0.3), (lg(q3), y + 0.3)],
-                        BLACK.stroke_width(1),
-                    ),
-                ])
-                .map_err(err)?;
-            chart
-                .draw_series([
-                    PathElement::new(
-                        [(lg(med), y - 0.3), (lg(med), y + 0.3)],
-                        BLACK.stroke_width(3),
-                    ),
-                    PathElement::new([(lg(lo), y), (lg(q1), y)], BLACK.stroke_width(1)),
-                    PathElement::new([(lg(q3), y), (lg(hi), y)], BLACK.stroke_width(1)),
-                    PathElement::new(
-                        [(lg(lo), y - 0.15), (lg(lo), y + 0.15)],
-                        BLACK.stroke_width(1),
-                    ),
-                    PathElement::new(
-                        [(lg(hi), y - 0.15), (lg(hi), y + 0.15)],
-                        BLACK.stroke_width(1),
-                    ),
-                ])
-                .map_err(err)?;
-            chart
-                .draw_series(
-                    out.iter()
-                        .map(|&v| Circle::new((lg(v), y), 3, BLACK.filled())),
-                )
-                .map_err(err)?;
+            draw_box(&mut chart, g, y)?;
         }
         Ok(())
     }
@@ -203,86 +163,160 @@ impl Plot for SweepFigure {
         let (plots, legend) = root.split_horizontally(w.saturating_sub(LEGEND_PX));
         let panels = plots.split_evenly((1, 2));
         let series: Vec<&SweepSeries> = self.series.iter().take(OKABE_ITO.len()).collect();
-        for (k, s) in series.iter().enumerate() {
-            let y = 60 + 28 * k as i32;
-            let color = OKABE_ITO[k];
-            legend
-                .draw(&PathElement::new([(10, y), (40, y)], color.stroke_width(3)))
-                .map_err(err)?;
-            legend
-                .draw(&Circle::new((25, y), 5, color.filled()))
-                .map_err(err)?;
-            legend
-                .draw(&Text::new(
-                    s.label.clone(),
-                    (50, y - LABEL_PX as i32 / 2),
-                    (FONT, LABEL_PX),
-                ))
-                .map_err(err)?;
-        }
+        sweep_legend(&legend, &series)?;
         let xs = series.iter().flat_map(|s| s.points.iter().map(|p| p.0));
         let xr = padded(xs, 1e-9);
         for (j, panel) in panels.iter().enumerate() {
-            let ys: Vec<f64> = series
-                .iter()
-                .flat_map(|s| s.points.iter())
-                .flat_map(|p| {
-                    if j == 0 {
-                        vec![p.2 .0, p.2 .1]
-                    } else {
-                        vec![p.3 * 100.0]
-                    }
-                })
-                .collect();
-            let yr = if j == 0 {
-                padded(ys.iter().copied().chain([0.0]), 1.0)
-            } else {
-                padded(ys.iter().copied().chain([0.0]), 5.0)
-            };
-            let (cap, ydesc) = if j == 0 {
-                ("mean final error e with 95 % CI", "mean e (mm)")
-            } else {
-                ("episodes with a collision", "collision episodes (%)")
-            };
-            let mut chart = ChartBuilder::on(panel)
-                .caption(cap, (FONT, CAPTION_PX))
-                .margin(12)
-                .x_label_area_size(45)
-                .y_label_area_size(70)
-                .build_cartesian_2d(xr.clone(), yr)
+            self.sweep_panel(panel, j, &series, xr.clone())?;
+        }
+        Ok(())
+    }
+}
+
+/// The box of group `g` at height `y`: quartiles, median, whiskers at 1.5 IQR, outliers.
+fn draw_box<DB: DrawingBackend>(
+    chart: &mut Chart<'_, DB>,
+    g: &BoxGroup,
+    y: f64,
+) -> Result<(), String> {
+    let color = OKABE_ITO[g.color % OKABE_ITO.len()];
+    let lg = |v: f64| v.max(E_FLOOR_MM).log10();
+    let (q1, med, q3, lo, hi, out) = box_stats(&g.e_mm);
+    if !q1.is_finite() {
+        return Ok(());
+    }
+    chart
+        .draw_series([
+            Rectangle::new(
+                [(lg(q1), y - 0.3), (lg(q3), y + 0.3)],
+                color.mix(0.5).filled(),
+            ),
+            Rectangle::new(
+                [(lg(q1), y - 0.3), (lg(q3), y + 0.3)],
+                BLACK.stroke_width(1),
+            ),
+        ])
+        .map_err(err)?;
+    chart
+        .draw_series([
+            PathElement::new(
+                [(lg(med), y - 0.3), (lg(med), y + 0.3)],
+                BLACK.stroke_width(3),
+            ),
+            PathElement::new([(lg(lo), y), (lg(q1), y)], BLACK.stroke_width(1)),
+            PathElement::new([(lg(q3), y), (lg(hi), y)], BLACK.stroke_width(1)),
+            PathElement::new(
+                [(lg(lo), y - 0.15), (lg(lo), y + 0.15)],
+                BLACK.stroke_width(1),
+            ),
+            PathElement::new(
+                [(lg(hi), y - 0.15), (lg(hi), y + 0.15)],
+                BLACK.stroke_width(1),
+            ),
+        ])
+        .map_err(err)?;
+    chart
+        .draw_series(
+            out.iter()
+                .map(|&v| Circle::new((lg(v), y), 3, BLACK.filled())),
+        )
+        .map_err(err)?;
+    Ok(())
+}
+
+/// The legend column of a sweep figure: one line per series.
+fn sweep_legend<DB: DrawingBackend>(
+    legend: &DrawingArea<DB, Shift>,
+    series: &[&SweepSeries],
+) -> Result<(), String> {
+    for (k, s) in series.iter().enumerate() {
+        let y = 60 + 28 * k as i32;
+        let color = OKABE_ITO[k];
+        legend
+            .draw(&PathElement::new([(10, y), (40, y)], color.stroke_width(3)))
+            .map_err(err)?;
+        legend
+            .draw(&Circle::new((25, y), 5, color.filled()))
+            .map_err(err)?;
+        legend
+            .draw(&Text::new(
+                s.label.clone(),
+                (50, y - LABEL_PX as i32 / 2),
+                (FONT, LABEL_PX),
+            ))
+            .map_err(err)?;
+    }
+    Ok(())
+}
+
+impl SweepFigure {
+    /// Panel `j` (0: mean e with its 95 % CI; 1: collision rate) against the parameter.
+    fn sweep_panel<DB: DrawingBackend>(
+        &self,
+        panel: &DrawingArea<DB, Shift>,
+        j: usize,
+        series: &[&SweepSeries],
+        xr: std::ops::Range<f64>,
+    ) -> Result<(), String> {
+        let ys: Vec<f64> = series
+            .iter()
+            .flat_map(|s| s.points.iter())
+            .flat_map(|p| {
+                if j == 0 {
+                    vec![p.2 .0, p.2 .1]
+                } else {
+                    vec![p.3 * 100.0]
+                }
+            })
+            .collect();
+        let yr = if j == 0 {
+            padded(ys.iter().copied().chain([0.0]), 1.0)
+        } else {
+            padded(ys.iter().copied().chain([0.0]), 5.0)
+        };
+        let (cap, ydesc) = if j == 0 {
+            ("mean final error e with 95 % CI", "mean e (mm)")
+        } else {
+            ("episodes with a collision", "collision episodes (%)")
+        };
+        let mut chart = ChartBuilder::on(panel)
+            .caption(cap, (FONT, CAPTION_PX))
+            .margin(12)
+            .x_label_area_size(45)
+            .y_label_area_size(70)
+            .build_cartesian_2d(xr, yr)
+            .map_err(err)?;
+        chart
+            .configure_mesh()
+            .x_desc(self.parameter.as_str())
+            .y_desc(ydesc)
+            .label_style((FONT, LABEL_PX))
+            .axis_desc_style((FONT, LABEL_PX))
+            .light_line_style(WHITE.mix(0.0))
+            .draw()
+            .map_err(err)?;
+        for (k, s) in series.iter().enumerate() {
+            let color = OKABE_ITO[k];
+            let y = |p: &SweepPoint| if j == 0 { p.1 } else { p.3 * 100.0 };
+            chart
+                .draw_series(LineSeries::new(
+                    s.points.iter().map(|p| (p.0, y(p))),
+                    color.stroke_width(2),
+                ))
                 .map_err(err)?;
             chart
-                .configure_mesh()
-                .x_desc(self.parameter.as_str())
-                .y_desc(ydesc)
-                .label_style((FONT, LABEL_PX))
-                .axis_desc_style((FONT, LABEL_PX))
-                .light_line_style(WHITE.mix(0.0))
-                .draw()
+                .draw_series(
+                    s.points
+                        .iter()
+                        .map(|p| Circle::new((p.0, y(p)), 5, color.filled())),
+                )
                 .map_err(err)?;
-            for (k, s) in series.iter().enumerate() {
-                let color = OKABE_ITO[k];
-                let y = |p: &SweepPoint| if j == 0 { p.1 } else { p.3 * 100.0 };
+            if j == 0 {
                 chart
-                    .draw_series(LineSeries::new(
-                        s.points.iter().map(|p| (p.0, y(p))),
-                        color.stroke_width(2),
-                    ))
+                    .draw_series(s.points.iter().map(|p| {
+                        PathElement::new([(p.0, p.2 .0), (p.0, p.2 .1)], color.stroke_width(2))
+                    }))
                     .map_err(err)?;
-                chart
-                    .draw_series(
-                        s.points
-                            .iter()
-                            .map(|p| Circle::new((p.0, y(p)), 5, color.filled())),
-                    )
-                    .map_err(err)?;
-                if j == 0 {
-                    chart
-                        .draw_series(s.points.iter().map(|p| {
-                            PathElement::new([(p.0, p.2 .0), (p.0, p.2 .1)], color.stroke_width(2))
-                        }))
-                        .map_err(err)?;
-                }
             }
         }
         Ok(())

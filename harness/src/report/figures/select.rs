@@ -15,7 +15,7 @@ use super::distribution::{BoxGroup, ErrorBoxFigure, SweepFigure, SweepPoint, Swe
 use super::leaderboard::{LeaderRow, LeaderboardFigure};
 use super::trajectory::{ObstacleDraw, TrajPoint, TrajectoryFigure};
 use super::{cell_title, save, slug, Figure};
-use crate::report::read::{dirs_with, read_job, read_train_curves, JobData, StepRec};
+use crate::report::read::{dirs_with, read_job, read_train_curves, EpisodeInfo, JobData, StepRec};
 use crate::report::ReportError;
 use crate::results::obstacles::{Footprint, ObstacleOutline};
 use crate::results::record::JobRecord;
@@ -167,116 +167,166 @@ pub fn figures_for_run(
         if job.steps.is_empty() || !seen.insert((job.scenario.clone(), job.cell.clone())) {
             continue;
         }
-        let Some(ctrl) = main_controller(job) else {
-            continue;
-        };
-        let (with_v, _) = variant_pair(job);
-        let steps_of = |variant: &str, ep: usize| -> Vec<&StepRec> {
-            job.steps
-                .iter()
-                .filter(|s| s.controller == ctrl && s.variant == variant && s.episode == ep)
-                .collect()
-        };
-        let outlines: BTreeMap<usize, &Vec<ObstacleOutline>> = job
-            .obstacles
+        figs.extend(episode_figures(job, fig_dir, prefix, opts)?);
+    }
+    figs.extend(error_figures(&jobs, fig_dir, prefix, opts)?);
+    figs.extend(leaderboard_figures(stats, fig_dir, prefix, opts)?);
+    figs.extend(sweep_figures(stats, records, fig_dir, prefix, opts)?);
+    figs.extend(curve_figures(run_dir, fig_dir, prefix, opts)?);
+    Ok(figs)
+}
+
+/// The episodes of one job worth a figure: the `opts.trajectories` where Agent#1 acted
+/// longest, the first with contact, and the sensor head's point cloud of the episode with the
+/// most readings.
+fn episode_figures(
+    job: &JobData,
+    fig_dir: &Path,
+    prefix: &str,
+    opts: FigureOptions,
+) -> Result<Vec<Figure>, ReportError> {
+    let mut figs = Vec::new();
+    let Some(ctrl) = main_controller(job) else {
+        return Ok(figs);
+    };
+    let (with_v, _) = variant_pair(job);
+    let steps_of = |variant: &str, ep: usize| -> Vec<&StepRec> {
+        job.steps
             .iter()
-            .flat_map(|f| f.episodes.iter().map(|e| (e.episode, &e.obstacles)))
-            .collect();
-        let mut cands: Vec<_> = job
-            .episodes
-            .iter()
-            .filter(|e| {
-                e.controller == ctrl && e.variant == with_v && outlines.contains_key(&e.episode)
-            })
-            .collect();
-        cands.sort_by(|a, b| {
-            b.agent1_steps
-                .cmp(&a.agent1_steps)
-                .then(a.episode.cmp(&b.episode))
-        });
-        let mut chosen: Vec<usize> = cands
-            .iter()
-            .take(opts.trajectories)
-            .map(|e| e.episode)
-            .collect();
-        if let Some(c) = cands
-            .iter()
-            .filter(|e| e.collision)
-            .min_by_key(|e| e.episode)
-        {
-            if !chosen.contains(&c.episode) {
-                chosen.push(c.episode);
-            }
-        }
-        let cell = cell_title(&job.cell, &job.cell_label, &job.assignments);
-        let section = job.scenario.clone();
-        for ep in chosen {
-            if let Some((fig, stem, caption)) = episode_figure(job, &ctrl, ep, prefix) {
-                figs.push(save(&fig, fig_dir, &stem, &section, &caption, opts.png).map_err(io)?);
-            }
-        }
-        // Sensor point cloud.
-        let n_sensors = job.steps.first().map_or(0, |s| s.hits.len());
-        if n_sensors > 0 {
-            let best = cands
-                .iter()
-                .map(|e| {
-                    let n: usize = steps_of(&with_v, e.episode)
-                        .iter()
-                        .map(|s| s.hits.iter().flatten().count())
-                        .sum();
-                    (n, std::cmp::Reverse(e.episode), e)
-                })
-                .max_by_key(|x| (x.0, x.1));
-            if let Some((n, _, info)) = best.filter(|b| b.0 > 0) {
-                let steps = steps_of(&with_v, info.episode);
-                let hits = (0..n_sensors)
-                    .map(|i| {
-                        steps
-                            .iter()
-                            .filter_map(|s| s.hits.get(i).copied().flatten())
-                            .map(|p| (p[0] * 1e3, p[1] * 1e3))
-                            .collect()
-                    })
-                    .collect();
-                let fig = CloudFigure {
-                    title: format!(
-                        "{} · {}episode {} · sensor head",
-                        job.scenario,
-                        if cell.is_empty() {
-                            String::new()
-                        } else {
-                            format!("{cell} · ")
-                        },
-                        info.episode
-                    ),
-                    controller: ctrl.clone(),
-                    path: path_of(&steps, info.start_m),
-                    hits,
-                    obstacles: outlines
-                        .get(&info.episode)
-                        .map(|o| obstacle_draws(o, &steps))
-                        .unwrap_or_default(),
-                    goal_mm: info.goal_m.map(|v| v * 1e3),
-                };
-                let stem = format!(
-                    "{prefix}{}-{}-cloud-ep{}",
-                    slug(&job.scenario),
-                    slug(&job.cell),
-                    info.episode
-                );
-                let caption = format!(
-                    "{}: obstacle points reported by each of the {n_sensors} head sensors in episode {} ({n} valid readings), over the TCP path and the true outline.",
-                    job.scenario, info.episode
-                );
-                figs.push(save(&fig, fig_dir, &stem, &section, &caption, opts.png).map_err(io)?);
-            }
+            .filter(|s| s.controller == ctrl && s.variant == variant && s.episode == ep)
+            .collect()
+    };
+    let outlines: BTreeMap<usize, &Vec<ObstacleOutline>> = job
+        .obstacles
+        .iter()
+        .flat_map(|f| f.episodes.iter().map(|e| (e.episode, &e.obstacles)))
+        .collect();
+    let mut cands: Vec<_> = job
+        .episodes
+        .iter()
+        .filter(|e| {
+            e.controller == ctrl && e.variant == with_v && outlines.contains_key(&e.episode)
+        })
+        .collect();
+    cands.sort_by(|a, b| {
+        b.agent1_steps
+            .cmp(&a.agent1_steps)
+            .then(a.episode.cmp(&b.episode))
+    });
+    let chosen = chosen_episodes(&cands, opts.trajectories);
+    let cell = cell_title(&job.cell, &job.cell_label, &job.assignments);
+    let section = job.scenario.clone();
+    for ep in chosen {
+        if let Some((fig, stem, caption)) = episode_figure(job, &ctrl, ep, prefix) {
+            figs.push(save(&fig, fig_dir, &stem, &section, &caption, opts.png).map_err(io)?);
         }
     }
-    // Error distributions per scenario.
+    let n_sensors = job.steps.first().map_or(0, |s| s.hits.len());
+    if n_sensors > 0 {
+        let best = cands
+            .iter()
+            .map(|e| {
+                let n: usize = steps_of(&with_v, e.episode)
+                    .iter()
+                    .map(|s| s.hits.iter().flatten().count())
+                    .sum();
+                (n, std::cmp::Reverse(e.episode), e)
+            })
+            .max_by_key(|x| (x.0, x.1));
+        if let Some((n, _, info)) = best.filter(|b| b.0 > 0) {
+            let steps = steps_of(&with_v, info.episode);
+            let fig = cloud_figure(
+                job,
+                &ctrl,
+                &cell,
+                info,
+                &steps,
+                outlines.get(&info.episode).copied(),
+            );
+            let stem = format!(
+                "{prefix}{}-{}-cloud-ep{}",
+                slug(&job.scenario),
+                slug(&job.cell),
+                info.episode
+            );
+            let caption = format!(
+                "{}: obstacle points reported by each of the {n_sensors} head sensors in episode {} ({n} valid readings), over the TCP path and the true outline.",
+                job.scenario, info.episode
+            );
+            figs.push(save(&fig, fig_dir, &stem, &section, &caption, opts.png).map_err(io)?);
+        }
+    }
+    Ok(figs)
+}
+
+/// Of the candidate episodes (sorted by how long Agent#1 acted, longest first), the first `n`
+/// and the first with contact.
+fn chosen_episodes(cands: &[&EpisodeInfo], n: usize) -> Vec<usize> {
+    let mut chosen: Vec<usize> = cands.iter().take(n).map(|e| e.episode).collect();
+    if let Some(c) = cands
+        .iter()
+        .filter(|e| e.collision)
+        .min_by_key(|e| e.episode)
+    {
+        if !chosen.contains(&c.episode) {
+            chosen.push(c.episode);
+        }
+    }
+    chosen
+}
+
+/// The sensor head's point cloud of episode `info` (its `steps`) of `job`.
+fn cloud_figure(
+    job: &JobData,
+    ctrl: &str,
+    cell: &str,
+    info: &EpisodeInfo,
+    steps: &[&StepRec],
+    outlines: Option<&Vec<ObstacleOutline>>,
+) -> CloudFigure {
+    let n_sensors = job.steps.first().map_or(0, |s| s.hits.len());
+    let hits = (0..n_sensors)
+        .map(|i| {
+            steps
+                .iter()
+                .filter_map(|s| s.hits.get(i).copied().flatten())
+                .map(|p| (p[0] * 1e3, p[1] * 1e3))
+                .collect()
+        })
+        .collect();
+    CloudFigure {
+        title: format!(
+            "{} · {}episode {} · sensor head",
+            job.scenario,
+            if cell.is_empty() {
+                String::new()
+            } else {
+                format!("{cell} · ")
+            },
+            info.episode
+        ),
+        controller: ctrl.to_string(),
+        path: path_of(steps, info.start_m),
+        hits,
+        obstacles: outlines
+            .map(|o| obstacle_draws(o, steps))
+            .unwrap_or_default(),
+        goal_mm: info.goal_m.map(|v| v * 1e3),
+    }
+}
+
+/// The distribution of the final error per scenario: one box per cell, controller and
+/// variant.
+fn error_figures(
+    jobs: &[JobData],
+    fig_dir: &Path,
+    prefix: &str,
+    opts: FigureOptions,
+) -> Result<Vec<Figure>, ReportError> {
+    let mut figs = Vec::new();
     let mut by_scenario: BTreeMap<&str, GroupErrors> = BTreeMap::new();
     let mut cell_of: BTreeMap<String, String> = BTreeMap::new();
-    for job in &jobs {
+    for job in jobs {
         cell_of.insert(
             job.cell_label.clone(),
             cell_title(&job.cell, &job.cell_label, &job.assignments),
@@ -338,9 +388,17 @@ pub fn figures_for_run(
         );
         figs.push(save(&fig, fig_dir, &stem, scenario, &caption, opts.png).map_err(io)?);
     }
-    figs.extend(leaderboard_figures(stats, fig_dir, prefix, opts)?);
-    figs.extend(sweep_figures(stats, records, fig_dir, prefix, opts)?);
-    // Learning curves.
+    Ok(figs)
+}
+
+/// Learning curves per (scenario, cell): every agent's reward and final distance.
+fn curve_figures(
+    run_dir: &Path,
+    fig_dir: &Path,
+    prefix: &str,
+    opts: FigureOptions,
+) -> Result<Vec<Figure>, ReportError> {
+    let mut figs = Vec::new();
     let mut curves: BTreeMap<(String, String), Vec<AgentCurves>> = BTreeMap::new();
     for ((scenario, cell, agent), seeds) in read_train_curves(run_dir)? {
         curves

@@ -94,129 +94,146 @@ impl Plot for History<'_> {
         } else {
             (root.clone(), None)
         };
-        let n = f.trials.iter().map(|t| t.number).max().unwrap_or(0) as f64;
-        let yr = f.value_range();
-        let floor = yr.start;
-        let mut chart = ChartBuilder::on(&left)
-            .caption(
-                "objective per trial, and the best so far",
-                (FONT, CAPTION_PX),
-            )
-            .margin(12)
-            .x_label_area_size(45)
-            .y_label_area_size(80)
-            .build_cartesian_2d(-0.5..n + 0.5, yr)
-            .map_err(err)?;
-        chart
-            .configure_mesh()
-            .x_desc("trial")
-            .y_desc(f.objective.as_str())
-            .x_label_formatter(&|x| format!("{x:.0}"))
-            .label_style((FONT, LABEL_PX))
-            .axis_desc_style((FONT, LABEL_PX))
-            .light_line_style(WHITE.mix(0.0))
-            .draw()
-            .map_err(err)?;
-        let (done, pruned) = (OKABE_ITO[3], OKABE_ITO[4]);
-        let complete: Vec<&TrialPoint> = f
-            .trials
-            .iter()
-            .filter(|t| t.mark == TrialMark::Complete)
-            .collect();
-        let mut best = Vec::new();
-        for t in &complete {
-            let b = match best.last() {
-                Some(&(_, b)) if (f.maximize && b >= t.value) || (!f.maximize && b <= t.value) => b,
-                _ => t.value,
-            };
-            best.push((t.number as f64, b));
+        history_values(f, &left)?;
+        match right {
+            Some(right) => history_steps(f, &right),
+            None => Ok(()),
         }
-        if let Some(&(_, b)) = best.last() {
-            best.push((n + 0.5, b));
-        }
-        chart
-            .draw_series(LineSeries::new(best, BLACK.stroke_width(2)))
-            .map_err(err)?
-            .label("best complete trial so far")
-            .legend(|(x, y)| PathElement::new([(x - 10, y), (x + 10, y)], BLACK.stroke_width(2)));
+    }
+}
+
+/// The objective of each trial against its number, with the best so far.
+fn history_values<DB: DrawingBackend>(
+    f: &StudyFigure,
+    left: &DrawingArea<DB, Shift>,
+) -> Result<(), String> {
+    let n = f.trials.iter().map(|t| t.number).max().unwrap_or(0) as f64;
+    let yr = f.value_range();
+    let floor = yr.start;
+    let mut chart = ChartBuilder::on(left)
+        .caption(
+            "objective per trial, and the best so far",
+            (FONT, CAPTION_PX),
+        )
+        .margin(12)
+        .x_label_area_size(45)
+        .y_label_area_size(80)
+        .build_cartesian_2d(-0.5..n + 0.5, yr)
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .x_desc("trial")
+        .y_desc(f.objective.as_str())
+        .x_label_formatter(&|x| format!("{x:.0}"))
+        .label_style((FONT, LABEL_PX))
+        .axis_desc_style((FONT, LABEL_PX))
+        .light_line_style(WHITE.mix(0.0))
+        .draw()
+        .map_err(err)?;
+    let (done, pruned) = (OKABE_ITO[3], OKABE_ITO[4]);
+    let complete: Vec<&TrialPoint> = f
+        .trials
+        .iter()
+        .filter(|t| t.mark == TrialMark::Complete)
+        .collect();
+    let mut best = Vec::new();
+    for t in &complete {
+        let b = match best.last() {
+            Some(&(_, b)) if (f.maximize && b >= t.value) || (!f.maximize && b <= t.value) => b,
+            _ => t.value,
+        };
+        best.push((t.number as f64, b));
+    }
+    if let Some(&(_, b)) = best.last() {
+        best.push((n + 0.5, b));
+    }
+    chart
+        .draw_series(LineSeries::new(best, BLACK.stroke_width(2)))
+        .map_err(err)?
+        .label("best complete trial so far")
+        .legend(|(x, y)| PathElement::new([(x - 10, y), (x + 10, y)], BLACK.stroke_width(2)));
+    chart
+        .draw_series(
+            complete
+                .iter()
+                .map(|t| Circle::new((t.number as f64, t.value), 5, done.filled())),
+        )
+        .map_err(err)?
+        .label("complete")
+        .legend(move |(x, y)| Circle::new((x, y), 5, done.filled()));
+    if f.trials.iter().any(|t| t.mark == TrialMark::Pruned) {
         chart
             .draw_series(
-                complete
+                f.trials
                     .iter()
-                    .map(|t| Circle::new((t.number as f64, t.value), 5, done.filled())),
+                    .filter(|t| t.mark == TrialMark::Pruned)
+                    .map(|t| Cross::new((t.number as f64, floor), 6, pruned.stroke_width(2))),
             )
             .map_err(err)?
-            .label("complete")
-            .legend(move |(x, y)| Circle::new((x, y), 5, done.filled()));
-        if f.trials.iter().any(|t| t.mark == TrialMark::Pruned) {
-            chart
-                .draw_series(
-                    f.trials
-                        .iter()
-                        .filter(|t| t.mark == TrialMark::Pruned)
-                        .map(|t| Cross::new((t.number as f64, floor), 6, pruned.stroke_width(2))),
-                )
-                .map_err(err)?
-                .label("pruned (no objective)")
-                .legend(move |(x, y)| Cross::new((x, y), 6, pruned.stroke_width(2)));
-        }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::LowerRight)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK.mix(0.4))
-            .label_font((FONT, LABEL_PX))
-            .draw()
-            .map_err(err)?;
-        let Some(right) = right else {
-            return Ok(());
-        };
-        let steps = f
-            .trials
-            .iter()
-            .flat_map(|t| t.intermediate.iter().map(|p| p.0 as f64));
-        let vals = f
-            .trials
-            .iter()
-            .flat_map(|t| t.intermediate.iter().map(|p| p.1));
-        let mut chart = ChartBuilder::on(&right)
-            .caption(
-                "intermediate values during training (the pruner's input)",
-                (FONT, CAPTION_PX),
-            )
-            .margin(12)
-            .x_label_area_size(45)
-            .y_label_area_size(80)
-            .build_cartesian_2d(padded(steps, 1.0), padded(vals, 1e-3))
-            .map_err(err)?;
-        chart
-            .configure_mesh()
-            .x_desc("training step")
-            .y_desc(f.intermediate.as_deref().unwrap_or("intermediate value"))
-            .label_style((FONT, LABEL_PX))
-            .axis_desc_style((FONT, LABEL_PX))
-            .light_line_style(WHITE.mix(0.0))
-            .draw()
-            .map_err(err)?;
-        for mark in [TrialMark::Pruned, TrialMark::Complete] {
-            let color = if mark == TrialMark::Complete {
-                done
-            } else {
-                pruned
-            };
-            for t in f.trials.iter().filter(|t| t.mark == mark) {
-                let pts: Vec<(f64, f64)> =
-                    t.intermediate.iter().map(|&(s, v)| (s as f64, v)).collect();
-                chart
-                    .draw_series(LineSeries::new(pts.clone(), color.mix(0.8).stroke_width(2)))
-                    .map_err(err)?;
-                chart
-                    .draw_series(pts.into_iter().map(|p| Circle::new(p, 3, color.filled())))
-                    .map_err(err)?;
-            }
-        }
-        Ok(())
+            .label("pruned (no objective)")
+            .legend(move |(x, y)| Cross::new((x, y), 6, pruned.stroke_width(2)));
     }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::LowerRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK.mix(0.4))
+        .label_font((FONT, LABEL_PX))
+        .draw()
+        .map_err(err)?;
+    Ok(())
+}
+
+/// The intermediate values each trial reported during training, the pruner's input.
+fn history_steps<DB: DrawingBackend>(
+    f: &StudyFigure,
+    right: &DrawingArea<DB, Shift>,
+) -> Result<(), String> {
+    let (done, pruned) = (OKABE_ITO[3], OKABE_ITO[4]);
+    let steps = f
+        .trials
+        .iter()
+        .flat_map(|t| t.intermediate.iter().map(|p| p.0 as f64));
+    let vals = f
+        .trials
+        .iter()
+        .flat_map(|t| t.intermediate.iter().map(|p| p.1));
+    let mut chart = ChartBuilder::on(right)
+        .caption(
+            "intermediate values during training (the pruner's input)",
+            (FONT, CAPTION_PX),
+        )
+        .margin(12)
+        .x_label_area_size(45)
+        .y_label_area_size(80)
+        .build_cartesian_2d(padded(steps, 1.0), padded(vals, 1e-3))
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .x_desc("training step")
+        .y_desc(f.intermediate.as_deref().unwrap_or("intermediate value"))
+        .label_style((FONT, LABEL_PX))
+        .axis_desc_style((FONT, LABEL_PX))
+        .light_line_style(WHITE.mix(0.0))
+        .draw()
+        .map_err(err)?;
+    for mark in [TrialMark::Pruned, TrialMark::Complete] {
+        let color = if mark == TrialMark::Complete {
+            done
+        } else {
+            pruned
+        };
+        for t in f.trials.iter().filter(|t| t.mark == mark) {
+            let pts: Vec<(f64, f64)> = t.intermediate.iter().map(|&(s, v)| (s as f64, v)).collect();
+            chart
+                .draw_series(LineSeries::new(pts.clone(), color.mix(0.8).stroke_width(2)))
+                .map_err(err)?;
+            chart
+                .draw_series(pts.into_iter().map(|p| Circle::new(p, 3, color.filled())))
+                .map_err(err)?;
+        }
+    }
+    Ok(())
 }
 
 impl Plot for Slices<'_> {

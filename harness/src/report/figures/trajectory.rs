@@ -85,7 +85,33 @@ impl Plot for TrajectoryFigure {
             .chain(self.without.iter().flatten())
             .collect();
         let max_t = all.iter().map(|p| p.t).max().unwrap_or(1).max(1);
-        // Common ranges, so both columns compare at a glance.
+        let (xr, yr, zr) = self.ranges(&all);
+        let columns: [Column<'_>; 2] = [
+            ("with obstacle", Some(&self.with), Some(self.e_mm.0)),
+            ("without obstacle", self.without.as_ref(), self.e_mm.1),
+        ];
+        for (col, column) in columns.iter().enumerate() {
+            self.top_view(&tops[col], col, column, (&xr, &yr))?;
+            // Per-axis rows.
+            for (k, (name, range)) in [("x", &xr), ("y", &yr), ("z", &zr)].iter().enumerate() {
+                let range = if k == 2 {
+                    (*range).clone()
+                } else {
+                    padded_axis(range, &all, k)
+                };
+                self.axis_row(&rows[k * 2 + col], (col, column.1), (k, name), range, max_t)?;
+            }
+        }
+        Ok(())
+    }
+}
+
+type Range = std::ops::Range<f64>;
+
+impl TrajectoryFigure {
+    /// The x, y and z ranges (mm) both columns share, so that they compare at a glance; x and
+    /// y at equal scale for the top view.
+    fn ranges(&self, all: &[&TrajPoint]) -> (Range, Range, Range) {
         let obstacle_x = self
             .obstacles
             .iter()
@@ -109,214 +135,229 @@ impl Plot for TrajectoryFigure {
         let yr = axis_range(1, &mut obstacle_y.clone().map(|v| v.clamp(-2000.0, 2000.0)));
         let zr = axis_range(2, &mut std::iter::empty());
         let (xr, yr) = equal_aspect(xr, yr, (700 - 90) as f64, (560 - 90) as f64);
-        let columns: [Column<'_>; 2] = [
-            ("with obstacle", Some(&self.with), Some(self.e_mm.0)),
-            ("without obstacle", self.without.as_ref(), self.e_mm.1),
-        ];
-        for (col, (label, points, e)) in columns.iter().enumerate() {
-            let with_obstacles = col == 0;
-            let caption = match (points, e) {
-                (Some(_), Some(e)) => format!("{label}: top view (final e = {e:.2} mm)"),
-                (Some(_), None) => format!("{label}: top view"),
-                (None, _) => format!("{label}: not in this run"),
-            };
-            let mut chart = ChartBuilder::on(&tops[col])
-                .caption(caption, (FONT, CAPTION_PX))
-                .margin(10)
-                .x_label_area_size(45)
-                .y_label_area_size(70)
-                .build_cartesian_2d(xr.clone(), yr.clone())
-                .map_err(err)?;
+        (xr, yr, zr)
+    }
+
+    /// The top view of column `col` (0: with obstacle) on `area`.
+    fn top_view<DB: DrawingBackend>(
+        &self,
+        area: &DrawingArea<DB, Shift>,
+        col: usize,
+        (label, points, e): &Column<'_>,
+        (xr, yr): (&Range, &Range),
+    ) -> Result<(), String> {
+        let with_obstacles = col == 0;
+        let caption = match (points, e) {
+            (Some(_), Some(e)) => format!("{label}: top view (final e = {e:.2} mm)"),
+            (Some(_), None) => format!("{label}: top view"),
+            (None, _) => format!("{label}: not in this run"),
+        };
+        let mut chart = ChartBuilder::on(area)
+            .caption(caption, (FONT, CAPTION_PX))
+            .margin(10)
+            .x_label_area_size(45)
+            .y_label_area_size(70)
+            .build_cartesian_2d(xr.clone(), yr.clone())
+            .map_err(err)?;
+        chart
+            .configure_mesh()
+            .x_desc("x (mm)")
+            .y_desc("y (mm)")
+            .x_label_formatter(&|v| format!("{v:.0}"))
+            .y_label_formatter(&|v| format!("{v:.0}"))
+            .label_style((FONT, LABEL_PX))
+            .axis_desc_style((FONT, LABEL_PX))
+            .light_line_style(WHITE.mix(0.0))
+            .draw()
+            .map_err(err)?;
+        if with_obstacles {
+            self.top_obstacles(&mut chart)?;
+        }
+        chart
+            .draw_series(DashedLineSeries::new(
+                [
+                    (self.start_mm[0], self.start_mm[1]),
+                    (self.goal_mm[0], self.goal_mm[1]),
+                ],
+                8,
+                6,
+                BLACK.mix(0.5).stroke_width(1),
+            ))
+            .map_err(err)?
+            .label("straight start–goal line")
+            .legend(|(x, y)| PathElement::new([(x - 10, y), (x + 10, y)], BLACK.mix(0.5)));
+        if let Some(points) = points {
+            draw_points(
+                &mut chart,
+                points,
+                &self.controller,
+                |p| (p.p_mm[0], p.p_mm[1]),
+                col == 0,
+            )?;
+        }
+        self.start_and_goal(&mut chart)?;
+        if col == 0 {
             chart
-                .configure_mesh()
-                .x_desc("x (mm)")
-                .y_desc("y (mm)")
-                .x_label_formatter(&|v| format!("{v:.0}"))
-                .y_label_formatter(&|v| format!("{v:.0}"))
-                .label_style((FONT, LABEL_PX))
-                .axis_desc_style((FONT, LABEL_PX))
-                .light_line_style(WHITE.mix(0.0))
+                .configure_series_labels()
+                .position(self.legend_corner(xr, yr))
+                .background_style(WHITE.mix(0.85))
+                .border_style(BLACK.mix(0.4))
+                .label_font((FONT, LABEL_PX))
                 .draw()
                 .map_err(err)?;
-            if with_obstacles {
-                for (i, o) in self.obstacles.iter().enumerate() {
-                    let name = format!("obstacle {} ({})", i + 1, o.kind);
-                    // Parts entirely above or below the heights the TCP visited (a person's
-                    // torso over the workspace) are drawn lighter: the path passes under them.
-                    let (zlo, zhi) = self
-                        .with
-                        .iter()
-                        .fold((f64::INFINITY, f64::NEG_INFINITY), |a, p| {
-                            (a.0.min(p.p_mm[2]), a.1.max(p.p_mm[2]))
+        }
+        Ok(())
+    }
+
+    /// The start as a circle and the goal as a cross, on the legend too.
+    fn start_and_goal<DB: DrawingBackend>(&self, chart: &mut Chart<'_, DB>) -> Result<(), String> {
+        chart
+            .draw_series(std::iter::once(Circle::new(
+                (self.start_mm[0], self.start_mm[1]),
+                7,
+                BLACK.stroke_width(2),
+            )))
+            .map_err(err)?
+            .label("start")
+            .legend(|(x, y)| Circle::new((x, y), 6, BLACK.stroke_width(2)));
+        chart
+            .draw_series(std::iter::once(Cross::new(
+                (self.goal_mm[0], self.goal_mm[1]),
+                8,
+                BLACK.stroke_width(3),
+            )))
+            .map_err(err)?
+            .label("goal")
+            .legend(|(x, y)| Cross::new((x, y), 6, BLACK.stroke_width(3)));
+        Ok(())
+    }
+
+    /// The obstacles in the top view: their footprints at the end, their outlines on entering.
+    fn top_obstacles<DB: DrawingBackend>(&self, chart: &mut Chart<'_, DB>) -> Result<(), String> {
+        for (i, o) in self.obstacles.iter().enumerate() {
+            let name = format!("obstacle {} ({})", i + 1, o.kind);
+            // Parts entirely above or below the heights the TCP visited (a person's
+            // torso over the workspace) are drawn lighter: the path passes under them.
+            let (zlo, zhi) = self
+                .with
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |a, p| {
+                    (a.0.min(p.p_mm[2]), a.1.max(p.p_mm[2]))
+                });
+            let s = chart
+                .draw_series(o.end_xy.iter().enumerate().map(|(k, part)| {
+                    let (lo, hi) = o.part_z.get(k).copied().unwrap_or((zlo, zhi));
+                    let alpha = if hi < zlo || lo > zhi { 0.12 } else { 0.45 };
+                    Polygon::new(part.clone(), OBSTACLE.mix(alpha).filled())
+                }))
+                .map_err(err)?;
+            if !o.end_xy.is_empty() {
+                s.label(name).legend(|(x, y)| {
+                    Rectangle::new(
+                        [(x - 6, y - 6), (x + 6, y + 6)],
+                        OBSTACLE.mix(0.45).filled(),
+                    )
+                });
+            }
+            for (k, part) in o.start_xy.iter().flatten().enumerate() {
+                let mut ring = part.clone();
+                ring.extend(part.first().copied());
+                let s = chart
+                    .draw_series(DashedLineSeries::new(ring, 6, 4, OBSTACLE.stroke_width(1)))
+                    .map_err(err)?;
+                if k == 0 {
+                    s.label(format!("obstacle {} on entering", i + 1))
+                        .legend(|(x, y)| {
+                            PathElement::new([(x - 10, y), (x + 10, y)], OBSTACLE.stroke_width(1))
                         });
-                    let s = chart
-                        .draw_series(o.end_xy.iter().enumerate().map(|(k, part)| {
-                            let (lo, hi) = o.part_z.get(k).copied().unwrap_or((zlo, zhi));
-                            let alpha = if hi < zlo || lo > zhi { 0.12 } else { 0.45 };
-                            Polygon::new(part.clone(), OBSTACLE.mix(alpha).filled())
-                        }))
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The quadrant of the top view with the fewest path points (start and goal count ten),
+    /// where the legend goes.
+    fn legend_corner(&self, xr: &Range, yr: &Range) -> SeriesLabelPosition {
+        let (mx, my) = ((xr.start + xr.end) / 2.0, (yr.start + yr.end) / 2.0);
+        let count = |left: bool, upper: bool| {
+            self.with
+                .iter()
+                .filter(|p| (p.p_mm[0] < mx) == left && (p.p_mm[1] > my) == upper)
+                .count()
+                + usize::from((self.start_mm[0] < mx) == left && (self.start_mm[1] > my) == upper)
+                    * 10
+                + usize::from((self.goal_mm[0] < mx) == left && (self.goal_mm[1] > my) == upper)
+                    * 10
+        };
+        let corners = [
+            (count(true, true), SeriesLabelPosition::UpperLeft),
+            (count(false, true), SeriesLabelPosition::UpperRight),
+            (count(true, false), SeriesLabelPosition::LowerLeft),
+            (count(false, false), SeriesLabelPosition::LowerRight),
+        ];
+        corners
+            .into_iter()
+            .min_by_key(|c| c.0)
+            .map_or(SeriesLabelPosition::UpperLeft, |c| c.1)
+    }
+
+    /// The plot of axis `k` (`name`) against the step for column `col` on `area`.
+    fn axis_row<DB: DrawingBackend>(
+        &self,
+        area: &DrawingArea<DB, Shift>,
+        (col, points): (usize, Option<&Vec<TrajPoint>>),
+        (k, name): (usize, &str),
+        range: Range,
+        max_t: u32,
+    ) -> Result<(), String> {
+        let with_obstacles = col == 0;
+        let mut chart = ChartBuilder::on(area)
+            .margin(10)
+            .x_label_area_size(40)
+            .y_label_area_size(70)
+            .build_cartesian_2d(0f64..f64::from(max_t), range)
+            .map_err(err)?;
+        chart
+            .configure_mesh()
+            .x_desc("step")
+            .y_desc(format!("{name} (mm)"))
+            .x_label_formatter(&|v| format!("{v:.0}"))
+            .y_label_formatter(&|v| format!("{v:.0}"))
+            .label_style((FONT, LABEL_PX))
+            .axis_desc_style((FONT, LABEL_PX))
+            .light_line_style(WHITE.mix(0.0))
+            .draw()
+            .map_err(err)?;
+        if with_obstacles {
+            for o in &self.obstacles {
+                if let Some(t0) = o.first_step {
+                    let (lo, hi) = o.extent[k];
+                    chart
+                        .draw_series(std::iter::once(Rectangle::new(
+                            [(f64::from(t0), lo), (f64::from(max_t), hi)],
+                            OBSTACLE.mix(0.25).filled(),
+                        )))
                         .map_err(err)?;
-                    if !o.end_xy.is_empty() {
-                        s.label(name).legend(|(x, y)| {
-                            Rectangle::new(
-                                [(x - 6, y - 6), (x + 6, y + 6)],
-                                OBSTACLE.mix(0.45).filled(),
-                            )
-                        });
-                    }
-                    for (k, part) in o.start_xy.iter().flatten().enumerate() {
-                        let mut ring = part.clone();
-                        ring.extend(part.first().copied());
-                        let s = chart
-                            .draw_series(DashedLineSeries::new(
-                                ring,
-                                6,
-                                4,
-                                OBSTACLE.stroke_width(1),
-                            ))
-                            .map_err(err)?;
-                        if k == 0 {
-                            s.label(format!("obstacle {} on entering", i + 1))
-                                .legend(|(x, y)| {
-                                    PathElement::new(
-                                        [(x - 10, y), (x + 10, y)],
-                                        OBSTACLE.stroke_width(1),
-                                    )
-                                });
-                        }
-                    }
                 }
             }
-            chart
-                .draw_series(DashedLineSeries::new(
-                    [
-                        (self.start_mm[0], self.start_mm[1]),
-                        (self.goal_mm[0], self.goal_mm[1]),
-                    ],
-                    8,
-                    6,
-                    BLACK.mix(0.5).stroke_width(1),
-                ))
-                .map_err(err)?
-                .label("straight start–goal line")
-                .legend(|(x, y)| PathElement::new([(x - 10, y), (x + 10, y)], BLACK.mix(0.5)));
-            if let Some(points) = points {
-                draw_points(
-                    &mut chart,
-                    points,
-                    &self.controller,
-                    |p| (p.p_mm[0], p.p_mm[1]),
-                    col == 0,
-                )?;
-            }
-            chart
-                .draw_series(std::iter::once(Circle::new(
-                    (self.start_mm[0], self.start_mm[1]),
-                    7,
-                    BLACK.stroke_width(2),
-                )))
-                .map_err(err)?
-                .label("start")
-                .legend(|(x, y)| Circle::new((x, y), 6, BLACK.stroke_width(2)));
-            chart
-                .draw_series(std::iter::once(Cross::new(
-                    (self.goal_mm[0], self.goal_mm[1]),
-                    8,
-                    BLACK.stroke_width(3),
-                )))
-                .map_err(err)?
-                .label("goal")
-                .legend(|(x, y)| Cross::new((x, y), 6, BLACK.stroke_width(3)));
-            if col == 0 {
-                // The legend goes into the quadrant with the fewest path points.
-                let (mx, my) = ((xr.start + xr.end) / 2.0, (yr.start + yr.end) / 2.0);
-                let count = |left: bool, upper: bool| {
-                    self.with
-                        .iter()
-                        .filter(|p| (p.p_mm[0] < mx) == left && (p.p_mm[1] > my) == upper)
-                        .count()
-                        + usize::from(
-                            (self.start_mm[0] < mx) == left && (self.start_mm[1] > my) == upper,
-                        ) * 10
-                        + usize::from(
-                            (self.goal_mm[0] < mx) == left && (self.goal_mm[1] > my) == upper,
-                        ) * 10
-                };
-                let corners = [
-                    (count(true, true), SeriesLabelPosition::UpperLeft),
-                    (count(false, true), SeriesLabelPosition::UpperRight),
-                    (count(true, false), SeriesLabelPosition::LowerLeft),
-                    (count(false, false), SeriesLabelPosition::LowerRight),
-                ];
-                let pos = corners
-                    .into_iter()
-                    .min_by_key(|c| c.0)
-                    .map_or(SeriesLabelPosition::UpperLeft, |c| c.1);
-                chart
-                    .configure_series_labels()
-                    .position(pos)
-                    .background_style(WHITE.mix(0.85))
-                    .border_style(BLACK.mix(0.4))
-                    .label_font((FONT, LABEL_PX))
-                    .draw()
-                    .map_err(err)?;
-            }
-            // Per-axis rows.
-            for (k, (name, range)) in [("x", &xr), ("y", &yr), ("z", &zr)].iter().enumerate() {
-                let area = &rows[k * 2 + col];
-                let range = if k == 2 {
-                    (*range).clone()
-                } else {
-                    padded_axis(range, &all, k)
-                };
-                let mut chart = ChartBuilder::on(area)
-                    .margin(10)
-                    .x_label_area_size(40)
-                    .y_label_area_size(70)
-                    .build_cartesian_2d(0f64..f64::from(max_t), range)
-                    .map_err(err)?;
-                chart
-                    .configure_mesh()
-                    .x_desc("step")
-                    .y_desc(format!("{name} (mm)"))
-                    .x_label_formatter(&|v| format!("{v:.0}"))
-                    .y_label_formatter(&|v| format!("{v:.0}"))
-                    .label_style((FONT, LABEL_PX))
-                    .axis_desc_style((FONT, LABEL_PX))
-                    .light_line_style(WHITE.mix(0.0))
-                    .draw()
-                    .map_err(err)?;
-                if with_obstacles {
-                    for o in &self.obstacles {
-                        if let Some(t0) = o.first_step {
-                            let (lo, hi) = o.extent[k];
-                            chart
-                                .draw_series(std::iter::once(Rectangle::new(
-                                    [(f64::from(t0), lo), (f64::from(max_t), hi)],
-                                    OBSTACLE.mix(0.25).filled(),
-                                )))
-                                .map_err(err)?;
-                        }
-                    }
-                }
-                chart
-                    .draw_series(DashedLineSeries::new(
-                        [(0.0, self.goal_mm[k]), (f64::from(max_t), self.goal_mm[k])],
-                        8,
-                        6,
-                        BLACK.mix(0.6).stroke_width(1),
-                    ))
-                    .map_err(err)?;
-                if let Some(points) = points {
-                    draw_points(
-                        &mut chart,
-                        points,
-                        &self.controller,
-                        |p| (f64::from(p.t), p.p_mm[k]),
-                        false,
-                    )?;
-                }
-            }
+        }
+        chart
+            .draw_series(DashedLineSeries::new(
+                [(0.0, self.goal_mm[k]), (f64::from(max_t), self.goal_mm[k])],
+                8,
+                6,
+                BLACK.mix(0.6).stroke_width(1),
+            ))
+            .map_err(err)?;
+        if let Some(points) = points {
+            draw_points(
+                &mut chart,
+                points,
+                &self.controller,
+                |p| (f64::from(p.t), p.p_mm[k]),
+                false,
+            )?;
         }
         Ok(())
     }
@@ -348,7 +389,8 @@ pub fn equal_aspect(
     }
 }
 
-type Chart<'a, DB> = ChartContext<
+/// A chart with f64 axes, as every figure here draws.
+pub(super) type Chart<'a, DB> = ChartContext<
     'a,
     DB,
     Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,

@@ -12,7 +12,8 @@
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
-use super::{hash_hex, Job};
+use super::plan::hash_hex;
+use super::Job;
 use crate::results::io::{read_frame, read_json, write_atomic};
 use crate::results::plan::{PlanFile, PlannedJob, PLAN_FILE};
 use crate::results::record::{JobRecord, JobState};
@@ -316,7 +317,7 @@ fn same_results(a: &Path, b: &Path, job: &PlannedJob) -> Result<(), String> {
         .strip_prefix("job-train-")
         .and_then(|r| r.strip_suffix(".json"))
         .ok_or_else(|| format!("unknown job record {}", job.record))?;
-    let file = format!("agent-{agent}.safetensors");
+    let file = crate::results::layout::checkpoint_file(agent);
     let nets = |d: &Path| {
         agents::checkpoint::load(&d.join(&file))
             .map(|(_, n)| n)

@@ -142,15 +142,8 @@ impl MelfaConfig {
     /// Checks the values; the error names the field.
     pub fn validate(&self) -> Result<(), ConfigError> {
         let pos = |field: &str, v: f64| {
-            if v > 0.0 && v.is_finite() {
-                Ok(())
-            } else {
-                Err(ConfigError::new(
-                    format!("backend.melfa.{field}"),
-                    "a positive finite number",
-                    v,
-                ))
-            }
+            crate::sim::check::positive(v)
+                .map_err(|e| ConfigError::new(format!("backend.melfa.{field}"), e, v))
         };
         pos("period_s", self.period_s)?;
         pos("recv_timeout_s", self.recv_timeout_s)?;

@@ -6,6 +6,7 @@ pub mod robot;
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 
+use crate::sim::check;
 use crate::sim::obstacle::ShapeSpec;
 use crate::sim::physics::PhysicsConfig;
 use crate::sim::robot::IkOptions;
@@ -718,6 +719,21 @@ impl Default for EnvConfig {
     }
 }
 
+/// `Ok` when `v` is a positive finite number, else an error naming `field`.
+fn positive(field: &str, v: f64) -> Result<(), ConfigError> {
+    check::positive(v).map_err(|expected| ConfigError::new(field, expected, v))
+}
+
+/// `Ok` when `v` is a probability in [0, 1], else an error naming `field`.
+fn probability(field: &str, v: f64) -> Result<(), ConfigError> {
+    check::probability(v).map_err(|expected| ConfigError::new(field, expected, v))
+}
+
+/// `Ok` when `v` is a non-negative finite number, else an error naming `field`.
+fn non_negative(field: &str, v: f64) -> Result<(), ConfigError> {
+    check::non_negative(v).map_err(|expected| ConfigError::new(field, expected, v))
+}
+
 impl EnvConfig {
     /// The paper's setting (the defaults).
     pub fn paper() -> Self {
@@ -726,31 +742,17 @@ impl EnvConfig {
 
     /// Checks every numeric field; the error names the field.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        let pos = |field: &str, v: f64| {
-            if v > 0.0 && v.is_finite() {
-                Ok(())
-            } else {
-                Err(ConfigError::new(field, "a positive finite number", v))
-            }
-        };
-        let prob = |field: &str, v: f64| {
-            if (0.0..=1.0).contains(&v) {
-                Ok(())
-            } else {
-                Err(ConfigError::new(field, "a probability in [0, 1]", v))
-            }
-        };
-        let nonneg = |field: &str, v: f64| {
-            if v >= 0.0 && v.is_finite() {
-                Ok(())
-            } else {
-                Err(ConfigError::new(field, "a non-negative finite number", v))
-            }
-        };
+        self.validate_control()?;
+        self.validate_robot()?;
+        self.validate_episode()?;
+        self.validate_reward_and_rest()
+    }
+
+    fn validate_control(&self) -> Result<(), ConfigError> {
         let c = &self.control;
-        pos("control.max_step_m", c.max_step_m)?;
-        pos("control.control_dt_s", c.control_dt_s)?;
-        pos("control.physics.dt_s", c.physics.dt_s)?;
+        positive("control.max_step_m", c.max_step_m)?;
+        positive("control.control_dt_s", c.control_dt_s)?;
+        positive("control.physics.dt_s", c.physics.dt_s)?;
         if c.physics.dt_s > c.control_dt_s {
             return Err(ConfigError::new(
                 "control.physics.dt_s",
@@ -758,9 +760,13 @@ impl EnvConfig {
                 c.physics.dt_s,
             ));
         }
-        pos("control.physics.stiffness", c.physics.stiffness)?;
-        nonneg("control.physics.damping", c.physics.damping)?;
-        nonneg("control.physics.gravity_mps2", c.physics.gravity_mps2)?;
+        positive("control.physics.stiffness", c.physics.stiffness)?;
+        non_negative("control.physics.damping", c.physics.damping)?;
+        non_negative("control.physics.gravity_mps2", c.physics.gravity_mps2)?;
+        Ok(())
+    }
+
+    fn validate_robot(&self) -> Result<(), ConfigError> {
         let r = &self.robot;
         if !(r.speed_scale > 0.0 && r.speed_scale <= 1.0) {
             return Err(ConfigError::new(
@@ -790,24 +796,28 @@ impl EnvConfig {
         if r.ik.max_iters == 0 {
             return Err(ConfigError::new("robot.ik.max_iters", "at least 1", 0));
         }
-        pos("robot.ik.tol_pos_m", r.ik.tol_pos_m)?;
-        pos("robot.ik.tol_rot_rad", r.ik.tol_rot_rad)?;
-        nonneg("robot.ik.damping", r.ik.damping)?;
-        nonneg("robot.ik.rot_weight_m", r.ik.rot_weight_m)?;
-        nonneg("observation.head_memory_s", self.observation.head_memory_s)?;
+        positive("robot.ik.tol_pos_m", r.ik.tol_pos_m)?;
+        positive("robot.ik.tol_rot_rad", r.ik.tol_rot_rad)?;
+        non_negative("robot.ik.damping", r.ik.damping)?;
+        non_negative("robot.ik.rot_weight_m", r.ik.rot_weight_m)?;
+        non_negative("observation.head_memory_s", self.observation.head_memory_s)?;
+        Ok(())
+    }
+
+    fn validate_episode(&self) -> Result<(), ConfigError> {
         let e = &self.episode;
         if e.max_steps == 0 {
             return Err(ConfigError::new("episode.max_steps", "at least 1", 0));
         }
-        prob("episode.p_obs", e.p_obs)?;
-        prob("episode.p_gptp", e.p_gptp)?;
+        probability("episode.p_obs", e.p_obs)?;
+        probability("episode.p_gptp", e.p_gptp)?;
         e.workspace.validate("episode.workspace", false)?;
         e.obstacle_region
             .validate("episode.obstacle_region", true)?;
-        nonneg("episode.goal_margin_m", e.goal_margin_m)?;
-        nonneg("episode.goal_link_margin_m", e.goal_link_margin_m)?;
-        nonneg("episode.appear_clearance_m", e.appear_clearance_m)?;
-        nonneg("episode.start_margin_m", e.start_margin_m)?;
+        non_negative("episode.goal_margin_m", e.goal_margin_m)?;
+        non_negative("episode.goal_link_margin_m", e.goal_link_margin_m)?;
+        non_negative("episode.appear_clearance_m", e.appear_clearance_m)?;
+        non_negative("episode.start_margin_m", e.start_margin_m)?;
         if e.max_draws == 0 {
             return Err(ConfigError::new("episode.max_draws", "at least 1", 0));
         }
@@ -843,7 +853,7 @@ impl EnvConfig {
                 .validate(&format!("{f}.shape"))
                 .map_err(|s| ConfigError::new(s.field, s.expected, s.found))?;
             x.region.validate(&format!("{f}.region"), true)?;
-            nonneg(&format!("{f}.min_gap_m"), x.min_gap_m)?;
+            non_negative(&format!("{f}.min_gap_m"), x.min_gap_m)?;
         }
         if e.p_obs > 0.0 {
             // The obstacle must be able to matter: the region swept by its reference point,
@@ -864,17 +874,21 @@ impl EnvConfig {
                 ));
             }
         }
+        Ok(())
+    }
+
+    fn validate_reward_and_rest(&self) -> Result<(), ConfigError> {
         let w = &self.reward;
-        nonneg("reward.w_obs", w.w_obs)?;
-        nonneg("reward.d_robs_m", w.d_robs_m)?;
-        pos("reward.log_eps_m", w.log_eps_m)?;
-        nonneg("reward.w_dtr", w.w_dtr)?;
-        nonneg("reward.w_contact", w.w_contact)?;
-        nonneg("reward.approach_lead_s", w.approach_lead_s)?;
+        non_negative("reward.w_obs", w.w_obs)?;
+        non_negative("reward.d_robs_m", w.d_robs_m)?;
+        positive("reward.log_eps_m", w.log_eps_m)?;
+        non_negative("reward.w_dtr", w.w_dtr)?;
+        non_negative("reward.w_contact", w.w_contact)?;
+        non_negative("reward.approach_lead_s", w.approach_lead_s)?;
         if let Some(s) = self.termination.success_m {
-            pos("termination.success_m", s)?;
+            positive("termination.success_m", s)?;
         }
-        pos("absent_distance_m", self.absent_distance_m)?;
+        positive("absent_distance_m", self.absent_distance_m)?;
         self.sensor_head.validate().map_err(|e| {
             ConfigError::new(format!("sensor_head.{}", e.field), e.expected, e.found)
         })?;

@@ -183,6 +183,65 @@ fn every(n: u64, k: u64) -> bool {
     n > 0 && k % n == 0
 }
 
+impl State {
+    /// Takes packet `pkt` into the session: a NULL with count 0 opens one; the missed
+    /// cycles since the last packet count (paced mode). The packet's number in the session, or
+    /// `None` outside a session.
+    fn take(&mut self, pkt: &Packet, cfg: &EmulatorConfig, lg: &mut EmulatorLog) -> Option<u64> {
+        if pkt.command == mxt::CMD_NULL && pkt.ccount == 0 && !self.active {
+            self.active = true;
+            self.stopped = false;
+            self.k = 0;
+            self.tcount = 0;
+            self.last_rx = Instant::now();
+            lg.sessions += 1;
+        }
+        if !self.active {
+            return None;
+        }
+        self.k += 1;
+        if cfg.realtime {
+            // A cycle that passed without a packet counts as a missed communication.
+            let gap = self.last_rx.elapsed().as_secs_f64() / cfg.period_s;
+            if gap >= 2.0 {
+                self.tcount = self.tcount.wrapping_add((gap - 1.0) as u16);
+            }
+        }
+        self.last_rx = Instant::now();
+        Some(self.k)
+    }
+}
+
+/// Sleeps until one period (s) after `tick`, the controller's cycle; the next tick (now, when
+/// the cycle is already over).
+fn pace(tick: Instant, period_s: f64) -> Instant {
+    let next = tick + Duration::from_secs_f64(period_s);
+    let now = Instant::now();
+    if next > now {
+        std::thread::sleep(next - now);
+        next
+    } else {
+        now
+    }
+}
+
+/// Each joint's largest step in one cycle (rad) and the first-order filter's gain per cycle
+/// by which the actual joints follow the commanded ones.
+fn motion_limits(cfg: &EmulatorConfig) -> (Vec<f64>, f64) {
+    let step_lim = cfg
+        .model
+        .joints
+        .iter()
+        .map(|j| j.max_velocity * cfg.cycle_speed_fraction * cfg.period_s)
+        .collect();
+    let alpha = if cfg.filter_s > 0.0 {
+        1.0 - (-cfg.period_s / cfg.filter_s).exp()
+    } else {
+        1.0
+    };
+    (step_lim, alpha)
+}
+
 /// Serves until `stop` is set (used by [`Emulator`] and the CLI).
 pub fn serve(sock: &UdpSocket, cfg: &EmulatorConfig, stop: &AtomicBool, log: &Mutex<EmulatorLog>) {
     let model = &cfg.model;
@@ -196,16 +255,7 @@ pub fn serve(sock: &UdpSocket, cfg: &EmulatorConfig, stop: &AtomicBool, log: &Mu
         tcount: 0,
         last_rx: Instant::now(),
     };
-    let step_lim: Vec<f64> = model
-        .joints
-        .iter()
-        .map(|j| j.max_velocity * cfg.cycle_speed_fraction * cfg.period_s)
-        .collect();
-    let alpha = if cfg.filter_s > 0.0 {
-        1.0 - (-cfg.period_s / cfg.filter_s).exp()
-    } else {
-        1.0
-    };
+    let (step_lim, alpha) = motion_limits(cfg);
     let mut buf = [0u8; 2048];
     let mut next_tick = Instant::now();
     loop {
@@ -224,69 +274,16 @@ pub fn serve(sock: &UdpSocket, cfg: &EmulatorConfig, stop: &AtomicBool, log: &Mu
                 continue;
             }
         };
-        if pkt.command == mxt::CMD_NULL && pkt.ccount == 0 && !st.active {
-            st.active = true;
-            st.stopped = false;
-            st.k = 0;
-            st.tcount = 0;
-            st.last_rx = Instant::now();
-            lg.sessions += 1;
-        }
-        if !st.active {
+        let Some(k) = st.take(&pkt, cfg, &mut lg) else {
             continue; // after END: silent until a new session starts
-        }
-        st.k += 1;
-        let k = st.k;
-        if cfg.realtime {
-            // A cycle that passed without a packet counts as a missed communication.
-            let gap = st.last_rx.elapsed().as_secs_f64() / cfg.period_s;
-            if gap >= 2.0 {
-                st.tcount = st.tcount.wrapping_add((gap - 1.0) as u16);
-            }
-        }
-        st.last_rx = Instant::now();
+        };
         match pkt.command {
             mxt::CMD_END => {
                 lg.ends += 1;
                 st.active = false;
             }
             mxt::CMD_MOVE if pkt.send_type == data_type::JOINT => {
-                lg.move_count += 1;
-                let j = pkt.dat.as_joints();
-                let q: Vec<f64> = j[..dof].iter().map(|&v| f64::from(v)).collect();
-                // Independent limit checks on what arrived (f32 on the wire: small slack).
-                const SLACK: f64 = 1e-5;
-                for (i, (v, jt)) in q.iter().zip(&model.joints).enumerate() {
-                    if !v.is_finite() || *v < jt.lower - SLACK || *v > jt.upper + SLACK {
-                        lg.violations
-                            .push(format!("packet {k}: joint {} = {v} outside limits", i + 1));
-                    }
-                    let d = (v - st.q_cmd[i]).abs();
-                    if d > step_lim[i] + SLACK {
-                        lg.violations.push(format!(
-                            "packet {k}: joint {} step {d:.6} rad > per-cycle limit {:.6}",
-                            i + 1,
-                            step_lim[i]
-                        ));
-                    }
-                }
-                let p: [f64; 3] = model.fk(&q).translation.vector.into();
-                let b = &cfg.safety_box;
-                if (0..3).any(|i| p[i] < b.min_m[i] - SLACK || p[i] > b.max_m[i] + SLACK) {
-                    lg.violations
-                        .push(format!("packet {k}: TCP {p:?} m outside the safety box"));
-                }
-                if cfg.keep_moves && lg.moves.len() < EmulatorLog::MAX_KEPT {
-                    lg.moves.push(Received {
-                        ccount: pkt.ccount,
-                        q: q.clone(),
-                    });
-                }
-                // Like the controller: the commanded joints move at most one cycle's step.
-                for i in 0..dof {
-                    let d = (q[i] - st.q_cmd[i]).clamp(-step_lim[i], step_lim[i]);
-                    st.q_cmd[i] += d;
-                }
+                on_move(&pkt, k, &mut st, cfg, &step_lim, &mut lg);
             }
             _ => lg.nulls += 1,
         }
@@ -311,13 +308,7 @@ pub fn serve(sock: &UdpSocket, cfg: &EmulatorConfig, stop: &AtomicBool, log: &Mu
         }
         drop(lg);
         if cfg.realtime {
-            next_tick += Duration::from_secs_f64(cfg.period_s);
-            let now = Instant::now();
-            if next_tick > now {
-                std::thread::sleep(next_tick - now);
-            } else {
-                next_tick = now;
-            }
+            next_tick = pace(next_tick, cfg.period_s);
         }
         if every(f.delay_every, k) && f.delay_s > 0.0 {
             std::thread::sleep(Duration::from_secs_f64(f.delay_s));
@@ -330,6 +321,57 @@ pub fn serve(sock: &UdpSocket, cfg: &EmulatorConfig, stop: &AtomicBool, log: &Mu
                 }
             }
         }
+    }
+}
+
+/// A joint move `pkt` (packet `k`): checked against the joint limits, the per-cycle step
+/// and the safety box on its own (violations go to the log), then followed as the controller
+/// does, at most one cycle's step per joint.
+fn on_move(
+    pkt: &Packet,
+    k: u64,
+    st: &mut State,
+    cfg: &EmulatorConfig,
+    step_lim: &[f64],
+    lg: &mut EmulatorLog,
+) {
+    let model = &cfg.model;
+    let dof = model.dof();
+    lg.move_count += 1;
+    let j = pkt.dat.as_joints();
+    let q: Vec<f64> = j[..dof].iter().map(|&v| f64::from(v)).collect();
+    // Independent limit checks on what arrived (f32 on the wire: small slack).
+    const SLACK: f64 = 1e-5;
+    for (i, (v, jt)) in q.iter().zip(&model.joints).enumerate() {
+        if !v.is_finite() || *v < jt.lower - SLACK || *v > jt.upper + SLACK {
+            lg.violations
+                .push(format!("packet {k}: joint {} = {v} outside limits", i + 1));
+        }
+        let d = (v - st.q_cmd[i]).abs();
+        if d > step_lim[i] + SLACK {
+            lg.violations.push(format!(
+                "packet {k}: joint {} step {d:.6} rad > per-cycle limit {:.6}",
+                i + 1,
+                step_lim[i]
+            ));
+        }
+    }
+    let p: [f64; 3] = model.fk(&q).translation.vector.into();
+    let b = &cfg.safety_box;
+    if (0..3).any(|i| p[i] < b.min_m[i] - SLACK || p[i] > b.max_m[i] + SLACK) {
+        lg.violations
+            .push(format!("packet {k}: TCP {p:?} m outside the safety box"));
+    }
+    if cfg.keep_moves && lg.moves.len() < EmulatorLog::MAX_KEPT {
+        lg.moves.push(Received {
+            ccount: pkt.ccount,
+            q: q.clone(),
+        });
+    }
+    // Like the controller: the commanded joints move at most one cycle's step.
+    for i in 0..dof {
+        let d = (q[i] - st.q_cmd[i]).clamp(-step_lim[i], step_lim[i]);
+        st.q_cmd[i] += d;
     }
 }
 

@@ -156,6 +156,141 @@ fn is_zero(x: &f32) -> bool {
     *x == 0.0
 }
 
+/// Checks where agent `i` (`a`) of the scenario file `file` comes from: a process or a
+/// checkpoint (not both), its ensemble and vote, its warm start.
+fn agent_sources_valid(file: &Path, i: usize, a: &AgentSpec) -> Result<(), ScenarioError> {
+    let err = |field: String, expected: &str, found: &dyn std::fmt::Display| {
+        Err(ScenarioError::new(file, field, expected, found))
+    };
+    match &a.process {
+        Some(_) if a.checkpoint.is_some() => {
+            return err(
+                format!("agents[{i}]"),
+                "either checkpoint or process, not both",
+                &"both",
+            )
+        }
+        Some(p) if p.is_empty() => {
+            return err(
+                format!("agents[{i}].process"),
+                "the policy's program and arguments, e.g. [\"python3\", \"policy.py\"]",
+                &"[]",
+            )
+        }
+        _ => {}
+    }
+    if let Some(c) = a.checkpoint_file(file) {
+        if !c.is_file() {
+            return err(
+                format!("agents[{i}].checkpoint"),
+                "an existing checkpoint file (relative to the scenario file)",
+                &c.display(),
+            );
+        }
+    }
+    if !a.ensemble.is_empty() && a.checkpoint.is_none() {
+        return err(
+            format!("agents[{i}].ensemble"),
+            "checkpoint set too (the ensemble's members act beside the checkpoint's actor)",
+            &format!("{:?}", a.ensemble),
+        );
+    }
+    if a.ensemble.is_empty() && a.ensemble_vote != EnsembleVote::Mean {
+        return err(
+            format!("agents[{i}].ensemble_vote"),
+            "an ensemble to vote (set ensemble, or leave ensemble_vote at \"mean\")",
+            &format!("{:?}", a.ensemble_vote),
+        );
+    }
+    let m = a.ensemble_vote_margin;
+    if !(m.is_finite() && m >= 0.0) || (m > 0.0 && a.ensemble_vote == EnsembleVote::Mean) {
+        return err(
+            format!("agents[{i}].ensemble_vote_margin"),
+            "a finite value ≥ 0, and above 0 only with a critic vote (ensemble_vote = \"critics_mean\" or \"critics_min\")",
+            &m,
+        );
+    }
+    for (j, c) in a.ensemble_files(file).iter().enumerate() {
+        if !c.is_file() {
+            return err(
+                format!("agents[{i}].ensemble[{j}]"),
+                "an existing checkpoint file (relative to the scenario file)",
+                &c.display(),
+            );
+        }
+    }
+    if let Some(w) = a.warm_start_file(file) {
+        if !a.is_trained() {
+            return err(
+                format!("agents[{i}].warm_start"),
+                "no warm start for an agent given by checkpoint or process (it is not trained)",
+                &w.display(),
+            );
+        }
+        if !w.is_file() {
+            return err(
+                format!("agents[{i}].warm_start"),
+                "an existing checkpoint file (relative to the scenario file)",
+                &w.display(),
+            );
+        }
+    }
+    Ok(())
+}
+
+/// Checks how agent `i` (`a`) of the scenario file `file` is trained: its training episodes
+/// and its `train` table.
+fn agent_training_valid(file: &Path, i: usize, a: &AgentSpec) -> Result<(), ScenarioError> {
+    let err = |field: String, expected: &str, found: &dyn std::fmt::Display| {
+        Err(ScenarioError::new(file, field, expected, found))
+    };
+    if let Err((field, expected)) = a.train_episodes.validate() {
+        return err(
+            format!("agents[{i}].train_episodes.{field}"),
+            expected,
+            &format!("{:?}", a.train_episodes),
+        );
+    }
+    for (j, m) in a.train_episodes.mix.iter().enumerate() {
+        let cfg = EnvConfig {
+            episode: m.episode.clone(),
+            ..a.env.clone()
+        };
+        cfg.validate().map_err(|e| {
+            ScenarioError::from_config(file, &format!("agents[{i}].train_episodes.mix[{j}]."), e)
+        })?;
+    }
+    let t = &a.train;
+    if t.total_steps == 0 {
+        return err(format!("agents[{i}].train.total_steps"), "at least 1", &0);
+    }
+    if t.batch_size == 0 || t.train_freq == 0 {
+        return err(
+            format!("agents[{i}].train"),
+            "batch_size and train_freq of at least 1",
+            &format!("{} and {}", t.batch_size, t.train_freq),
+        );
+    }
+    if !(0.0..=1.0).contains(&t.lr_final_share) {
+        return err(
+            format!("agents[{i}].train.lr_final_share"),
+            "a share in [0, 1]",
+            &t.lr_final_share,
+        );
+    }
+    if t.her.buffer_size <= a.env.episode.max_steps as usize {
+        return err(
+            format!("agents[{i}].train.her.buffer_size"),
+            &format!(
+                "more than env.episode.max_steps = {}",
+                a.env.episode.max_steps
+            ),
+            &t.her.buffer_size,
+        );
+    }
+    Ok(())
+}
+
 /// `path` as named in the scenario file `file`: absolute, or relative to the file's folder.
 fn relative_to(file: &Path, path: &Path) -> PathBuf {
     if path.is_absolute() {
@@ -909,79 +1044,7 @@ impl Scenario {
             a.env
                 .validate()
                 .map_err(|e| ScenarioError::from_config(file, &format!("agents[{i}].env."), e))?;
-            match &a.process {
-                Some(_) if a.checkpoint.is_some() => {
-                    return err(
-                        format!("agents[{i}]"),
-                        "either checkpoint or process, not both",
-                        &"both",
-                    )
-                }
-                Some(p) if p.is_empty() => {
-                    return err(
-                        format!("agents[{i}].process"),
-                        "the policy's program and arguments, e.g. [\"python3\", \"policy.py\"]",
-                        &"[]",
-                    )
-                }
-                _ => {}
-            }
-            if let Some(c) = a.checkpoint_file(file) {
-                if !c.is_file() {
-                    return err(
-                        format!("agents[{i}].checkpoint"),
-                        "an existing checkpoint file (relative to the scenario file)",
-                        &c.display(),
-                    );
-                }
-            }
-            if !a.ensemble.is_empty() && a.checkpoint.is_none() {
-                return err(
-                    format!("agents[{i}].ensemble"),
-                    "checkpoint set too (the ensemble's members act beside the checkpoint's actor)",
-                    &format!("{:?}", a.ensemble),
-                );
-            }
-            if a.ensemble.is_empty() && a.ensemble_vote != EnsembleVote::Mean {
-                return err(
-                    format!("agents[{i}].ensemble_vote"),
-                    "an ensemble to vote (set ensemble, or leave ensemble_vote at \"mean\")",
-                    &format!("{:?}", a.ensemble_vote),
-                );
-            }
-            let m = a.ensemble_vote_margin;
-            if !(m.is_finite() && m >= 0.0) || (m > 0.0 && a.ensemble_vote == EnsembleVote::Mean) {
-                return err(
-                    format!("agents[{i}].ensemble_vote_margin"),
-                    "a finite value ≥ 0, and above 0 only with a critic vote (ensemble_vote = \"critics_mean\" or \"critics_min\")",
-                    &m,
-                );
-            }
-            for (j, c) in a.ensemble_files(file).iter().enumerate() {
-                if !c.is_file() {
-                    return err(
-                        format!("agents[{i}].ensemble[{j}]"),
-                        "an existing checkpoint file (relative to the scenario file)",
-                        &c.display(),
-                    );
-                }
-            }
-            if let Some(w) = a.warm_start_file(file) {
-                if !a.is_trained() {
-                    return err(
-                        format!("agents[{i}].warm_start"),
-                        "no warm start for an agent given by checkpoint or process (it is not trained)",
-                        &w.display(),
-                    );
-                }
-                if !w.is_file() {
-                    return err(
-                        format!("agents[{i}].warm_start"),
-                        "an existing checkpoint file (relative to the scenario file)",
-                        &w.display(),
-                    );
-                }
-            }
+            agent_sources_valid(file, i, a)?;
             if a.env.observation != self.env.observation {
                 return err(
                     format!("agents[{i}].env.observation"),
@@ -989,54 +1052,7 @@ impl Scenario {
                     &format!("{:?}", a.env.observation),
                 );
             }
-            if let Err((field, expected)) = a.train_episodes.validate() {
-                return err(
-                    format!("agents[{i}].train_episodes.{field}"),
-                    expected,
-                    &format!("{:?}", a.train_episodes),
-                );
-            }
-            for (j, m) in a.train_episodes.mix.iter().enumerate() {
-                let cfg = EnvConfig {
-                    episode: m.episode.clone(),
-                    ..a.env.clone()
-                };
-                cfg.validate().map_err(|e| {
-                    ScenarioError::from_config(
-                        file,
-                        &format!("agents[{i}].train_episodes.mix[{j}]."),
-                        e,
-                    )
-                })?;
-            }
-            let t = &a.train;
-            if t.total_steps == 0 {
-                return err(format!("agents[{i}].train.total_steps"), "at least 1", &0);
-            }
-            if t.batch_size == 0 || t.train_freq == 0 {
-                return err(
-                    format!("agents[{i}].train"),
-                    "batch_size and train_freq of at least 1",
-                    &format!("{} and {}", t.batch_size, t.train_freq),
-                );
-            }
-            if !(0.0..=1.0).contains(&t.lr_final_share) {
-                return err(
-                    format!("agents[{i}].train.lr_final_share"),
-                    "a share in [0, 1]",
-                    &t.lr_final_share,
-                );
-            }
-            if t.her.buffer_size <= a.env.episode.max_steps as usize {
-                return err(
-                    format!("agents[{i}].train.her.buffer_size"),
-                    &format!(
-                        "more than env.episode.max_steps = {}",
-                        a.env.episode.max_steps
-                    ),
-                    &t.her.buffer_size,
-                );
-            }
+            agent_training_valid(file, i, a)?;
         }
         Ok(names)
     }

@@ -1,6 +1,7 @@
 //! The simulator: robot model, obstacles, the arm in kinematic or physics mode, and the wrist
 //! time-of-flight sensor head. It knows nothing of runs, rewards or reports.
 
+pub mod check;
 pub mod obstacle;
 pub mod physics;
 pub mod robot;

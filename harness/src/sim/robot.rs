@@ -190,39 +190,10 @@ impl RobotModel {
                     .join(", ")
             )));
         }
-        // Root = the only link that is nobody's child.
-        let roots: Vec<&str> = urdf
-            .links
-            .iter()
-            .map(|l| l.name.as_str())
-            .filter(|n| urdf.joints.iter().all(|j| j.child.link != *n))
-            .collect();
-        let [root] = roots.as_slice() else {
-            return Err(invalid(format!(
-                "expected exactly one root link, found {roots:?}"
-            )));
-        };
-        // Walk from the TCP up to the root to get the chain's joints.
-        let mut path = Vec::new();
-        let mut cur = tcp_link.to_string();
-        while cur != *root {
-            let j = urdf
-                .joints
-                .iter()
-                .position(|j| j.child.link == cur)
-                .ok_or_else(|| invalid(format!("link {cur:?} has no parent joint")))?;
-            path.push(j);
-            cur = urdf.joints[j].parent.link.clone();
-            if path.len() > urdf.joints.len() {
-                return Err(invalid("joint graph has a cycle".into()));
-            }
-        }
-        path.reverse();
-
+        let (root, path) = chain_to(&urdf, tcp_link, &invalid)?;
         // Link placement: (chain frame, offset in frame), starting at the root.
-        let mut place: std::collections::HashMap<String, (usize, Isometry3<f64>)> =
-            std::collections::HashMap::new();
-        place.insert(root.to_string(), (0, Isometry3::identity()));
+        let mut place: Placement = std::collections::HashMap::new();
+        place.insert(root, (0, Isometry3::identity()));
         let mut joints = Vec::new();
         for &ji in &path {
             let j = &urdf.joints[ji];
@@ -233,35 +204,7 @@ impl RobotModel {
                     place.insert(j.child.link.clone(), (frame, origin));
                 }
                 urdf_rs::JointType::Revolute | urdf_rs::JointType::Continuous => {
-                    let axis = vec3(&j.axis.xyz);
-                    let axis = Unit::try_new(axis, 1e-9).ok_or_else(|| {
-                        invalid(format!("joint {:?}: axis must be non-zero", j.name))
-                    })?;
-                    let (lower, upper) = if j.joint_type == urdf_rs::JointType::Continuous {
-                        (-std::f64::consts::TAU, std::f64::consts::TAU)
-                    } else {
-                        (j.limit.lower, j.limit.upper)
-                    };
-                    if lower.partial_cmp(&upper) != Some(std::cmp::Ordering::Less) {
-                        return Err(invalid(format!(
-                            "joint {:?}: limit.lower must be below limit.upper, found {lower} >= {upper}",
-                            j.name
-                        )));
-                    }
-                    let vmax = if j.limit.velocity > 0.0 {
-                        j.limit.velocity
-                    } else {
-                        f64::INFINITY
-                    };
-                    joints.push(JointSpec {
-                        name: j.name.clone(),
-                        origin,
-                        axis,
-                        lower,
-                        upper,
-                        max_velocity: vmax,
-                        effort: j.limit.effort,
-                    });
+                    joints.push(chain_joint(j, origin, &invalid)?);
                     place.insert(j.child.link.clone(), (joints.len(), Isometry3::identity()));
                 }
                 ref other => {
@@ -279,26 +222,7 @@ impl RobotModel {
         if last != joints.len() {
             return Err(invalid("internal: TCP not after the last joint".into()));
         }
-        // Side branches: attached by fixed joints only.
-        let mut changed = true;
-        while changed {
-            changed = false;
-            for j in &urdf.joints {
-                if place.contains_key(&j.child.link) {
-                    continue;
-                }
-                if let Some(&(frame, off)) = place.get(&j.parent.link) {
-                    if j.joint_type != urdf_rs::JointType::Fixed {
-                        return Err(invalid(format!(
-                            "joint {:?}: movable joint off the base-to-TCP chain is not supported",
-                            j.name
-                        )));
-                    }
-                    place.insert(j.child.link.clone(), (frame, off * urdf_pose(&j.origin)));
-                    changed = true;
-                }
-            }
-        }
+        place_branches(&urdf, &mut place, &invalid)?;
         let mut shapes = Vec::new();
         for link in &urdf.links {
             let Some(&(frame, off)) = place.get(&link.name) else {
@@ -306,42 +230,7 @@ impl RobotModel {
             };
             for c in &link.collision {
                 let base = off * urdf_pose(&c.origin);
-                let (shape, local) = match &c.geometry {
-                    urdf_rs::Geometry::Box { size } => {
-                        let h = vec3(size) / 2.0;
-                        check_positive(&invalid, &link.name, "box size", h.min())?;
-                        (
-                            SharedShape::cuboid(h.x as f32, h.y as f32, h.z as f32),
-                            base,
-                        )
-                    }
-                    urdf_rs::Geometry::Cylinder { radius, length } => {
-                        check_positive(&invalid, &link.name, "cylinder", radius.min(*length))?;
-                        // URDF cylinders are along z, parry's along y.
-                        let rot = UnitQuaternion::from_euler_angles(std::f64::consts::FRAC_PI_2, 0.0, 0.0);
-                        (
-                            SharedShape::cylinder((*length / 2.0) as f32, *radius as f32),
-                            base * rot,
-                        )
-                    }
-                    urdf_rs::Geometry::Capsule { radius, length } => {
-                        check_positive(&invalid, &link.name, "capsule", radius.min(*length))?;
-                        (
-                            SharedShape::capsule_z((*length / 2.0) as f32, *radius as f32),
-                            base,
-                        )
-                    }
-                    urdf_rs::Geometry::Sphere { radius } => {
-                        check_positive(&invalid, &link.name, "sphere", *radius)?;
-                        (SharedShape::ball(*radius as f32), base)
-                    }
-                    urdf_rs::Geometry::Mesh { .. } => {
-                        return Err(invalid(format!(
-                            "link {:?}: mesh colliders are not supported; use box, cylinder, capsule or sphere",
-                            link.name
-                        )))
-                    }
-                };
+                let (shape, local) = collider(&c.geometry, base, &link.name, &invalid)?;
                 shapes.push(LinkShape {
                     link: link.name.clone(),
                     frame,
@@ -542,6 +431,157 @@ impl RobotModel {
             converged: ep <= opt.tol_pos_m && er <= opt.tol_rot_rad,
         }
     }
+}
+
+/// Where each placed link sits: (chain frame, offset in that frame).
+type Placement = std::collections::HashMap<String, (usize, Isometry3<f64>)>;
+
+/// The root link (the only one that is nobody's child) and the indices of the joints from it
+/// to `tcp_link`, in order.
+fn chain_to(
+    urdf: &urdf_rs::Robot,
+    tcp_link: &str,
+    invalid: &dyn Fn(String) -> RobotError,
+) -> Result<(String, Vec<usize>), RobotError> {
+    let roots: Vec<&str> = urdf
+        .links
+        .iter()
+        .map(|l| l.name.as_str())
+        .filter(|n| urdf.joints.iter().all(|j| j.child.link != *n))
+        .collect();
+    let [root] = roots.as_slice() else {
+        return Err(invalid(format!(
+            "expected exactly one root link, found {roots:?}"
+        )));
+    };
+    // Walk from the TCP up to the root to get the chain's joints.
+    let mut path = Vec::new();
+    let mut cur = tcp_link.to_string();
+    while cur != *root {
+        let j = urdf
+            .joints
+            .iter()
+            .position(|j| j.child.link == cur)
+            .ok_or_else(|| invalid(format!("link {cur:?} has no parent joint")))?;
+        path.push(j);
+        cur = urdf.joints[j].parent.link.clone();
+        if path.len() > urdf.joints.len() {
+            return Err(invalid("joint graph has a cycle".into()));
+        }
+    }
+    path.reverse();
+    Ok((root.to_string(), path))
+}
+
+/// The chain joint of the revolute or continuous URDF joint `j` at `origin` (in its parent's
+/// chain frame); a continuous joint turns ±2π.
+fn chain_joint(
+    j: &urdf_rs::Joint,
+    origin: Isometry3<f64>,
+    invalid: &dyn Fn(String) -> RobotError,
+) -> Result<JointSpec, RobotError> {
+    let axis = vec3(&j.axis.xyz);
+    let axis = Unit::try_new(axis, 1e-9)
+        .ok_or_else(|| invalid(format!("joint {:?}: axis must be non-zero", j.name)))?;
+    let (lower, upper) = if j.joint_type == urdf_rs::JointType::Continuous {
+        (-std::f64::consts::TAU, std::f64::consts::TAU)
+    } else {
+        (j.limit.lower, j.limit.upper)
+    };
+    if lower.partial_cmp(&upper) != Some(std::cmp::Ordering::Less) {
+        return Err(invalid(format!(
+            "joint {:?}: limit.lower must be below limit.upper, found {lower} >= {upper}",
+            j.name
+        )));
+    }
+    let vmax = if j.limit.velocity > 0.0 {
+        j.limit.velocity
+    } else {
+        f64::INFINITY
+    };
+    Ok(JointSpec {
+        name: j.name.clone(),
+        origin,
+        axis,
+        lower,
+        upper,
+        max_velocity: vmax,
+        effort: j.limit.effort,
+    })
+}
+
+/// Places the links off the base-to-TCP chain, which may hang on fixed joints only.
+fn place_branches(
+    urdf: &urdf_rs::Robot,
+    place: &mut Placement,
+    invalid: &dyn Fn(String) -> RobotError,
+) -> Result<(), RobotError> {
+    let mut changed = true;
+    while changed {
+        changed = false;
+        for j in &urdf.joints {
+            if place.contains_key(&j.child.link) {
+                continue;
+            }
+            if let Some(&(frame, off)) = place.get(&j.parent.link) {
+                if j.joint_type != urdf_rs::JointType::Fixed {
+                    return Err(invalid(format!(
+                        "joint {:?}: movable joint off the base-to-TCP chain is not supported",
+                        j.name
+                    )));
+                }
+                place.insert(j.child.link.clone(), (frame, off * urdf_pose(&j.origin)));
+                changed = true;
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The collision shape of a URDF `geometry` of `link` at `base`, and its pose in the link's
+/// chain frame (parry's cylinders stand along y, URDF's along z).
+fn collider(
+    geometry: &urdf_rs::Geometry,
+    base: Isometry3<f64>,
+    link: &str,
+    invalid: &dyn Fn(String) -> RobotError,
+) -> Result<(SharedShape, Isometry3<f64>), RobotError> {
+    Ok(match geometry {
+        urdf_rs::Geometry::Box { size } => {
+            let h = vec3(size) / 2.0;
+            check_positive(invalid, link, "box size", h.min())?;
+            (
+                SharedShape::cuboid(h.x as f32, h.y as f32, h.z as f32),
+                base,
+            )
+        }
+        urdf_rs::Geometry::Cylinder { radius, length } => {
+            check_positive(invalid, link, "cylinder", radius.min(*length))?;
+            // URDF cylinders are along z, parry's along y.
+            let rot = UnitQuaternion::from_euler_angles(std::f64::consts::FRAC_PI_2, 0.0, 0.0);
+            (
+                SharedShape::cylinder((*length / 2.0) as f32, *radius as f32),
+                base * rot,
+            )
+        }
+        urdf_rs::Geometry::Capsule { radius, length } => {
+            check_positive(invalid, link, "capsule", radius.min(*length))?;
+            (
+                SharedShape::capsule_z((*length / 2.0) as f32, *radius as f32),
+                base,
+            )
+        }
+        urdf_rs::Geometry::Sphere { radius } => {
+            check_positive(invalid, link, "sphere", *radius)?;
+            (SharedShape::ball(*radius as f32), base)
+        }
+        urdf_rs::Geometry::Mesh { .. } => {
+            return Err(invalid(format!(
+                "link {:?}: mesh colliders are not supported; use box, cylinder, capsule or sphere",
+                link
+            )))
+        }
+    })
 }
 
 fn check_positive(

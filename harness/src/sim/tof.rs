@@ -35,6 +35,7 @@ use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
 use std::collections::VecDeque;
 
+use super::check;
 use super::obstacle::Scene;
 use super::robot::RobotModel;
 use crate::protocol::head_frame::{self, FrameDecoder, HeadFrame, RawReading, MAX_SENSORS};
@@ -249,35 +250,28 @@ pub struct HeadConfigError {
     pub found: String,
 }
 
-impl SensorHeadConfig {
-    /// Checks every field.
-    pub fn validate(&self) -> Result<(), HeadConfigError> {
-        let err = |field: &str, expected: &str, found: String| HeadConfigError {
+impl HeadConfigError {
+    fn new(field: &str, expected: &str, found: String) -> Self {
+        HeadConfigError {
             field: field.into(),
             expected: expected.into(),
             found,
-        };
-        let pos = |field: &str, v: f64| {
-            if v > 0.0 && v.is_finite() {
-                Ok(())
-            } else {
-                Err(err(field, "a positive finite number", v.to_string()))
-            }
-        };
-        let nonneg = |field: &str, v: f64| {
-            if v >= 0.0 && v.is_finite() {
-                Ok(())
-            } else {
-                Err(err(field, "a non-negative finite number", v.to_string()))
-            }
-        };
-        let prob = |field: &str, v: f64| {
-            if (0.0..=1.0).contains(&v) {
-                Ok(())
-            } else {
-                Err(err(field, "a probability in [0, 1]", v.to_string()))
-            }
-        };
+        }
+    }
+}
+
+impl SensorHeadConfig {
+    /// Checks every field.
+    pub fn validate(&self) -> Result<(), HeadConfigError> {
+        self.validate_layout()?;
+        self.validate_signal()
+    }
+
+    /// Checks where the sensors sit and look: counts, rings, mounts, offsets, cone.
+    fn validate_layout(&self) -> Result<(), HeadConfigError> {
+        let err = HeadConfigError::new;
+        let nonneg =
+            |field: &str, v: f64| check::non_negative(v).map_err(|e| err(field, e, v.to_string()));
         if self.count == 0 || self.total_count() > MAX_SENSORS {
             return Err(err(
                 "count",
@@ -285,28 +279,7 @@ impl SensorHeadConfig {
                 self.total_count().to_string(),
             ));
         }
-        for (i, r) in self.rings.iter().enumerate() {
-            let f = |name: &str| format!("rings[{i}].{name}");
-            if r.count == 0 {
-                return Err(err(&f("count"), "at least 1 sensor", "0".into()));
-            }
-            if !(r.radius_m >= 0.0 && r.radius_m.is_finite()) {
-                return Err(err(
-                    &f("radius_m"),
-                    "a non-negative finite number",
-                    r.radius_m.to_string(),
-                ));
-            }
-            for (name, v) in [
-                ("offset_m", r.offset_m),
-                ("first_azimuth_deg", r.first_azimuth_deg),
-                ("tilt_deg", r.tilt_deg),
-            ] {
-                if !v.is_finite() {
-                    return Err(err(&f(name), "a finite number", v.to_string()));
-                }
-            }
-        }
+        self.validate_rings()?;
         if let Some(m) = &self.mounts {
             if m.len() != self.count {
                 return Err(err(
@@ -355,6 +328,42 @@ impl SensorHeadConfig {
         if self.rays == 0 {
             return Err(err("rays", "at least 1", "0".into()));
         }
+        Ok(())
+    }
+
+    /// Checks each ring of sensors.
+    fn validate_rings(&self) -> Result<(), HeadConfigError> {
+        let err = HeadConfigError::new;
+        let nonneg =
+            |field: &str, v: f64| check::non_negative(v).map_err(|e| err(field, e, v.to_string()));
+        for (i, r) in self.rings.iter().enumerate() {
+            let f = |name: &str| format!("rings[{i}].{name}");
+            if r.count == 0 {
+                return Err(err(&f("count"), "at least 1 sensor", "0".into()));
+            }
+            nonneg(&f("radius_m"), r.radius_m)?;
+            for (name, v) in [
+                ("offset_m", r.offset_m),
+                ("first_azimuth_deg", r.first_azimuth_deg),
+                ("tilt_deg", r.tilt_deg),
+            ] {
+                if !v.is_finite() {
+                    return Err(err(&f(name), "a finite number", v.to_string()));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Checks what the sensors measure: ranges, signal, noise, timing.
+    fn validate_signal(&self) -> Result<(), HeadConfigError> {
+        let err = HeadConfigError::new;
+        let pos =
+            |field: &str, v: f64| check::positive(v).map_err(|e| err(field, e, v.to_string()));
+        let nonneg =
+            |field: &str, v: f64| check::non_negative(v).map_err(|e| err(field, e, v.to_string()));
+        let prob =
+            |field: &str, v: f64| check::probability(v).map_err(|e| err(field, e, v.to_string()));
         pos("max_range_m", self.max_range_m)?;
         pos("mode_max_m", self.mode_max_m)?;
         if self.mode_max_m > 8.0 {

@@ -71,6 +71,16 @@ pub enum Direction {
     Maximize,
 }
 
+impl Direction {
+    /// The factor that turns an objective value into a loss (smaller is better).
+    pub fn sign(self) -> f64 {
+        match self {
+            Direction::Minimize => 1.0,
+            Direction::Maximize => -1.0,
+        }
+    }
+}
+
 /// One trial as replayed from a journal.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Trial {
@@ -314,6 +324,68 @@ pub fn intermediate(trial_id: usize, step: i64, value: f64) -> Value {
     })
 }
 
+/// The first of a record's `values`, Optuna's objective value.
+fn first_value(r: &Value) -> Option<f64> {
+    r.get("values")
+        .and_then(|v| v.get(0))
+        .and_then(Value::as_f64)
+}
+
+/// A record's text field `key`.
+fn text_field(r: &Value, key: &str) -> Option<String> {
+    r.get(key).and_then(Value::as_str).map(String::from)
+}
+
+/// The trial of a `CREATE_TRIAL` record `r`, numbered `number` in its study; `at` names the
+/// record's line in an error.
+fn trial_record(
+    r: &Value,
+    number: usize,
+    at: &dyn Fn(String) -> JournalError,
+) -> Result<Trial, JournalError> {
+    let mut params = BTreeMap::new();
+    let dists = r.get("distributions").and_then(Value::as_object);
+    for (k, v) in r
+        .get("params")
+        .and_then(Value::as_object)
+        .into_iter()
+        .flatten()
+    {
+        let d = dists
+            .and_then(|d| d.get(k))
+            .and_then(Value::as_str)
+            .ok_or_else(|| at(format!("parameter {k} without a distribution")))?;
+        let d = Distribution::from_optuna_json(d).map_err(at)?;
+        params.insert(k.clone(), (v.as_f64().unwrap_or(f64::NAN), d));
+    }
+    let state =
+        TrialState::from_code(r.get("state").and_then(Value::as_u64).unwrap_or(0)).map_err(at)?;
+    Ok(Trial {
+        number,
+        state,
+        value: r
+            .get("values")
+            .and_then(|v| v.get(0))
+            .or_else(|| r.get("value"))
+            .and_then(Value::as_f64),
+        params,
+        intermediate: r
+            .get("intermediate_values")
+            .and_then(Value::as_object)
+            .into_iter()
+            .flatten()
+            .filter_map(|(k, v)| Some((k.parse().ok()?, v.as_f64()?)))
+            .collect(),
+        user_attrs: r
+            .get("user_attrs")
+            .and_then(Value::as_object)
+            .cloned()
+            .unwrap_or_default(),
+        datetime_start: text_field(r, "datetime_start"),
+        datetime_complete: text_field(r, "datetime_complete"),
+    })
+}
+
 /// Replays a journal: its studies (in creation order) and, per study, the global trial id of
 /// each trial number. A missing file is no study. Unknown op codes are skipped, as Optuna
 /// replays only what it knows.
@@ -323,16 +395,48 @@ pub fn read(path: &Path) -> Result<(Vec<Study>, Vec<Vec<usize>>), JournalError> 
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok((vec![], vec![])),
         Err(e) => return Err(jerr(path, e)),
     };
-    let mut studies: Vec<Study> = Vec::new();
-    let mut ids: Vec<Vec<usize>> = Vec::new();
-    // Global trial id → (study, number).
-    let mut trials: Vec<(usize, usize)> = Vec::new();
+    let mut replay = Replay::default();
     for (i, line) in text.lines().enumerate() {
         if line.trim().is_empty() {
             continue;
         }
         let at = |what: String| jerr(path, format!("line {}: {what}", i + 1));
         let r: Value = serde_json::from_str(line).map_err(|e| at(e.to_string()))?;
+        replay.apply(&r, &at)?;
+    }
+    Ok((replay.studies, replay.ids))
+}
+
+/// A journal replayed so far.
+#[derive(Default)]
+struct Replay {
+    studies: Vec<Study>,
+    /// Per study, the global trial id of each trial number.
+    ids: Vec<Vec<usize>>,
+    /// Global trial id → (study, number).
+    trials: Vec<(usize, usize)>,
+}
+
+impl Replay {
+    /// The trial with the global id `id`.
+    fn trial(
+        &mut self,
+        id: u64,
+        at: &dyn Fn(String) -> JournalError,
+    ) -> Result<&mut Trial, JournalError> {
+        let &(s, n) = self
+            .trials
+            .get(id as usize)
+            .ok_or_else(|| at(format!("no trial {id}")))?;
+        Ok(&mut self.studies[s].trials[n])
+    }
+
+    /// Applies the record `r`; `at` names its line in an error.
+    fn apply(
+        &mut self,
+        r: &Value,
+        at: &dyn Fn(String) -> JournalError,
+    ) -> Result<(), JournalError> {
         let get = |k: &str| r.get(k).ok_or_else(|| at(format!("no `{k}`")));
         let num = |k: &str| {
             get(k).and_then(|v| v.as_u64().ok_or_else(|| at(format!("`{k}` not a count"))))
@@ -340,108 +444,48 @@ pub fn read(path: &Path) -> Result<(Vec<Study>, Vec<Vec<usize>>), JournalError> 
         match num("op_code")? {
             op::CREATE_STUDY => {
                 let name = get("study_name")?.as_str().unwrap_or_default().to_string();
-                if studies.iter().any(|s| s.name == name) {
-                    continue;
+                if self.studies.iter().all(|s| s.name != name) {
+                    let direction = match get("directions")?.get(0).and_then(Value::as_u64) {
+                        Some(2) => Direction::Maximize,
+                        _ => Direction::Minimize,
+                    };
+                    self.studies.push(Study {
+                        name,
+                        direction,
+                        trials: vec![],
+                    });
+                    self.ids.push(vec![]);
                 }
-                let direction = match get("directions")?.get(0).and_then(Value::as_u64) {
-                    Some(2) => Direction::Maximize,
-                    _ => Direction::Minimize,
-                };
-                studies.push(Study {
-                    name,
-                    direction,
-                    trials: vec![],
-                });
-                ids.push(vec![]);
             }
             op::CREATE_TRIAL => {
                 let s = num("study_id")? as usize;
-                let study = studies
+                let study = self
+                    .studies
                     .get_mut(s)
                     .ok_or_else(|| at(format!("no study {s}")))?;
-                let mut params = BTreeMap::new();
-                let dists = r.get("distributions").and_then(Value::as_object);
-                for (k, v) in r
-                    .get("params")
-                    .and_then(Value::as_object)
-                    .into_iter()
-                    .flatten()
-                {
-                    let d = dists
-                        .and_then(|d| d.get(k))
-                        .and_then(Value::as_str)
-                        .ok_or_else(|| at(format!("parameter {k} without a distribution")))?;
-                    let d = Distribution::from_optuna_json(d).map_err(at)?;
-                    params.insert(k.clone(), (v.as_f64().unwrap_or(f64::NAN), d));
-                }
-                let state =
-                    TrialState::from_code(r.get("state").and_then(Value::as_u64).unwrap_or(0))
-                        .map_err(at)?;
                 let number = study.trials.len();
-                study.trials.push(Trial {
-                    number,
-                    state,
-                    value: r
-                        .get("values")
-                        .and_then(|v| v.get(0))
-                        .or_else(|| r.get("value"))
-                        .and_then(Value::as_f64),
-                    params,
-                    intermediate: r
-                        .get("intermediate_values")
-                        .and_then(Value::as_object)
-                        .into_iter()
-                        .flatten()
-                        .filter_map(|(k, v)| Some((k.parse().ok()?, v.as_f64()?)))
-                        .collect(),
-                    user_attrs: r
-                        .get("user_attrs")
-                        .and_then(Value::as_object)
-                        .cloned()
-                        .unwrap_or_default(),
-                    datetime_start: r
-                        .get("datetime_start")
-                        .and_then(Value::as_str)
-                        .map(String::from),
-                    datetime_complete: r
-                        .get("datetime_complete")
-                        .and_then(Value::as_str)
-                        .map(String::from),
-                });
-                ids[s].push(trials.len());
-                trials.push((s, number));
+                study.trials.push(trial_record(r, number, at)?);
+                self.ids[s].push(self.trials.len());
+                self.trials.push((s, number));
             }
             op::SET_TRIAL_STATE_VALUES => {
-                let id = num("trial_id")? as usize;
-                let &(s, n) = trials.get(id).ok_or_else(|| at(format!("no trial {id}")))?;
-                let t = &mut studies[s].trials[n];
+                let t = self.trial(num("trial_id")?, at)?;
                 // A finished trial is never changed again (as in Optuna).
-                if t.state != TrialState::Running {
-                    continue;
+                if t.state == TrialState::Running {
+                    t.state = TrialState::from_code(num("state")?).map_err(at)?;
+                    t.value = first_value(r);
+                    t.datetime_complete = text_field(r, "datetime_complete");
                 }
-                t.state = TrialState::from_code(num("state")?).map_err(at)?;
-                t.value = r
-                    .get("values")
-                    .and_then(|v| v.get(0))
-                    .and_then(Value::as_f64);
-                t.datetime_complete = r
-                    .get("datetime_complete")
-                    .and_then(Value::as_str)
-                    .map(String::from);
             }
             op::SET_TRIAL_USER_ATTR => {
-                let id = num("trial_id")? as usize;
-                let &(s, n) = trials.get(id).ok_or_else(|| at(format!("no trial {id}")))?;
+                let t = self.trial(num("trial_id")?, at)?;
                 if let Some(attrs) = r.get("user_attr").and_then(Value::as_object) {
-                    let t = &mut studies[s].trials[n];
                     t.user_attrs
                         .extend(attrs.iter().map(|(k, v)| (k.clone(), v.clone())));
                 }
             }
             op::SET_TRIAL_INTERMEDIATE_VALUE => {
-                let id = num("trial_id")? as usize;
-                let &(s, n) = trials.get(id).ok_or_else(|| at(format!("no trial {id}")))?;
-                let t = &mut studies[s].trials[n];
+                let t = self.trial(num("trial_id")?, at)?;
                 if t.state == TrialState::Running {
                     let step = get("step")?
                         .as_i64()
@@ -454,8 +498,8 @@ pub fn read(path: &Path) -> Result<(Vec<Study>, Vec<Vec<usize>>), JournalError> 
             }
             _ => {}
         }
+        Ok(())
     }
-    Ok((studies, ids))
 }
 
 /// Writes `out` as one journal holding every trial of the study `name` found in `inputs`

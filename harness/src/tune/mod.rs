@@ -420,147 +420,26 @@ pub fn run(args: &TuneArgs, progress: &dyn Fn(&str)) -> Result<TuneOutcome, Tune
     let spec = load_spec(file, &set)?;
     let dir = args.out.join(&spec.study);
     if args.dry_run {
-        for (k, d) in &spec.space {
-            progress(&format!("{k}: {}", d.optuna_json()));
-        }
-        progress(&format!(
-            "study {:?}: {} parameters valid; {} trials would run into {}",
-            spec.study,
-            spec.space.len(),
-            args.trials.unwrap_or(spec.n_trials),
-            dir.display()
-        ));
-        return Ok(TuneOutcome {
-            dir,
-            trials: vec![],
-            resumed_failed: vec![],
-            best: None,
-            best_note: None,
-        });
+        return Ok(dry_run(args, &spec, dir, progress));
     }
     let journal = Journal::new(&dir.join("study.log"));
-    if !args.merge.is_empty() {
-        if journal.path().exists() {
-            return Err(invalid(
-                file,
-                "--merge",
-                "an --out whose study journal does not exist yet",
-                journal.path().display(),
-            ));
-        }
-        let n = journal::merge(&args.merge, &spec.study, journal.path())?;
-        progress(&format!(
-            "merged {n} trials of study {:?} from {} journals into {}",
-            spec.study,
-            args.merge.len(),
-            journal.path().display()
-        ));
-    }
-    let (studies, ids) = journal::read(journal.path())?;
-    // Trial ids count every study's trials in the file; the next one is their number.
-    let mut next_id = ids.iter().map(Vec::len).sum::<usize>();
-    let (study_id, mut trials, mut trial_ids) =
-        match studies.iter().position(|s| s.name == spec.study) {
-            Some(i) => (i, studies[i].trials.clone(), ids[i].clone()),
-            None => {
-                journal.append(&[journal::create_study(&spec.study, spec.direction)])?;
-                (studies.len(), vec![], vec![])
-            }
-        };
-    if let Some(s) = studies.iter().find(|s| s.name == spec.study) {
-        if s.direction != spec.direction {
-            return Err(invalid(
-                file,
-                "tune.direction",
-                "the direction of the study on disk",
-                format!("{:?}", spec.direction),
-            ));
-        }
-    }
-    // A trial still RUNNING was left by a worker that died: FAIL, as Optuna's users mark it.
-    let mut resumed_failed = Vec::new();
-    for (t, &id) in trials.iter_mut().zip(&trial_ids) {
-        if t.state == TrialState::Running {
-            journal.append(&[journal::finish_trial(id, TrialState::Fail, None)])?;
-            t.state = TrialState::Fail;
-            resumed_failed.push(t.number);
-        }
-    }
-    let names: Vec<&String> = spec.space.keys().collect();
-    let dists: Vec<&Distribution> = spec.space.values().collect();
-    let space: Vec<Distribution> = dists.iter().map(|d| (*d).clone()).collect();
+    let mut study = open_study(args, &spec, &journal, progress)?;
     // A merge runs nothing: it reports the merged study.
     let target = if args.merge.is_empty() {
         args.trials.unwrap_or(spec.n_trials)
     } else {
-        trials.len()
+        study.trials.len()
     };
-    let sampler = spec.sampler.sampler();
-    let sign = match spec.direction {
-        Direction::Minimize => 1.0,
-        Direction::Maximize => -1.0,
-    };
-    while trials.len() < target {
-        // Pruned trials count and always fall in the bad group, as Optuna ranks them after
-        // every complete trial.
-        let history: Vec<Observation> = trials
-            .iter()
-            .filter_map(|t| {
-                let loss = match t.state {
-                    TrialState::Complete => sign * t.value?,
-                    TrialState::Pruned => f64::INFINITY,
-                    _ => return None,
-                };
-                let x = names
-                    .iter()
-                    .zip(&dists)
-                    .map(|(n, d)| t.params.get(*n).map(|(v, _)| d.to_sampler_space(*v)))
-                    .collect::<Option<Vec<f64>>>()?;
-                Some(Observation { x, loss })
-            })
-            .collect();
-        let complete: Vec<&BTreeMap<i64, f64>> = trials
+    let sign = spec.direction.sign();
+    while study.trials.len() < target {
+        let batch = args.jobs.max(1).min(target - study.trials.len());
+        let started = study.start_batch(&spec, &journal, &dir, batch)?;
+        let complete: Vec<&BTreeMap<i64, f64>> = study
+            .trials
             .iter()
             .filter(|t| t.state == TrialState::Complete)
             .map(|t| &t.intermediate)
             .collect();
-        let batch = args.jobs.max(1).min(target - trials.len());
-        let mut started = Vec::new();
-        for _ in 0..batch {
-            let number = trials.len() + started.len();
-            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(agents::seed::derive_seed(&[
-                "tune",
-                &spec.study,
-                &spec.seed.to_string(),
-                &number.to_string(),
-            ]));
-            let x = sampler.suggest(&space, &history, &mut rng);
-            let params: BTreeMap<String, (f64, Distribution)> = names
-                .iter()
-                .zip(&dists)
-                .zip(&x)
-                .map(|((n, d), &x)| ((*n).clone(), (d.to_internal(x), (*d).clone())))
-                .collect();
-            let run_name = format!("trial-{number:03}");
-            let t = Trial {
-                number,
-                state: TrialState::Running,
-                value: None,
-                params,
-                intermediate: BTreeMap::new(),
-                user_attrs: [(
-                    "run_dir".to_string(),
-                    dir.join(&run_name).display().to_string().into(),
-                )]
-                .into_iter()
-                .collect(),
-                datetime_start: Some(journal::now_iso()),
-                datetime_complete: None,
-            };
-            journal.append(&[journal::create_trial(study_id, &t)])?;
-            started.push((t, next_id, run_name));
-            next_id += 1;
-        }
         let threads = if batch > 1 {
             1
         } else {
@@ -586,31 +465,12 @@ pub fn run(args: &TuneArgs, progress: &dyn Fn(&str)) -> Result<TuneOutcome, Tune
             });
         for ((mut t, id, _), (r, intermediate)) in started.into_iter().zip(results) {
             t.intermediate = intermediate;
-            let (state, value, why) = match r {
-                Ok(TrialEnd::Complete(v)) => (TrialState::Complete, Some(v), None),
-                // As Optuna does: a pruned trial's value is its last intermediate value.
-                Ok(TrialEnd::Pruned) => (
-                    TrialState::Pruned,
-                    t.intermediate.values().next_back().copied(),
-                    None,
-                ),
-                Ok(TrialEnd::Fail(why)) => (TrialState::Fail, None, Some(why)),
-                Err(e) if e.is_config() => return Err(e),
-                Err(e) => (TrialState::Fail, None, Some(e.to_string())),
-            };
-            if let Some(why) = why {
-                journal.append(&[journal::set_user_attr(id, FAIL_REASON, &why)])?;
-                t.user_attrs.insert(FAIL_REASON.into(), why.into());
-            }
-            journal.append(&[journal::finish_trial(id, state, value)])?;
-            t.state = state;
-            t.value = value;
-            t.datetime_complete = Some(journal::now_iso());
+            finish(&journal, &mut t, id, r)?;
             progress(&trial_line(&t));
-            trials.push(t);
-            trial_ids.push(id);
+            study.trials.push(t);
         }
     }
+    let trials = study.trials;
     let best = trials
         .iter()
         .filter(|t| t.state == TrialState::Complete)
@@ -624,12 +484,212 @@ pub fn run(args: &TuneArgs, progress: &dyn Fn(&str)) -> Result<TuneOutcome, Tune
     let outcome = TuneOutcome {
         dir,
         trials,
-        resumed_failed,
+        resumed_failed: study.resumed_failed,
         best,
         best_note,
     };
     write_study_pages(&outcome, &spec, progress);
     Ok(outcome)
+}
+
+/// `--dry-run`: the space as Optuna records it and what would run, nothing written.
+fn dry_run(args: &TuneArgs, spec: &TuneSpec, dir: PathBuf, progress: &dyn Fn(&str)) -> TuneOutcome {
+    for (k, d) in &spec.space {
+        progress(&format!("{k}: {}", d.optuna_json()));
+    }
+    progress(&format!(
+        "study {:?}: {} parameters valid; {} trials would run into {}",
+        spec.study,
+        spec.space.len(),
+        args.trials.unwrap_or(spec.n_trials),
+        dir.display()
+    ));
+    TuneOutcome {
+        dir,
+        trials: vec![],
+        resumed_failed: vec![],
+        best: None,
+        best_note: None,
+    }
+}
+
+/// A study as its journal holds it.
+struct Study {
+    /// Its index among the journal's studies.
+    id: usize,
+    trials: Vec<Trial>,
+    /// The id the next trial gets: trial ids count every study's trials in the file.
+    next_id: usize,
+    /// Trials found RUNNING (left by a worker that died) and marked failed.
+    resumed_failed: Vec<usize>,
+}
+
+/// Opens (or creates) the study of `spec` in `journal`, merging `--merge` journals into a new
+/// one first; a trial still RUNNING was left by a worker that died and is marked FAIL, as
+/// Optuna's users mark it.
+fn open_study(
+    args: &TuneArgs,
+    spec: &TuneSpec,
+    journal: &Journal,
+    progress: &dyn Fn(&str),
+) -> Result<Study, TuneError> {
+    let file = &args.scenario;
+    if !args.merge.is_empty() {
+        if journal.path().exists() {
+            return Err(invalid(
+                file,
+                "--merge",
+                "an --out whose study journal does not exist yet",
+                journal.path().display(),
+            ));
+        }
+        let n = journal::merge(&args.merge, &spec.study, journal.path())?;
+        progress(&format!(
+            "merged {n} trials of study {:?} from {} journals into {}",
+            spec.study,
+            args.merge.len(),
+            journal.path().display()
+        ));
+    }
+    let (studies, ids) = journal::read(journal.path())?;
+    let next_id = ids.iter().map(Vec::len).sum::<usize>();
+    let (id, mut trials, trial_ids) = match studies.iter().position(|s| s.name == spec.study) {
+        Some(i) => (i, studies[i].trials.clone(), ids[i].clone()),
+        None => {
+            journal.append(&[journal::create_study(&spec.study, spec.direction)])?;
+            (studies.len(), vec![], vec![])
+        }
+    };
+    if let Some(s) = studies.iter().find(|s| s.name == spec.study) {
+        if s.direction != spec.direction {
+            return Err(invalid(
+                file,
+                "tune.direction",
+                "the direction of the study on disk",
+                format!("{:?}", spec.direction),
+            ));
+        }
+    }
+    let mut resumed_failed = Vec::new();
+    for (t, &id) in trials.iter_mut().zip(&trial_ids) {
+        if t.state == TrialState::Running {
+            journal.append(&[journal::finish_trial(id, TrialState::Fail, None)])?;
+            t.state = TrialState::Fail;
+            resumed_failed.push(t.number);
+        }
+    }
+    Ok(Study {
+        id,
+        trials,
+        next_id,
+        resumed_failed,
+    })
+}
+
+impl Study {
+    /// The finished trials as the sampler sees them: (parameters in its space, loss). Pruned
+    /// trials count and always fall in the bad group, as Optuna ranks them after every
+    /// complete trial.
+    fn history(&self, spec: &TuneSpec) -> Vec<Observation> {
+        let sign = spec.direction.sign();
+        self.trials
+            .iter()
+            .filter_map(|t| {
+                let loss = match t.state {
+                    TrialState::Complete => sign * t.value?,
+                    TrialState::Pruned => f64::INFINITY,
+                    _ => return None,
+                };
+                let x = spec
+                    .space
+                    .iter()
+                    .map(|(n, d)| t.params.get(n).map(|(v, _)| d.to_sampler_space(*v)))
+                    .collect::<Option<Vec<f64>>>()?;
+                Some(Observation { x, loss })
+            })
+            .collect()
+    }
+
+    /// Samples and records the next `batch` trials: (trial, journal id, run name) each.
+    fn start_batch(
+        &mut self,
+        spec: &TuneSpec,
+        journal: &Journal,
+        dir: &Path,
+        batch: usize,
+    ) -> Result<Vec<(Trial, usize, String)>, TuneError> {
+        let history = self.history(spec);
+        let space: Vec<Distribution> = spec.space.values().cloned().collect();
+        let sampler = spec.sampler.sampler();
+        let mut started = Vec::new();
+        for _ in 0..batch {
+            let number = self.trials.len() + started.len();
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(agents::seed::derive_seed(&[
+                "tune",
+                &spec.study,
+                &spec.seed.to_string(),
+                &number.to_string(),
+            ]));
+            let x = sampler.suggest(&space, &history, &mut rng);
+            let params: BTreeMap<String, (f64, Distribution)> = spec
+                .space
+                .iter()
+                .zip(&x)
+                .map(|((n, d), &x)| (n.clone(), (d.to_internal(x), d.clone())))
+                .collect();
+            let run_name = format!("trial-{number:03}");
+            let t = Trial {
+                number,
+                state: TrialState::Running,
+                value: None,
+                params,
+                intermediate: BTreeMap::new(),
+                user_attrs: [(
+                    "run_dir".to_string(),
+                    dir.join(&run_name).display().to_string().into(),
+                )]
+                .into_iter()
+                .collect(),
+                datetime_start: Some(journal::now_iso()),
+                datetime_complete: None,
+            };
+            journal.append(&[journal::create_trial(self.id, &t)])?;
+            started.push((t, self.next_id, run_name));
+            self.next_id += 1;
+        }
+        Ok(started)
+    }
+}
+
+/// Records how trial `t` (journal id `id`) ended: its state, its value (a pruned trial's is
+/// its last intermediate value, as Optuna's) and why it failed. A configuration error ends
+/// the study.
+fn finish(
+    journal: &Journal,
+    t: &mut Trial,
+    id: usize,
+    r: Result<TrialEnd, TuneError>,
+) -> Result<(), TuneError> {
+    let (state, value, why) = match r {
+        Ok(TrialEnd::Complete(v)) => (TrialState::Complete, Some(v), None),
+        Ok(TrialEnd::Pruned) => (
+            TrialState::Pruned,
+            t.intermediate.values().next_back().copied(),
+            None,
+        ),
+        Ok(TrialEnd::Fail(why)) => (TrialState::Fail, None, Some(why)),
+        Err(e) if e.is_config() => return Err(e),
+        Err(e) => (TrialState::Fail, None, Some(e.to_string())),
+    };
+    if let Some(why) = why {
+        journal.append(&[journal::set_user_attr(id, FAIL_REASON, &why)])?;
+        t.user_attrs.insert(FAIL_REASON.into(), why.into());
+    }
+    journal.append(&[journal::finish_trial(id, state, value)])?;
+    t.state = state;
+    t.value = value;
+    t.datetime_complete = Some(journal::now_iso());
+    Ok(())
 }
 
 /// `OUT/<study>/trials.md` (what `harness tune` prints) and the study's figures

@@ -390,13 +390,6 @@ const LONG_BY_DESIGN: &[(&str, &str, &str)] = &[(
 /// Functions still over the limit, to be split (issue 44). The list may only shrink: a
 /// function split below the limit must leave it.
 const TO_SPLIT: &[(&str, &str)] = &[
-    ("harness/src/tune/mod.rs", "run"),
-    ("harness/src/sim/robot.rs", "from_urdf_str"),
-    ("harness/src/config/mod.rs", "validate"),
-    ("harness/src/scenario/mod.rs", "validate_agents"),
-    ("harness/src/emulate/melfa.rs", "serve"),
-    ("harness/src/tune/journal.rs", "read"),
-    ("harness/src/sim/tof.rs", "validate"),
     ("harness/src/env/episode.rs", "sample"),
     ("harness/src/runner/cluster/mod.rs", "merge"),
     ("harness/src/sim/tof.rs", "measure"),

@@ -391,9 +391,7 @@ const LONG_BY_DESIGN: &[(&str, &str, &str)] = &[(
 /// function split below the limit must leave it.
 const TO_SPLIT: &[(&str, &str)] = &[
     ("harness/src/env/episode.rs", "sample"),
-    ("harness/src/runner/cluster/mod.rs", "merge"),
     ("harness/src/sim/tof.rs", "measure"),
-    ("harness/src/scenario/testset.rs", "parse_rows"),
     ("harness/src/bin/harness.rs", "run"),
     ("harness/src/report/tables.rs", "markdown"),
     ("harness/src/tune/mod.rs", "load_spec"),
@@ -402,7 +400,6 @@ const TO_SPLIT: &[(&str, &str)] = &[
     ("harness/src/backend/melfa.rs", "do_reset"),
     ("harness/src/serve.rs", "handle"),
     ("harness/src/runner/estimate.rs", "plan_listing"),
-    ("harness/src/scenario/testset.rs", "check_geometry"),
     ("harness/src/tune/mod.rs", "write_study_pages"),
     ("harness/src/backend/melfa.rs", "exchange"),
 ];

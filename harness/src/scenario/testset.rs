@@ -126,6 +126,35 @@ enum Row {
     Index(usize),
 }
 
+/// The error of test-set row `row` of `path`: `field` names the CSV columns, which a JSON
+/// test set names as the field of the same point.
+fn geometry_error(
+    path: &Path,
+    row: Row,
+    field: &str,
+    expected: &str,
+    found: String,
+) -> ScenarioError {
+    let (line, field) = match row {
+        Row::Line(l) => (Some((l, 1)), field.to_string()),
+        Row::Index(i) => {
+            let point = if field.starts_with("goal") {
+                "goal_m"
+            } else {
+                "start_m"
+            };
+            (None, format!("episodes[{i}].{point}"))
+        }
+    };
+    ScenarioError {
+        file: path.to_path_buf(),
+        line,
+        field,
+        expected: expected.to_string(),
+        found,
+    }
+}
+
 /// Refuses rows no controller can solve cleanly, as the generator would: a start or goal the
 /// arm cannot reach with the fixed tool orientation, a goal inside or touching an obstacle, an
 /// arm posed at the goal that touches one (where a moving one ends), or a start pose touching
@@ -148,26 +177,8 @@ fn check_geometry(
             e,
         )
     })?;
-    // `field` names the CSV columns, `point` the JSON field of the same point.
     let at = |row: Row, field: &str, expected: &str, found: String| {
-        let (line, field) = match row {
-            Row::Line(l) => (Some((l, 1)), field.to_string()),
-            Row::Index(i) => {
-                let point = if field.starts_with("goal") {
-                    "goal_m"
-                } else {
-                    "start_m"
-                };
-                (None, format!("episodes[{i}].{point}"))
-            }
-        };
-        ScenarioError {
-            file: path.to_path_buf(),
-            line,
-            field,
-            expected: expected.to_string(),
-            found,
-        }
+        geometry_error(path, row, field, expected, found)
     };
     let end = env.episode.max_steps;
     for (row, e) in rows.iter().filter(|(_, e)| !e.obstacles.is_empty()) {
@@ -247,93 +258,110 @@ fn parse_rows(
     if cols != COLUMNS {
         return Err(at(hl + 1, "header", &COLUMNS.join(","), &header));
     }
-    let ws = &env.episode.workspace;
     let mut out = Vec::new();
     let mut ids = std::collections::BTreeSet::new();
     for (ln, line) in lines {
         let ln = ln + 1;
-        let f: Vec<&str> = line.split(',').map(str::trim).collect();
-        if f.len() != COLUMNS.len() {
-            return Err(at(
-                ln,
-                "row",
-                &format!("{} comma-separated values", COLUMNS.len()),
-                &format!("{} values", f.len()),
-            ));
-        }
-        let num = |i: usize| -> Result<f64, ScenarioError> {
-            f[i].parse::<f64>()
-                .ok()
-                .filter(|v| v.is_finite())
-                .ok_or_else(|| {
-                    at(
-                        ln,
-                        COLUMNS[i],
-                        "a finite number (m)",
-                        &format!("{:?}", f[i]),
-                    )
-                })
-        };
-        let int = |i: usize| -> Result<u32, ScenarioError> {
-            f[i].parse::<u32>().map_err(|_| {
-                at(
-                    ln,
-                    COLUMNS[i],
-                    "a non-negative integer",
-                    &format!("{:?}", f[i]),
-                )
-            })
-        };
-        let id = int(0)?;
-        if !ids.insert(id) {
-            return Err(at(ln, "id", "a unique id", &id));
-        }
-        let start = [num(1)?, num(2)?, num(3)?];
-        let goal = [num(4)?, num(5)?, num(6)?];
-        for (name, p) in [("start", start), ("goal", goal)] {
-            if !ws.contains(p) {
-                return Err(at(
-                    ln,
-                    &format!("{name}_x/y/z"),
-                    &format!(
-                        "a point inside env.episode.workspace {:?}..{:?}",
-                        ws.min_m, ws.max_m
-                    ),
-                    &format!("{p:?}"),
-                ));
-            }
-        }
-        let obstacle = [num(7)?, num(8)?, num(9)?];
-        let present = int(10)?;
-        if present > 1 {
-            return Err(at(ln, "obstacle_present", "0 or 1", &present));
-        }
-        let appear = int(11)?;
-        out.push((
-            ln,
-            EpisodeSpec {
-                start_m: start,
-                goal_m: goal,
-                obstacles: if present == 1 {
-                    vec![ObstacleSpec {
-                        shape: env.episode.obstacle_shape.clone(),
-                        position_m: obstacle,
-                        yaw_rad: 0.0,
-                        appear_step: appear,
-                        velocity_mps: [0.0; 3],
-                        move_steps: None,
-                        appear_after: None,
-                    }]
-                } else {
-                    vec![]
-                },
-            },
-        ));
+        out.push((ln, parse_row(&at, ln, line, env, &mut ids)?));
     }
     if out.is_empty() {
         return Err(at(hl + 1, "rows", "at least one episode", &"none"));
     }
     Ok(out)
+}
+
+/// The error of a test-set CSV line: (line, field, expected, found).
+type RowError<'a> = dyn Fn(usize, &str, &str, &dyn std::fmt::Display) -> ScenarioError + 'a;
+
+/// The episode of CSV line `ln` (`line`); `ids` holds the ids seen so far.
+fn parse_row(
+    at: &RowError,
+    ln: usize,
+    line: &str,
+    env: &EnvConfig,
+    ids: &mut std::collections::BTreeSet<u32>,
+) -> Result<EpisodeSpec, ScenarioError> {
+    let ws = &env.episode.workspace;
+    let f: Vec<&str> = line.split(',').map(str::trim).collect();
+    if f.len() != COLUMNS.len() {
+        return Err(at(
+            ln,
+            "row",
+            &format!("{} comma-separated values", COLUMNS.len()),
+            &format!("{} values", f.len()),
+        ));
+    }
+    let num = |i: usize| -> Result<f64, ScenarioError> {
+        f[i].parse::<f64>()
+            .ok()
+            .filter(|v| v.is_finite())
+            .ok_or_else(|| {
+                at(
+                    ln,
+                    COLUMNS[i],
+                    "a finite number (m)",
+                    &format!("{:?}", f[i]),
+                )
+            })
+    };
+    let int = |i: usize| -> Result<u32, ScenarioError> {
+        f[i].parse::<u32>().map_err(|_| {
+            at(
+                ln,
+                COLUMNS[i],
+                "a non-negative integer",
+                &format!("{:?}", f[i]),
+            )
+        })
+    };
+    let id = int(0)?;
+    if !ids.insert(id) {
+        return Err(at(ln, "id", "a unique id", &id));
+    }
+    let start = [num(1)?, num(2)?, num(3)?];
+    let goal = [num(4)?, num(5)?, num(6)?];
+    for (name, p) in [("start", start), ("goal", goal)] {
+        if !ws.contains(p) {
+            return Err(at(
+                ln,
+                &format!("{name}_x/y/z"),
+                &format!(
+                    "a point inside env.episode.workspace {:?}..{:?}",
+                    ws.min_m, ws.max_m
+                ),
+                &format!("{p:?}"),
+            ));
+        }
+    }
+    let obstacle = [num(7)?, num(8)?, num(9)?];
+    let present = int(10)?;
+    if present > 1 {
+        return Err(at(ln, "obstacle_present", "0 or 1", &present));
+    }
+    let appear = int(11)?;
+    Ok(EpisodeSpec {
+        start_m: start,
+        goal_m: goal,
+        obstacles: if present == 1 {
+            vec![fixed_obstacle(env, obstacle, appear)]
+        } else {
+            vec![]
+        },
+    })
+}
+
+/// A test-set CSV row's obstacle: `env.episode.obstacle_shape` standing at `position_m` from
+/// step `appear_step` on.
+fn fixed_obstacle(env: &EnvConfig, position_m: [f64; 3], appear_step: u32) -> ObstacleSpec {
+    ObstacleSpec {
+        shape: env.episode.obstacle_shape.clone(),
+        position_m,
+        yaw_rad: 0.0,
+        appear_step,
+        velocity_mps: [0.0; 3],
+        move_steps: None,
+        appear_after: None,
+    }
 }
 
 /// Generates `n` episodes with Algorithm 1 from `seed` (a fixed test set).

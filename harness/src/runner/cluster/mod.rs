@@ -365,8 +365,38 @@ pub fn merge(sources: &[PathBuf], out: &Path) -> Result<MergeReport, MergeError>
         })?;
         plans.push(plan);
     }
-    // The union of the plans; the same job must have the same id everywhere.
-    let mut jobs: BTreeMap<(String, String), (PlannedJob, usize)> = BTreeMap::new();
+    let jobs = union_of_plans(sources, &plans)?;
+    let mut report = MergeReport {
+        planned: jobs.len(),
+        ..Default::default()
+    };
+    let done_in = finished_jobs(sources, &jobs, &mut report)?;
+    copy_best(sources, out, &jobs, &done_in, &mut report)?;
+    let merged = PlanFile::new(
+        jobs.into_values()
+            .map(|(j, _)| PlannedJob {
+                shard: 0,
+                shards: 1,
+                ..j
+            })
+            .collect(),
+    );
+    let merged = match PlanFile::read(out) {
+        Ok(old) => old.union(&merged),
+        Err(_) => merged,
+    };
+    merged
+        .write(out)
+        .map_err(|e| MergeError::Io(e.to_string()))?;
+    Ok(report)
+}
+
+/// Planned jobs by (directory, job name), with the source that planned them first.
+type Union = BTreeMap<(String, String), (PlannedJob, usize)>;
+
+/// The union of the plans of `sources`; the same job must have the same id everywhere.
+fn union_of_plans(sources: &[PathBuf], plans: &[PlanFile]) -> Result<Union, MergeError> {
+    let mut jobs = Union::new();
     for (k, plan) in plans.iter().enumerate() {
         for j in &plan.jobs {
             let key = (j.dir.clone(), j.job.clone());
@@ -387,11 +417,16 @@ pub fn merge(sources: &[PathBuf], out: &Path) -> Result<MergeReport, MergeError>
             }
         }
     }
-    let mut report = MergeReport {
-        planned: jobs.len(),
-        ..Default::default()
-    };
-    // Which sources finished each job; their results must agree.
+    Ok(jobs)
+}
+
+/// Which sources finished each job (their results must agree), counted into `report`; per
+/// job directory, the source where most of its jobs finished.
+fn finished_jobs(
+    sources: &[PathBuf],
+    jobs: &Union,
+    report: &mut MergeReport,
+) -> Result<BTreeMap<String, usize>, MergeError> {
     let mut done_in: BTreeMap<String, usize> = BTreeMap::new(); // dir → best source
     let mut done_count: BTreeMap<(String, usize), usize> = BTreeMap::new();
     for (job, _) in jobs.values() {
@@ -433,7 +468,18 @@ pub fn merge(sources: &[PathBuf], out: &Path) -> Result<MergeReport, MergeError>
             *best = *k;
         }
     }
-    // Copy: each directory from its best source, then what the others have that it lacks.
+    Ok(done_in)
+}
+
+/// Copies each job directory from its best source (`done_in`), then what the others have
+/// that it lacks.
+fn copy_best(
+    sources: &[PathBuf],
+    out: &Path,
+    jobs: &Union,
+    done_in: &BTreeMap<String, usize>,
+    report: &mut MergeReport,
+) -> Result<(), MergeError> {
     let dirs: BTreeSet<String> = jobs.keys().map(|(d, _)| d.clone()).collect();
     let io = |e: String| MergeError::Io(e);
     for dir in &dirs {
@@ -459,21 +505,7 @@ pub fn merge(sources: &[PathBuf], out: &Path) -> Result<MergeReport, MergeError>
             }
         }
     }
-    let merged = PlanFile::new(
-        jobs.into_values()
-            .map(|(j, _)| PlannedJob {
-                shard: 0,
-                shards: 1,
-                ..j
-            })
-            .collect(),
-    );
-    let merged = match PlanFile::read(out) {
-        Ok(old) => old.union(&merged),
-        Err(_) => merged,
-    };
-    merged.write(out).map_err(|e| io(e.to_string()))?;
-    Ok(report)
+    Ok(())
 }
 
 #[cfg(test)]

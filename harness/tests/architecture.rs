@@ -380,27 +380,28 @@ fn functions(text: &str) -> Vec<(String, usize, usize)> {
 const MAX_FUNCTION_LINES: usize = 80;
 
 /// Functions that read best whole, each with why (at most five).
-const LONG_BY_DESIGN: &[(&str, &str, &str)] = &[(
-    "agents/src/train.rs",
-    "train_from",
-    "Algorithm 1 of the paper top to bottom: episode draw, actions, HER storage, updates, \
-     periodic evaluation",
-)];
+const LONG_BY_DESIGN: &[(&str, &str, &str)] = &[
+    (
+        "agents/src/train.rs",
+        "train_from",
+        "Algorithm 1 of the paper top to bottom: episode draw, actions, HER storage, updates, \
+         periodic evaluation",
+    ),
+    (
+        "harness/src/env/episode.rs",
+        "sample",
+        "Algorithm 1's episode draw (lines 4-13) in the paper's order: the sequence of random \
+         draws is the test sets' definition, and the rejection loop reads as one",
+    ),
+];
 
 /// Functions still over the limit, to be split (issue 44). The list may only shrink: a
 /// function split below the limit must leave it.
 const TO_SPLIT: &[(&str, &str)] = &[
-    ("harness/src/env/episode.rs", "sample"),
-    ("harness/src/sim/tof.rs", "measure"),
-    ("harness/src/bin/harness.rs", "run"),
-    ("harness/src/report/tables.rs", "markdown"),
-    ("harness/src/tune/mod.rs", "load_spec"),
-    ("harness/src/sim/tof.rs", "build"),
     ("harness/src/emulate/driver.rs", "serve"),
     ("harness/src/backend/melfa.rs", "do_reset"),
     ("harness/src/serve.rs", "handle"),
     ("harness/src/runner/estimate.rs", "plan_listing"),
-    ("harness/src/tune/mod.rs", "write_study_pages"),
     ("harness/src/backend/melfa.rs", "exchange"),
 ];
 

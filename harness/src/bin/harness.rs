@@ -56,20 +56,7 @@ enum Cmd {
     Eval(SweepArgs),
     /// Aggregate run directories into report.md, summary.csv, summary.json, figures (SVG and
     /// PNG) and a self-contained index.html.
-    Report {
-        /// Run directories (e.g. runs/quickstart); several make one page with a section each.
-        #[arg(required = true)]
-        run_dirs: Vec<PathBuf>,
-        /// Output directory (default: the run directory; required with several runs).
-        #[arg(long)]
-        out: Option<PathBuf>,
-        /// Trajectory figures per scenario and cell (plus the first episode with a contact).
-        #[arg(long, default_value_t = 2)]
-        trajectories: usize,
-        /// Write SVG figures only (smaller, for committed reports).
-        #[arg(long)]
-        no_png: bool,
-    },
+    Report(harness::report::ReportArgs),
     /// Draw one episode's trajectory figure (SVG and PNG) from a run with recorded steps.
     Plot {
         /// Run directory.
@@ -172,36 +159,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
         Cmd::Sweep(a) => sweep(a, Phase::All),
         Cmd::Train(a) => sweep(a, Phase::Train),
         Cmd::Eval(a) => sweep(a, Phase::Eval),
-        Cmd::Report {
-            run_dirs,
-            out,
-            trajectories,
-            no_png,
-        } => {
-            let out = match (out, run_dirs.as_slice()) {
-                (Some(o), _) => o,
-                (None, [one]) => one.clone(),
-                (None, _) => {
-                    return Err(config(anyhow!(
-                        "several run directories need --out DIR for the combined page"
-                    )))
-                }
-            };
-            let opts = FigureOptions {
-                trajectories,
-                png: !no_png,
-            };
-            let page = harness::report::write_page(&run_dirs, &out, opts).map_err(config)?;
-            print!("{}", page.markdown);
-            eprintln!(
-                "wrote {}/report.md, {} figures under {}/figures and {}",
-                out.display(),
-                page.figures.len(),
-                out.display(),
-                page.index.display()
-            );
-            Ok(())
-        }
+        Cmd::Report(a) => report(&a),
         Cmd::Plot {
             run_dir,
             episode,
@@ -251,28 +209,56 @@ fn run(cli: Cli) -> Result<(), Failure> {
         Cmd::Tune(a) => harness::tune::run(&a, &|line| eprintln!("{line}"))
             .map(|o| print!("{}", harness::tune::report(&o)))
             .map_err(|e| failure(e.is_config(), e)),
-        Cmd::Testset(a) => {
-            let (set, draws) = testset::generate(&a).map_err(config)?;
-            let csv = testset::render(&set, a.out.as_deref()).map_err(config)?;
-            match &a.out {
-                Some(p) => {
-                    harness::results::write_atomic(p, csv).map_err(run_failed)?;
-                    if let Some(d) = &draws {
-                        let path = testset::draws_path(p);
-                        harness::results::io::write_json(&path, d).map_err(run_failed)?;
-                    }
-                }
-                None => print!("{csv}"),
-            }
-            if let Some(d) = &draws {
-                eprintln!(
-                    "{} kept of {} candidates; rejected: {:?}",
-                    d.kept, d.candidates, d.reasons
-                );
-            }
-            Ok(())
-        }
+        Cmd::Testset(a) => write_testset(&a),
     }
+}
+
+fn report(a: &harness::report::ReportArgs) -> Result<(), Failure> {
+    let out = match (a.out.clone(), a.run_dirs.as_slice()) {
+        (Some(o), _) => o,
+        (None, [one]) => one.clone(),
+        (None, _) => {
+            return Err(config(anyhow!(
+                "several run directories need --out DIR for the combined page"
+            )))
+        }
+    };
+    let opts = FigureOptions {
+        trajectories: a.trajectories,
+        png: !a.no_png,
+    };
+    let page = harness::report::write_page(&a.run_dirs, &out, opts).map_err(config)?;
+    print!("{}", page.markdown);
+    eprintln!(
+        "wrote {}/report.md, {} figures under {}/figures and {}",
+        out.display(),
+        page.figures.len(),
+        out.display(),
+        page.index.display()
+    );
+    Ok(())
+}
+
+fn write_testset(a: &testset::TestsetArgs) -> Result<(), Failure> {
+    let (set, draws) = testset::generate(a).map_err(config)?;
+    let csv = testset::render(&set, a.out.as_deref()).map_err(config)?;
+    match &a.out {
+        Some(p) => {
+            harness::results::write_atomic(p, csv).map_err(run_failed)?;
+            if let Some(d) = &draws {
+                let path = testset::draws_path(p);
+                harness::results::io::write_json(&path, d).map_err(run_failed)?;
+            }
+        }
+        None => print!("{csv}"),
+    }
+    if let Some(d) = &draws {
+        eprintln!(
+            "{} kept of {} candidates; rejected: {:?}",
+            d.kept, d.candidates, d.reasons
+        );
+    }
+    Ok(())
 }
 
 fn validate(paths: &[PathBuf], set: &[String]) -> Result<(), Failure> {

@@ -219,6 +219,48 @@ fn obstacle_gap(a: &ObstacleSpec, b: &ObstacleSpec) -> f64 {
     min
 }
 
+/// Draws `episode.extra_obstacles` beside the first obstacle, for the goal `goal`, onto
+/// `obstacles` (as they appear) and `standing` (where they stand); false when one stands
+/// closer to another than its `min_gap_m` (the draw is rejected, every extra drawn still).
+fn draw_extras(
+    cfg: &EnvConfig,
+    rng: &mut ChaCha8Rng,
+    goal: [f64; 3],
+    obstacles: &mut Vec<ObstacleSpec>,
+    standing: &mut Vec<ObstacleSpec>,
+) -> bool {
+    let mut extras_ok = true;
+    for x in &cfg.episode.extra_obstacles {
+        let mut p = [0, 1, 2].map(|i| uniform(rng, x.region.min_m[i], x.region.max_m[i]));
+        if x.mirror_y_to_goal && (p[1] >= 0.0) != (goal[1] >= 0.0) {
+            p[1] = -p[1];
+        }
+        let spec = ObstacleSpec {
+            shape: x.shape.clone(),
+            position_m: p,
+            yaw_rad: 0.0,
+            appear_step: x.appear_step,
+            velocity_mps: [0.0; 3],
+            move_steps: None,
+            appear_after: x.appear_after_first.then_some(0),
+        };
+        let stand = ObstacleSpec {
+            appear_step: 0,
+            appear_after: None,
+            ..spec.clone()
+        };
+        if standing
+            .iter()
+            .any(|o| obstacle_gap(o, &stand) < x.min_gap_m)
+        {
+            extras_ok = false;
+        }
+        obstacles.push(spec);
+        standing.push(stand);
+    }
+    extras_ok
+}
+
 /// Draws one episode per Algorithm 1. Deterministic in `rng`.
 pub fn sample(
     cfg: &EnvConfig,
@@ -267,36 +309,7 @@ pub fn sample(
         let goal = point(rng, full_y);
         let mut obstacles = vec![obstacle];
         let mut standing = vec![standing];
-        let mut extras_ok = true;
-        for x in &e.extra_obstacles {
-            let mut p = [0, 1, 2].map(|i| uniform(rng, x.region.min_m[i], x.region.max_m[i]));
-            if x.mirror_y_to_goal && (p[1] >= 0.0) != (goal[1] >= 0.0) {
-                p[1] = -p[1];
-            }
-            let spec = ObstacleSpec {
-                shape: x.shape.clone(),
-                position_m: p,
-                yaw_rad: 0.0,
-                appear_step: x.appear_step,
-                velocity_mps: [0.0; 3],
-                move_steps: None,
-                appear_after: x.appear_after_first.then_some(0),
-            };
-            let stand = ObstacleSpec {
-                appear_step: 0,
-                appear_after: None,
-                ..spec.clone()
-            };
-            if standing
-                .iter()
-                .any(|o| obstacle_gap(o, &stand) < x.min_gap_m)
-            {
-                extras_ok = false;
-            }
-            obstacles.push(spec);
-            standing.push(stand);
-        }
-        if !extras_ok {
+        if !draw_extras(cfg, rng, goal, &mut obstacles, &mut standing) {
             continue;
         }
         let scene = Scene::new(standing);

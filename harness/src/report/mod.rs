@@ -18,7 +18,7 @@ use crate::results::io::{write_atomic, ResultsError};
 use crate::results::summary::{write_summary, GroupStats};
 
 pub use check::{check, check_run, Verdict};
-pub use page::{write_page, PageOutput};
+pub use page::{write_page, PageOutput, ReportArgs};
 pub use stats::summarize;
 pub use tables::{markdown, verdict_table};
 

@@ -26,6 +26,23 @@ fn run_name(dir: &Path) -> String {
         .to_string()
 }
 
+/// `harness report`: which runs, where the page goes, and how many figures.
+#[derive(Debug, Clone, clap::Args)]
+pub struct ReportArgs {
+    /// Run directories (e.g. runs/quickstart); several make one page with a section each.
+    #[arg(required = true)]
+    pub run_dirs: Vec<PathBuf>,
+    /// Output directory (default: the run directory; required with several runs).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Trajectory figures per scenario and cell (plus the first episode with a contact).
+    #[arg(long, default_value_t = 2)]
+    pub trajectories: usize,
+    /// Write SVG figures only (smaller, for committed reports).
+    #[arg(long)]
+    pub no_png: bool,
+}
+
 /// Writes the report of one or more run directories into `out`: `report.md` (every run's
 /// tables), `summary.csv` and `summary.json` (the first run's, when it is the only one),
 /// `figures/*.svg|png` and `index.html`, which references only those files. Figures of earlier

@@ -330,43 +330,7 @@ pub fn markdown(stats: &[GroupStats], named: &Headlines) -> String {
     );
     let labels = short_labels(stats);
     for g in stats {
-        let k = &g.key;
-        let delta = paper_row(g).map_or(("–".to_string(), "–".to_string()), |p| {
-            (
-                format!("{:+.2}", g.e_mean_mm - p.1),
-                format!("{:+.2}", g.e_max_mm - p.3),
-            )
-        });
-        s.push_str(&format!(
-            "| {} | {} | {} | {} | {} ({}) | {:.2} ± {:.2} | {:.2}–{:.2} | {:.2} | {:.2} ± {:.2} | {:.2} ± {:.2} | {:.2} ± {:.2} | {} | {:.0} % | {} | {} | {:.1} | {:.0} | {} | {:.0} % | {} | {} |\n",
-            k.scenario,
-            cell_name(&labels, g),
-            k.controller,
-            k.variant,
-            g.episodes,
-            g.seeds,
-            g.e_mean_mm,
-            g.e_std_mm,
-            g.e_ci95_lo_mm,
-            g.e_ci95_hi_mm,
-            g.e_max_mm,
-            g.ex_mean_mm,
-            g.ex_std_mm,
-            g.ey_mean_mm,
-            g.ey_std_mm,
-            g.ez_mean_mm,
-            g.ez_std_mm,
-            g.success_rate.map_or("–".into(), |r| format!("{:.0} %", r * 100.0)),
-            g.reached_rate * 100.0,
-            g.collisions,
-            g.min_clearance_mm.map_or("–".to_string(), |c| format!("{c:.1}")),
-            g.mean_d_tr_mm,
-            g.path_length_mm,
-            g.steps_to_goal.map_or("–".to_string(), |v| format!("{v:.1}")),
-            g.agent1_share * 100.0,
-            delta.0,
-            delta.1,
-        ));
+        s.push_str(&group_row(&labels, g));
     }
     for (label, m, sd, mx, ax) in PAPER {
         s.push_str(&format!(
@@ -374,6 +338,60 @@ pub fn markdown(stats: &[GroupStats], named: &Headlines) -> String {
             ax[0].0, ax[0].1, ax[1].0, ax[1].1, ax[2].0, ax[2].1
         ));
     }
+    s.push_str(&never_appeared(stats));
+    s.push_str(&across_seeds_table(stats));
+    s.push_str(&leaderboard(stats));
+    s
+}
+
+/// The row of group `g` in the table of every controller and variant.
+fn group_row(
+    labels: &std::collections::BTreeMap<(String, String), String>,
+    g: &GroupStats,
+) -> String {
+    let k = &g.key;
+    let delta = paper_row(g).map_or(("–".to_string(), "–".to_string()), |p| {
+        (
+            format!("{:+.2}", g.e_mean_mm - p.1),
+            format!("{:+.2}", g.e_max_mm - p.3),
+        )
+    });
+    format!(
+        "| {} | {} | {} | {} | {} ({}) | {:.2} ± {:.2} | {:.2}–{:.2} | {:.2} | {:.2} ± {:.2} | {:.2} ± {:.2} | {:.2} ± {:.2} | {} | {:.0} % | {} | {} | {:.1} | {:.0} | {} | {:.0} % | {} | {} |\n",
+        k.scenario,
+        cell_name(labels, g),
+        k.controller,
+        k.variant,
+        g.episodes,
+        g.seeds,
+        g.e_mean_mm,
+        g.e_std_mm,
+        g.e_ci95_lo_mm,
+        g.e_ci95_hi_mm,
+        g.e_max_mm,
+        g.ex_mean_mm,
+        g.ex_std_mm,
+        g.ey_mean_mm,
+        g.ey_std_mm,
+        g.ez_mean_mm,
+        g.ez_std_mm,
+        g.success_rate.map_or("–".into(), |r| format!("{:.0} %", r * 100.0)),
+        g.reached_rate * 100.0,
+        g.collisions,
+        g.min_clearance_mm.map_or("–".to_string(), |c| format!("{c:.1}")),
+        g.mean_d_tr_mm,
+        g.path_length_mm,
+        g.steps_to_goal.map_or("–".to_string(), |v| format!("{v:.1}")),
+        g.agent1_share * 100.0,
+        delta.0,
+        delta.1,
+    )
+}
+
+/// The groups in which an obstacle never appeared (held back by the appearance gate), as a
+/// note; empty when there are none.
+fn never_appeared(stats: &[GroupStats]) -> String {
+    let mut s = String::new();
     let hidden: Vec<String> = stats
         .iter()
         .filter(|g| g.never_appeared.is_some_and(|n| n > 0))
@@ -395,6 +413,13 @@ pub fn markdown(stats: &[GroupStats], named: &Headlines) -> String {
             hidden.join("; ")
         ));
     }
+    s
+}
+
+/// The statistics across seeds of the groups with more than one seed; empty when there are
+/// none.
+fn across_seeds_table(stats: &[GroupStats]) -> String {
+    let mut s = String::new();
     let multi: Vec<_> = stats
         .iter()
         .filter(|g| g.seeds_e_mean_mm.is_some())
@@ -414,7 +439,6 @@ pub fn markdown(stats: &[GroupStats], named: &Headlines) -> String {
         }
         s.push('\n');
     }
-    s.push_str(&leaderboard(stats));
     s
 }
 

@@ -541,12 +541,7 @@ pub struct SensorHead {
     /// Scratch: world AABBs (min, max corner; m) of the present parts.
     boxes: Vec<(Vector3<f64>, Vector3<f64>)>,
     /// Scratch: the parts in front of the current sensor, with their AABBs.
-    candidates: Vec<(
-        parry3d::math::Pose,
-        parry3d::shape::SharedShape,
-        Vector3<f64>,
-        Vector3<f64>,
-    )>,
+    candidates: Vec<Candidate>,
 }
 
 impl SensorHead {
@@ -573,59 +568,11 @@ impl SensorHead {
     ) -> Result<Self, HeadConfigError> {
         cfg.validate()?;
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        // Every link named, where the scenario names it, before any mount is placed.
-        let named = cfg
-            .mounts
-            .iter()
-            .flatten()
-            .enumerate()
-            .filter_map(|(i, m)| Some((format!("mounts[{i}].link"), m.link.as_ref()?)))
-            .chain(
-                cfg.rings
-                    .iter()
-                    .enumerate()
-                    .map(|(j, r)| (format!("rings[{j}].link"), &r.link)),
-            );
-        for (field, link) in named {
-            let known = model.map(|m| m.link_frames.contains_key(link));
-            if known != Some(true) {
-                return Err(HeadConfigError {
-                    field,
-                    expected: match model {
-                        Some(m) => format!(
-                            "a link of the robot ({})",
-                            m.link_frames.keys().cloned().collect::<Vec<_>>().join(", ")
-                        ),
-                        None => "a sensor on the TCP (mounts on arm links need the simulated \
-                                 arm; the hardware head carries the wrist head only)"
-                            .into(),
-                    },
-                    found: link.clone(),
-                });
-            }
-        }
+        check_links(&cfg, model)?;
         let mounts: Vec<Mount> = cfg
             .resolved_mounts()
             .iter()
-            .map(|m| {
-                let on = m
-                    .link
-                    .as_ref()
-                    .zip(model)
-                    .and_then(|(link, model)| model.link_frames.get(link).copied());
-                let axis = Unit::new_normalize(Vector3::from(m.direction));
-                let rot =
-                    UnitQuaternion::rotation_between(&Vector3::z(), &axis).unwrap_or_else(|| {
-                        // Axis exactly −z: any half turn about a perpendicular axis.
-                        UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI)
-                    });
-                Mount {
-                    on,
-                    origin: Point3::from(Vector3::from(m.position_m)),
-                    axis,
-                    rot,
-                }
-            })
+            .map(|m| place_mount(m, model))
             .collect();
         let offsets = match &cfg.offsets_m {
             Some(o) => o.clone(),
@@ -749,25 +696,7 @@ impl SensorHead {
                         o32,
                         parry3d::math::Vector::new(d.x as f32, d.y as f32, d.z as f32),
                     );
-                    let mut best: Option<(f64, f64)> = None;
-                    for (pose, shape, lo, hi) in candidates.iter() {
-                        let limit = best.map_or(c.mode_max_m, |(b, _)| b);
-                        if !ray_meets_box(&origin.coords, &d, lo, hi, limit) {
-                            continue;
-                        }
-                        if let Some(hit) =
-                            shape.cast_ray_and_get_normal(pose, &ray, limit as f32, true)
-                        {
-                            let toi = f64::from(hit.time_of_impact);
-                            if best.is_none_or(|(b, _)| toi < b) {
-                                let n = hit.normal;
-                                let cos_inc = -(f64::from(n.x) * d.x
-                                    + f64::from(n.y) * d.y
-                                    + f64::from(n.z) * d.z);
-                                best = Some((toi, cos_inc.clamp(0.0, 1.0)));
-                            }
-                        }
-                    }
+                    let best = nearest_hit(candidates, &ray, &origin.coords, &d, c.mode_max_m);
                     if let Some((r, cos_inc)) = best {
                         // A ray starting inside an obstacle (r = 0) counts as the nearest
                         // possible return.
@@ -778,49 +707,7 @@ impl SensorHead {
                     }
                 }
             }
-            let signal = sw / rays.len() as f64;
-            let no_target = RawReading {
-                range_mm: no_target_mm(STATUS_SIGNAL_FAIL),
-                status: STATUS_SIGNAL_FAIL,
-            };
-            let reading = if sw <= 0.0 || signal < c.min_signal_per_m2 {
-                no_target
-            } else {
-                let r_mean = swr / sw;
-                if r_mean < c.min_range_m {
-                    match c.below_min {
-                        BelowMin::Clamp => RawReading {
-                            range_mm: (c.min_range_m * 1e3).round() as u16,
-                            status: STATUS_VALID,
-                        },
-                        BelowMin::SignalFail => no_target,
-                    }
-                } else if r_mean > c.mode_max_m {
-                    no_target
-                } else {
-                    let sigma = c.noise_sigma0_m + c.noise_slope * r_mean;
-                    let noise = if sigma > 0.0 {
-                        Normal::new(0.0, sigma)
-                            .map(|n| n.sample(rng))
-                            .unwrap_or(0.0)
-                    } else {
-                        0.0
-                    };
-                    let value = (r_mean + offsets[i] + noise).max(0.0);
-                    let status = if r_mean > c.near_max_fraction * c.mode_max_m
-                        && rng.random::<f64>() < c.p_out_of_bounds
-                    {
-                        STATUS_OUT_OF_BOUNDS
-                    } else {
-                        STATUS_VALID
-                    };
-                    RawReading {
-                        range_mm: (value * 1e3).round().min(8000.0) as u16,
-                        status,
-                    }
-                }
-            };
-            out.push(reading);
+            out.push(reading(c, sw, swr, rays.len(), offsets[i], rng));
         }
         out
     }
@@ -946,5 +833,153 @@ impl SensorHead {
             .filter(|r| r.usable(self.cfg.max_range_m))
             .min_by(|a, b| a.range_m.total_cmp(&b.range_m))
             .map(|r| (r.range_m, r.direction.map(|d| d * r.range_m)))
+    }
+}
+
+/// A part in front of a sensor: its pose, its shape and its world box (min, max corner; m).
+type Candidate = (
+    parry3d::math::Pose,
+    parry3d::shape::SharedShape,
+    Vector3<f64>,
+    Vector3<f64>,
+);
+
+/// The nearest part among `candidates` that `ray` (origin `o`, direction `d`) meets within
+/// `max_m`: (range in m, cosine of the incidence angle).
+fn nearest_hit(
+    candidates: &[Candidate],
+    ray: &parry3d::query::Ray,
+    o: &Vector3<f64>,
+    d: &Vector3<f64>,
+    max_m: f64,
+) -> Option<(f64, f64)> {
+    let mut best: Option<(f64, f64)> = None;
+    for (pose, shape, lo, hi) in candidates.iter() {
+        let limit = best.map_or(max_m, |(b, _)| b);
+        if !ray_meets_box(o, d, lo, hi, limit) {
+            continue;
+        }
+        if let Some(hit) = shape.cast_ray_and_get_normal(pose, ray, limit as f32, true) {
+            let toi = f64::from(hit.time_of_impact);
+            if best.is_none_or(|(b, _)| toi < b) {
+                let n = hit.normal;
+                let cos_inc = -(f64::from(n.x) * d.x + f64::from(n.y) * d.y + f64::from(n.z) * d.z);
+                best = Some((toi, cos_inc.clamp(0.0, 1.0)));
+            }
+        }
+    }
+    best
+}
+
+/// What the chip reports from the rays' summed return weight `sw` and weighted range `swr`
+/// (over `n_rays` rays): no target under the signal floor or beyond the mode's range, the
+/// clamped or refused minimum, else the mean range with the sensor's `offset` (m) and noise,
+/// near the mode's maximum sometimes flagged out of bounds.
+fn reading(
+    c: &SensorHeadConfig,
+    sw: f64,
+    swr: f64,
+    n_rays: usize,
+    offset: f64,
+    rng: &mut ChaCha8Rng,
+) -> RawReading {
+    let signal = sw / n_rays as f64;
+    let no_target = RawReading {
+        range_mm: no_target_mm(STATUS_SIGNAL_FAIL),
+        status: STATUS_SIGNAL_FAIL,
+    };
+    if sw <= 0.0 || signal < c.min_signal_per_m2 {
+        no_target
+    } else {
+        let r_mean = swr / sw;
+        if r_mean < c.min_range_m {
+            match c.below_min {
+                BelowMin::Clamp => RawReading {
+                    range_mm: (c.min_range_m * 1e3).round() as u16,
+                    status: STATUS_VALID,
+                },
+                BelowMin::SignalFail => no_target,
+            }
+        } else if r_mean > c.mode_max_m {
+            no_target
+        } else {
+            let sigma = c.noise_sigma0_m + c.noise_slope * r_mean;
+            let noise = if sigma > 0.0 {
+                Normal::new(0.0, sigma)
+                    .map(|n| n.sample(rng))
+                    .unwrap_or(0.0)
+            } else {
+                0.0
+            };
+            let value = (r_mean + offset + noise).max(0.0);
+            let status = if r_mean > c.near_max_fraction * c.mode_max_m
+                && rng.random::<f64>() < c.p_out_of_bounds
+            {
+                STATUS_OUT_OF_BOUNDS
+            } else {
+                STATUS_VALID
+            };
+            RawReading {
+                range_mm: (value * 1e3).round().min(8000.0) as u16,
+                status,
+            }
+        }
+    }
+}
+
+/// Every link the head's mounts and rings name must be a link of `model` (the simulated arm;
+/// without one, only the wrist head): checked before any mount is placed.
+fn check_links(cfg: &SensorHeadConfig, model: Option<&RobotModel>) -> Result<(), HeadConfigError> {
+    let named = cfg
+        .mounts
+        .iter()
+        .flatten()
+        .enumerate()
+        .filter_map(|(i, m)| Some((format!("mounts[{i}].link"), m.link.as_ref()?)))
+        .chain(
+            cfg.rings
+                .iter()
+                .enumerate()
+                .map(|(j, r)| (format!("rings[{j}].link"), &r.link)),
+        );
+    for (field, link) in named {
+        let known = model.map(|m| m.link_frames.contains_key(link));
+        if known != Some(true) {
+            return Err(HeadConfigError {
+                field,
+                expected: match model {
+                    Some(m) => format!(
+                        "a link of the robot ({})",
+                        m.link_frames.keys().cloned().collect::<Vec<_>>().join(", ")
+                    ),
+                    None => "a sensor on the TCP (mounts on arm links need the simulated \
+                             arm; the hardware head carries the wrist head only)"
+                        .into(),
+                },
+                found: link.clone(),
+            });
+        }
+    }
+    Ok(())
+}
+
+/// A sensor's mount: on its link's frame (the TCP when it names none), its aperture at the
+/// position and its axis along the direction given; `rot` turns the cone's +z onto the axis.
+fn place_mount(m: &SensorMount, model: Option<&RobotModel>) -> Mount {
+    let on = m
+        .link
+        .as_ref()
+        .zip(model)
+        .and_then(|(link, model)| model.link_frames.get(link).copied());
+    let axis = Unit::new_normalize(Vector3::from(m.direction));
+    let rot = UnitQuaternion::rotation_between(&Vector3::z(), &axis).unwrap_or_else(|| {
+        // Axis exactly −z: any half turn about a perpendicular axis.
+        UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI)
+    });
+    Mount {
+        on,
+        origin: Point3::from(Vector3::from(m.position_m)),
+        axis,
+        rot,
     }
 }

@@ -338,6 +338,30 @@ pub fn load_spec(file: &Path, set: &[(String, toml::Value)]) -> Result<TuneSpec,
         all.push((path.clone(), d.value(d.to_internal(0.5 * (lo + hi)))));
         scenario::load(file, &all)?;
     }
+    pruner_valid(file, &spec, &sc)?;
+    let metrics = crate::results::summary::numeric_fields();
+    if !metrics.contains(&spec.objective.metric) {
+        return Err(invalid(
+            file,
+            "tune.objective.metric",
+            &format!("a numeric summary.json field: {}", metrics.join(", ")),
+            format!("{:?}", spec.objective.metric),
+        ));
+    }
+    if !sc.controller_labels().contains(&spec.objective.controller) {
+        return Err(invalid(
+            file,
+            "tune.objective.controller",
+            "one of eval.controllers",
+            &spec.objective.controller,
+        ));
+    }
+    Ok(spec)
+}
+
+/// Checks the median pruner of `spec`: a metric that improves in the study's direction, a
+/// positive interval, and a trained agent of `sc` whose periodic evaluations it judges.
+fn pruner_valid(file: &Path, spec: &TuneSpec, sc: &scenario::Scenario) -> Result<(), TuneError> {
     if let PrunerSpec::Median {
         metric,
         agent,
@@ -376,24 +400,7 @@ pub fn load_spec(file: &Path, set: &[(String, toml::Value)]) -> Result<TuneSpec,
             ));
         }
     }
-    let metrics = crate::results::summary::numeric_fields();
-    if !metrics.contains(&spec.objective.metric) {
-        return Err(invalid(
-            file,
-            "tune.objective.metric",
-            &format!("a numeric summary.json field: {}", metrics.join(", ")),
-            format!("{:?}", spec.objective.metric),
-        ));
-    }
-    if !sc.controller_labels().contains(&spec.objective.controller) {
-        return Err(invalid(
-            file,
-            "tune.objective.controller",
-            "one of eval.controllers",
-            &spec.objective.controller,
-        ));
-    }
-    Ok(spec)
+    Ok(())
 }
 
 /// The objective of a trial's groups (`None`: no such group, or a value that is not finite).
@@ -699,7 +706,7 @@ fn write_study_pages(o: &TuneOutcome, spec: &TuneSpec, progress: &dyn Fn(&str)) 
     if let Err(e) = crate::results::io::write_atomic(&o.dir.join("trials.md"), report(o)) {
         progress(&format!("trials.md not written: {e}"));
     }
-    use crate::report::figures::study::{StudyFigure, TrialMark, TrialPoint};
+    use crate::report::figures::study::{StudyFigure, TrialPoint};
     let params: Vec<(String, bool)> = spec
         .space
         .iter()
@@ -714,32 +721,7 @@ fn write_study_pages(o: &TuneOutcome, spec: &TuneSpec, progress: &dyn Fn(&str)) 
     let trials: Vec<TrialPoint> = o
         .trials
         .iter()
-        .filter_map(|t| {
-            let mark = match t.state {
-                TrialState::Complete => TrialMark::Complete,
-                TrialState::Pruned => TrialMark::Pruned,
-                _ => return None,
-            };
-            let params = params
-                .iter()
-                .map(|(k, _)| {
-                    t.params
-                        .get(k)
-                        .map_or(f64::NAN, |(v, d)| match d.value(*v) {
-                            toml::Value::Integer(i) => i as f64,
-                            toml::Value::Float(x) => x,
-                            _ => *v, // a choice that is not a number: its index
-                        })
-                })
-                .collect();
-            Some(TrialPoint {
-                number: t.number,
-                value: t.value?,
-                mark,
-                params,
-                intermediate: t.intermediate.iter().map(|(&s, &v)| (s, v)).collect(),
-            })
-        })
+        .filter_map(|t| trial_point(t, &params))
         .collect();
     let fig = StudyFigure {
         title: format!("study {}", spec.study),
@@ -780,6 +762,39 @@ fn write_study_pages(o: &TuneOutcome, spec: &TuneSpec, progress: &dyn Fn(&str)) 
     for e in drawn.into_iter().filter_map(Result::err) {
         progress(&format!("study figure not drawn: {e}"));
     }
+}
+
+/// A finished trial as the study figures draw it, its parameters in the order of `params`
+/// (name, drawn on a log axis); `None` for a trial without a value.
+fn trial_point(
+    t: &Trial,
+    params: &[(String, bool)],
+) -> Option<crate::report::figures::study::TrialPoint> {
+    use crate::report::figures::study::{TrialMark, TrialPoint};
+    let mark = match t.state {
+        TrialState::Complete => TrialMark::Complete,
+        TrialState::Pruned => TrialMark::Pruned,
+        _ => return None,
+    };
+    let params = params
+        .iter()
+        .map(|(k, _)| {
+            t.params
+                .get(k)
+                .map_or(f64::NAN, |(v, d)| match d.value(*v) {
+                    toml::Value::Integer(i) => i as f64,
+                    toml::Value::Float(x) => x,
+                    _ => *v, // a choice that is not a number: its index
+                })
+        })
+        .collect();
+    Some(TrialPoint {
+        number: t.number,
+        value: t.value?,
+        mark,
+        params,
+        intermediate: t.intermediate.iter().map(|(&s, &v)| (s, v)).collect(),
+    })
 }
 
 /// The overrides of a trial's values, after the command line's.

@@ -240,25 +240,7 @@ impl EnvServer {
             v.to_string()
         };
         Ok(match req {
-            EnvRequest::Hello { encoding } => {
-                self.encoding = encoding;
-                let s = self.env.spec();
-                let c = self.env.config();
-                ok(serde_json::json!({
-                    "version": ENV_VERSION,
-                    "obs_dim": s.obs_dim,
-                    "goal_dim": s.goal_dim,
-                    "action_dim": s.action_dim,
-                    "info_names": s.info_names,
-                    "layout": crate::control::process::named_layout(&self.layout),
-                    "max_steps": c.episode.max_steps,
-                    "max_step_m": c.control.max_step_m,
-                    "control_dt_s": c.control.control_dt_s,
-                    "episodes": self.episodes.len(),
-                    "success_m": crate::results::SUCCESS_M,
-                    "encoding": encoding,
-                }))
-            }
+            EnvRequest::Hello { encoding } => ok(self.hello(encoding)),
             EnvRequest::Reset { seed, episode } => {
                 let obs = match episode {
                     Some(i) => {
@@ -320,6 +302,28 @@ impl EnvServer {
                 ok(serde_json::json!({ "terminated": out }))
             }
             EnvRequest::Stop => ok(serde_json::json!({})),
+        })
+    }
+
+    /// `hello`: takes the client's `encoding`; what the environment is (dimensions, layout,
+    /// limits, test-set size).
+    fn hello(&mut self, encoding: Encoding) -> serde_json::Value {
+        self.encoding = encoding;
+        let s = self.env.spec();
+        let c = self.env.config();
+        serde_json::json!({
+            "version": ENV_VERSION,
+            "obs_dim": s.obs_dim,
+            "goal_dim": s.goal_dim,
+            "action_dim": s.action_dim,
+            "info_names": s.info_names,
+            "layout": crate::control::process::named_layout(&self.layout),
+            "max_steps": c.episode.max_steps,
+            "max_step_m": c.control.max_step_m,
+            "control_dt_s": c.control.control_dt_s,
+            "episodes": self.episodes.len(),
+            "success_m": crate::results::SUCCESS_M,
+            "encoding": encoding,
         })
     }
 

@@ -349,7 +349,18 @@ fn functions(text: &str) -> Vec<(String, usize, usize)> {
         if name.is_empty() {
             continue; // `fn(` types
         }
-        let Some(open) = code[i..].find(['{', ';']).map(|o| i + o) else {
+        // The body opens at the first `{` outside brackets; a `;` there first ends a
+        // declaration (`[f64; 3]` in a signature does not).
+        let mut depth = 0i32;
+        let Some(open) = (i..b.len()).find(|&j| {
+            match b[j] {
+                b'(' | b'[' => depth += 1,
+                b')' | b']' => depth -= 1,
+                b'{' | b';' if depth == 0 => return true,
+                _ => {}
+            }
+            false
+        }) else {
             continue;
         };
         if b[open] == b';' {
@@ -395,16 +406,6 @@ const LONG_BY_DESIGN: &[(&str, &str, &str)] = &[
     ),
 ];
 
-/// Functions still over the limit, to be split (issue 44). The list may only shrink: a
-/// function split below the limit must leave it.
-const TO_SPLIT: &[(&str, &str)] = &[
-    ("harness/src/emulate/driver.rs", "serve"),
-    ("harness/src/backend/melfa.rs", "do_reset"),
-    ("harness/src/serve.rs", "handle"),
-    ("harness/src/runner/estimate.rs", "plan_listing"),
-    ("harness/src/backend/melfa.rs", "exchange"),
-];
-
 /// (file relative to the repository, function, lines) of every function in `harness/src` and
 /// `agents/src` over [`MAX_FUNCTION_LINES`].
 fn long_functions() -> Vec<(String, String, usize)> {
@@ -431,11 +432,15 @@ fn long_functions() -> Vec<(String, String, usize)> {
 
 #[test]
 fn the_function_reader_skips_strings_comments_and_characters_and_counts_whole_bodies() {
-    let text = "fn a() {\n    let s = \"}\";\n    let r = r#\"{ \"# ;\n    // }\n    let c = '{';\n}\n\nfn b<'x>(v: &'x str) -> fn() { f }\nfn c();\n";
+    let text = "fn a() {\n    let s = \"}\";\n    let r = r#\"{ \"# ;\n    // }\n    let c = '{';\n}\n\nfn b<'x>(v: &'x str) -> fn() { f }\nfn c();\nfn d(p: [f64; 3]) {\n}\n";
     let got = functions(text);
     assert_eq!(
         got,
-        [("a".to_string(), 1, 6), ("b".to_string(), 8, 1)],
+        [
+            ("a".to_string(), 1, 6),
+            ("b".to_string(), 8, 1),
+            ("d".to_string(), 10, 2)
+        ],
         "{text}"
     );
 }
@@ -451,7 +456,6 @@ fn no_function_is_over_eighty_lines_but_the_named_exceptions() {
         LONG_BY_DESIGN
             .iter()
             .any(|(lf, ln, _)| (*lf, *ln) == (f, n))
-            || TO_SPLIT.contains(&(f, n))
     };
     let new: Vec<String> = long
         .iter()
@@ -466,7 +470,6 @@ fn no_function_is_over_eighty_lines_but_the_named_exceptions() {
     let gone: Vec<String> = LONG_BY_DESIGN
         .iter()
         .map(|(f, n, _)| (*f, *n))
-        .chain(TO_SPLIT.iter().copied())
         .filter(|(f, n)| {
             !long
                 .iter()

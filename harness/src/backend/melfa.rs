@@ -372,59 +372,7 @@ impl MelfaClient {
                 .map_err(|e| format!("send to {}: {e}", self.cfg.address))?;
             self.stats.sent += 1;
             let deadline = Instant::now() + Duration::from_secs_f64(self.cfg.recv_timeout_s);
-            let got = loop {
-                match self.sock.recv(&mut self.buf) {
-                    Ok(n) => {
-                        let reply = match Packet::decode(&self.buf[..n]) {
-                            Ok(r) => r,
-                            Err(e) => {
-                                self.corrupt(&e.to_string())?;
-                                continue;
-                            }
-                        };
-                        if self.cfg.ccount_echo && reply.ccount != self.ccount {
-                            self.stats.stale += 1;
-                            if Instant::now() >= deadline {
-                                break None;
-                            }
-                            continue;
-                        }
-                        let Some(dat) = reply.monitor(self.cfg.feedback.monitor()) else {
-                            self.corrupt("reply without the requested joint monitor")?;
-                            continue;
-                        };
-                        let j = dat.as_joints();
-                        let q: Vec<f64> = j[..self.dof].iter().map(|&v| f64::from(v)).collect();
-                        if q.iter().any(|v| !v.is_finite()) {
-                            self.corrupt("non-finite joints in the reply")?;
-                            continue;
-                        }
-                        self.stats.controller_tcount = reply.tcount;
-                        break Some(q);
-                    }
-                    Err(e)
-                        if matches!(
-                            e.kind(),
-                            std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
-                        ) =>
-                    {
-                        break None
-                    }
-                    // A signal (Ctrl-C) interrupts the wait: stop if it asked to, else wait on.
-                    Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {
-                        if INTERRUPTED.load(Ordering::SeqCst) {
-                            return Err("interrupted (Ctrl-C)".into());
-                        }
-                        continue;
-                    }
-                    // ICMP "port unreachable" on loopback surfaces here: a lost reply.
-                    Err(e) if e.kind() == std::io::ErrorKind::ConnectionRefused => {
-                        std::thread::sleep(Duration::from_secs_f64(self.cfg.recv_timeout_s));
-                        break None;
-                    }
-                    Err(e) => return Err(format!("receive from {}: {e}", self.cfg.address)),
-                }
-            };
+            let got = self.await_reply(deadline)?;
             match got {
                 Some(q) => {
                     self.stats.received += 1;
@@ -445,6 +393,65 @@ impl MelfaClient {
                 }
             }
         }
+    }
+
+    /// Waits until `deadline` for a reply to the packet sent: its joints, `None` when it is
+    /// lost (a timeout, or a reply to another packet at the deadline); corrupt replies count
+    /// against their limit.
+    fn await_reply(&mut self, deadline: Instant) -> Result<Option<Vec<f64>>, String> {
+        Ok(loop {
+            match self.sock.recv(&mut self.buf) {
+                Ok(n) => {
+                    let reply = match Packet::decode(&self.buf[..n]) {
+                        Ok(r) => r,
+                        Err(e) => {
+                            self.corrupt(&e.to_string())?;
+                            continue;
+                        }
+                    };
+                    if self.cfg.ccount_echo && reply.ccount != self.ccount {
+                        self.stats.stale += 1;
+                        if Instant::now() >= deadline {
+                            break None;
+                        }
+                        continue;
+                    }
+                    let Some(dat) = reply.monitor(self.cfg.feedback.monitor()) else {
+                        self.corrupt("reply without the requested joint monitor")?;
+                        continue;
+                    };
+                    let j = dat.as_joints();
+                    let q: Vec<f64> = j[..self.dof].iter().map(|&v| f64::from(v)).collect();
+                    if q.iter().any(|v| !v.is_finite()) {
+                        self.corrupt("non-finite joints in the reply")?;
+                        continue;
+                    }
+                    self.stats.controller_tcount = reply.tcount;
+                    break Some(q);
+                }
+                Err(e)
+                    if matches!(
+                        e.kind(),
+                        std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                    ) =>
+                {
+                    break None
+                }
+                // A signal (Ctrl-C) interrupts the wait: stop if it asked to, else wait on.
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {
+                    if INTERRUPTED.load(Ordering::SeqCst) {
+                        return Err("interrupted (Ctrl-C)".into());
+                    }
+                    continue;
+                }
+                // ICMP "port unreachable" on loopback surfaces here: a lost reply.
+                Err(e) if e.kind() == std::io::ErrorKind::ConnectionRefused => {
+                    std::thread::sleep(Duration::from_secs_f64(self.cfg.recv_timeout_s));
+                    break None;
+                }
+                Err(e) => return Err(format!("receive from {}: {e}", self.cfg.address)),
+            }
+        })
     }
 
     fn corrupt(&mut self, what: &str) -> Result<(), String> {
@@ -685,6 +692,58 @@ impl MelfaBackend {
         }
     }
 
+    /// Connects to the controller on the first reset; refused when the arm's TCP is outside
+    /// the safety box.
+    fn connect(&mut self) -> Result<(), BackendError> {
+        if self.client.is_none() {
+            let (client, q) = MelfaClient::connect(&self.cfg, self.model.dof())?;
+            self.client = Some(client);
+            let p: [f64; 3] = self.model.fk(&q).translation.vector.into();
+            if !self.limits.safety_box.contains(p) {
+                return Err(BackendError::fault(
+                    NAME,
+                    format!(
+                    "the arm's TCP ({:.4}, {:.4}, {:.4}) m is outside the safety box {:?}–{:?} m; \
+                     jog it inside before starting",
+                    p[0], p[1], p[2], self.limits.safety_box.min_m, self.limits.safety_box.max_m
+                ),
+                ));
+            }
+            self.q_sent = q.clone();
+            self.q_meas = q;
+        }
+        Ok(())
+    }
+
+    /// Holds `q` until the measured joints are within `settle_tol_rad` of it, for at most
+    /// `settle_max_cycles` cycles.
+    fn settle_at(&mut self, q: &[f64]) -> Result<(), BackendError> {
+        let mut settled = false;
+        for _ in 0..self.cfg.settle_max_cycles {
+            let off = self
+                .q_meas
+                .iter()
+                .zip(q)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max);
+            if off <= self.cfg.settle_tol_rad {
+                settled = true;
+                break;
+            }
+            self.send(q)?;
+        }
+        if !settled {
+            return Err(BackendError::fault(
+                NAME,
+                format!(
+                    "the arm did not settle at the start within {} cycles (tolerance {} rad)",
+                    self.cfg.settle_max_cycles, self.cfg.settle_tol_rad
+                ),
+            ));
+        }
+        Ok(())
+    }
+
     fn do_reset(
         &mut self,
         ep: &EpisodeStart,
@@ -697,23 +756,7 @@ impl MelfaBackend {
             Translation3::from(nalgebra::Vector3::from(ep.start_m)),
             *tool,
         );
-        if self.client.is_none() {
-            let (client, q) = MelfaClient::connect(&self.cfg, self.model.dof())?;
-            self.client = Some(client);
-            let p: [f64; 3] = self.model.fk(&q).translation.vector.into();
-            if !self.limits.safety_box.contains(p) {
-                return Err(BackendError::fault(
-                    NAME,
-                    format!(
-                        "the arm's TCP ({:.4}, {:.4}, {:.4}) m is outside the safety box {:?}–{:?} m; \
-                         jog it inside before starting",
-                        p[0], p[1], p[2], self.limits.safety_box.min_m, self.limits.safety_box.max_m
-                    ),
-                ));
-            }
-            self.q_sent = q.clone();
-            self.q_meas = q;
-        }
+        self.connect()?;
         // A straight Cartesian path to the start (it stays inside the convex safety box), in
         // pieces no longer than one control step, each a slow joint move.
         let p0 = self.model.fk(&self.q_sent).translation.vector;
@@ -733,29 +776,7 @@ impl MelfaBackend {
             };
             self.joint_move(&q, self.cfg.reset_speed_scale)?;
         }
-        let mut settled = false;
-        for _ in 0..self.cfg.settle_max_cycles {
-            let off = self
-                .q_meas
-                .iter()
-                .zip(&sol.q)
-                .map(|(a, b)| (a - b).abs())
-                .fold(0.0, f64::max);
-            if off <= self.cfg.settle_tol_rad {
-                settled = true;
-                break;
-            }
-            self.send(&sol.q.clone())?;
-        }
-        if !settled {
-            return Err(BackendError::fault(
-                NAME,
-                format!(
-                    "the arm did not settle at the start within {} cycles (tolerance {} rad)",
-                    self.cfg.settle_max_cycles, self.cfg.settle_tol_rad
-                ),
-            ));
-        }
+        self.settle_at(&sol.q)?;
         self.q_cmd = sol.q.clone();
         let tcp = pose_links(
             &self.model,

@@ -66,6 +66,34 @@ fn answer(r: Result<BackendState, BackendError>, last: &mut Option<WireState>) -
     }
 }
 
+/// `hello`: the simulator of the environment `env` (seeded with `seed`) and the reply; no
+/// simulator when it cannot be built.
+fn hello(env: serde_json::Value, seed: u64) -> (Option<SimBackend>, Reply) {
+    let built = serde_json::from_value::<EnvConfig>(env)
+        .map_err(|e| e.to_string())
+        .and_then(|cfg| {
+            let model = Arc::new(crate::config::load_robot(&cfg.robot).map_err(|e| e.to_string())?);
+            let (home, _) =
+                crate::config::home_and_tool(&cfg, &model).map_err(|e| e.to_string())?;
+            SimBackend::new(&cfg, model, &home, seed).map_err(|e| e.to_string())
+        });
+    match built {
+        Ok(b) => (
+            Some(b),
+            Reply {
+                ok: true,
+                version: Some(VERSION),
+                name: Some("harness reference driver (simulator)".into()),
+                ..Reply::default()
+            },
+        ),
+        Err(e) => (
+            None,
+            fail(format!("cannot build the simulator: {e}"), false),
+        ),
+    }
+}
+
 /// Serves requests from `input` until `stop` or end of input; replies go to `output`.
 pub fn serve(input: impl BufRead, mut output: impl Write) -> std::io::Result<()> {
     let mut sim: Option<SimBackend> = None;
@@ -80,28 +108,9 @@ pub fn serve(input: impl BufRead, mut output: impl Write) -> std::io::Result<()>
         let reply = match serde_json::from_str::<Request>(&line) {
             Err(e) => fail(format!("malformed request: {e}"), false),
             Ok(Request::Hello { env, seed, .. }) => {
-                let built = serde_json::from_value::<EnvConfig>(env)
-                    .map_err(|e| e.to_string())
-                    .and_then(|cfg| {
-                        let model = Arc::new(
-                            crate::config::load_robot(&cfg.robot).map_err(|e| e.to_string())?,
-                        );
-                        let (home, _) = crate::config::home_and_tool(&cfg, &model)
-                            .map_err(|e| e.to_string())?;
-                        SimBackend::new(&cfg, model, &home, seed).map_err(|e| e.to_string())
-                    });
-                match built {
-                    Ok(b) => {
-                        sim = Some(b);
-                        Reply {
-                            ok: true,
-                            version: Some(VERSION),
-                            name: Some("harness reference driver (simulator)".into()),
-                            ..Reply::default()
-                        }
-                    }
-                    Err(e) => fail(format!("cannot build the simulator: {e}"), false),
-                }
+                let (built, reply) = hello(env, seed);
+                sim = built.or(sim.take());
+                reply
             }
             Ok(req) => match (&mut sim, req) {
                 (None, _) => fail("hello first", false),

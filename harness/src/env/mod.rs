@@ -314,57 +314,7 @@ impl<B: Backend> ReachAvoidEnv<B> {
             f64::NAN
         };
         match self.cfg.observation.d_obs_source {
-            DObsSource::SensorHead => {
-                if st.head.is_none() {
-                    return Err(EnvError::Fault(format!(
-                        "env.observation.d_obs_source = \"sensor_head\" but the {} backend \
-                         reports no sensor head",
-                        self.backend.name()
-                    )));
-                }
-                // The head's own point pair and extent, never the scene's.
-                m.nearest_pair = None;
-                let max = self.cfg.sensor_head.max_range_m;
-                m.nearest_box_m = self
-                    .cfg
-                    .observation
-                    .obstacle_extent
-                    .then(|| {
-                        points_box(
-                            st.head
-                                .iter()
-                                .flatten()
-                                .filter(|r| r.usable(max))
-                                .map(|r| r.point_m()),
-                        )
-                    })
-                    .flatten();
-                let nearest = match self.cfg.observation.head_distance {
-                    HeadDistance::Range => st.head_nearest,
-                    HeadDistance::Arm => {
-                        let now_s = f64::from(t) * self.cfg.control.control_dt_s;
-                        let memory_s = self.cfg.observation.head_memory_s;
-                        self.head_points
-                            .retain(|(seen_s, _)| now_s - seen_s <= memory_s);
-                        self.head_points.extend(
-                            st.head
-                                .iter()
-                                .flatten()
-                                .filter(|r| r.usable(max))
-                                .map(|r| (now_s, r.point_m())),
-                        );
-                        let points = self.head_points.iter().map(|(_, p)| *p);
-                        let tcp = st.tcp.translation.vector;
-                        let nearest = arm_pair_to_points(&self.model, &st.q, points);
-                        m.nearest_pair = nearest.filter(|n| n.0 > 0.0).map(|n| n.1);
-                        nearest.map(|(d, pair)| (d, [0, 1, 2].map(|i| pair.obstacle_m[i] - tcp[i])))
-                    }
-                };
-                (m.d_obs_m, m.obstacle_vec_m) = match nearest {
-                    Some((d, v)) if d <= absent => (d, v),
-                    _ => (absent, [0.0; 3]),
-                };
-            }
+            DObsSource::SensorHead => self.head_measurement(t, &st, &mut m)?,
             DObsSource::GroundTruth if st.truth.is_none() => {
                 return Err(EnvError::Fault(format!(
                     "env.observation.d_obs_source = \"ground_truth\" but the {} backend does \
@@ -389,6 +339,68 @@ impl<B: Backend> ReachAvoidEnv<B> {
             speed_limited: st.speed_limited,
             q: st.q,
         })
+    }
+
+    /// `m` as the sensor head sees it at step `t`: d_obs and the obstacle vector from its
+    /// readings (the nearest range, or the arm's distance to the points it saw within
+    /// `head_memory_s`), its own points' box; `absent_distance_m` when it sees nothing.
+    fn head_measurement(
+        &mut self,
+        t: u32,
+        st: &BackendState,
+        m: &mut Measurement,
+    ) -> Result<(), EnvError> {
+        let absent = self.cfg.absent_distance_m;
+        if st.head.is_none() {
+            return Err(EnvError::Fault(format!(
+                "env.observation.d_obs_source = \"sensor_head\" but the {} backend \
+                 reports no sensor head",
+                self.backend.name()
+            )));
+        }
+        // The head's own point pair and extent, never the scene's.
+        m.nearest_pair = None;
+        let max = self.cfg.sensor_head.max_range_m;
+        m.nearest_box_m = self
+            .cfg
+            .observation
+            .obstacle_extent
+            .then(|| {
+                points_box(
+                    st.head
+                        .iter()
+                        .flatten()
+                        .filter(|r| r.usable(max))
+                        .map(|r| r.point_m()),
+                )
+            })
+            .flatten();
+        let nearest = match self.cfg.observation.head_distance {
+            HeadDistance::Range => st.head_nearest,
+            HeadDistance::Arm => {
+                let now_s = f64::from(t) * self.cfg.control.control_dt_s;
+                let memory_s = self.cfg.observation.head_memory_s;
+                self.head_points
+                    .retain(|(seen_s, _)| now_s - seen_s <= memory_s);
+                self.head_points.extend(
+                    st.head
+                        .iter()
+                        .flatten()
+                        .filter(|r| r.usable(max))
+                        .map(|r| (now_s, r.point_m())),
+                );
+                let points = self.head_points.iter().map(|(_, p)| *p);
+                let tcp = st.tcp.translation.vector;
+                let nearest = arm_pair_to_points(&self.model, &st.q, points);
+                m.nearest_pair = nearest.filter(|n| n.0 > 0.0).map(|n| n.1);
+                nearest.map(|(d, pair)| (d, [0, 1, 2].map(|i| pair.obstacle_m[i] - tcp[i])))
+            }
+        };
+        (m.d_obs_m, m.obstacle_vec_m) = match nearest {
+            Some((d, v)) if d <= absent => (d, v),
+            _ => (absent, [0.0; 3]),
+        };
+        Ok(())
     }
 
     /// ∂d_obs/∂p of `observation.clearance_gradient` for the measurement `m` the agent sees,

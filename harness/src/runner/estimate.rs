@@ -324,37 +324,46 @@ pub fn plan_listing(jobs: &[Job], verbose: bool, threads: usize, rates: Option<&
         thousands(costs.iter().map(|c| c.episodes).sum::<u64>())
     ));
     if let Some(r) = rates {
-        let wall = wall_seconds(&order, &costs, threads);
-        s.push_str(&format!(
-            "  estimated wall time on {threads} thread{}: {} (an upper bound: every episode \
-             runs its max_steps)\n  rates measured here in {:.1} s: step {:.1} µs, head +{:.1} µs, \
-             DDPG update {:.2} ms{}{}\n",
-            if threads == 1 { "" } else { "s" },
-            duration(wall),
-            r.calibration_s,
-            r.step_s * 1e6,
-            r.head_step_s * 1e6,
-            r.update_s * 1e3,
-            r.physics_step_s
-                .map(|p| format!(",\n    physics step {:.0} µs", p * 1e6))
-                .unwrap_or_default(),
-            match r.planner_episode_s.len() {
-                0 => String::new(),
-                n => format!(
-                    ",\n    an rrt_connect episode {:.0}–{:.0} ms (in {n} scenarios)",
-                    r.planner_episode_s
-                        .values()
-                        .fold(f64::INFINITY, |a, &b| a.min(b))
-                        * 1e3,
-                    r.planner_episode_s
-                        .values()
-                        .fold(0.0, |a: f64, &b| a.max(b))
-                        * 1e3,
-                ),
-            },
+        s.push_str(&time_estimate(
+            r,
+            wall_seconds(&order, &costs, threads),
+            threads,
         ));
     }
     s
+}
+
+/// The dry run's estimate of the wall time `wall` (s) on `threads` threads, with the rates
+/// measured here it rests on.
+fn time_estimate(r: &Rates, wall: f64, threads: usize) -> String {
+    format!(
+        "  estimated wall time on {threads} thread{}: {} (an upper bound: every episode \
+         runs its max_steps)\n  rates measured here in {:.1} s: step {:.1} µs, head +{:.1} µs, \
+         DDPG update {:.2} ms{}{}\n",
+        if threads == 1 { "" } else { "s" },
+        duration(wall),
+        r.calibration_s,
+        r.step_s * 1e6,
+        r.head_step_s * 1e6,
+        r.update_s * 1e3,
+        r.physics_step_s
+            .map(|p| format!(",\n    physics step {:.0} µs", p * 1e6))
+            .unwrap_or_default(),
+        match r.planner_episode_s.len() {
+            0 => String::new(),
+            n => format!(
+                ",\n    an rrt_connect episode {:.0}–{:.0} ms (in {n} scenarios)",
+                r.planner_episode_s
+                    .values()
+                    .fold(f64::INFINITY, |a, &b| a.min(b))
+                    * 1e3,
+                r.planner_episode_s
+                    .values()
+                    .fold(0.0, |a: f64, &b| a.max(b))
+                    * 1e3,
+            ),
+        },
+    )
 }
 
 #[cfg(test)]

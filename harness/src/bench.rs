@@ -193,8 +193,7 @@ pub struct EnvBench {
 }
 
 fn median(v: &mut [f64]) -> f64 {
-    v.sort_by(|a, b| a.total_cmp(b));
-    v[v.len() / 2]
+    crate::stats::median(v).unwrap_or(f64::NAN)
 }
 
 /// Runs random actions in the paper scenario with the obstacle always present.

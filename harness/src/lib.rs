@@ -19,4 +19,5 @@ pub mod runner;
 pub mod scenario;
 pub mod serve;
 pub mod sim;
+pub mod stats;
 pub mod tune;

@@ -192,15 +192,17 @@ fn reports_read_result_files_only_and_results_stand_alone() {
     let report: Vec<&String> = imports_of(&g, "report").keys().collect();
     assert_eq!(
         report,
-        ["results"],
+        ["results", "stats"],
         "report imports {:?}",
         imports_of(&g, "report")
     );
-    assert!(
-        imports_of(&g, "results").is_empty(),
-        "results imports {:?}",
-        imports_of(&g, "results")
-    );
+    for alone in ["results", "stats"] {
+        assert!(
+            imports_of(&g, alone).is_empty(),
+            "{alone} imports {:?}",
+            imports_of(&g, alone)
+        );
+    }
 }
 
 #[test]

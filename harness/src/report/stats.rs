@@ -11,15 +11,13 @@
 //!   exact 95 % Student-t half-width over the seeds.
 
 use polars::prelude::DataFrame;
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
-use statrs::distribution::{ContinuousCDF, StudentsT};
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
 
 use super::ReportError;
 use crate::results::io::{files_named, read_frame, Columns};
 use crate::results::summary::{GroupKey, GroupStats};
+pub use crate::stats::{bootstrap_ci, mean_std, t975, wilson95};
 
 /// The columns a report needs from one episode row (mm where a length).
 #[derive(Debug, Clone)]
@@ -40,59 +38,6 @@ struct Ep {
     hidden: Option<bool>,
     /// Wall time per control step (µs).
     step_us: f64,
-}
-
-/// Two-sided 95 % Student-t quantile for `df` degrees of freedom.
-pub fn t975(df: usize) -> f64 {
-    StudentsT::new(0.0, 1.0, df as f64).map_or(f64::NAN, |t| t.inverse_cdf(0.975))
-}
-
-/// Wilson score 95 % interval of a share `k / n`.
-pub fn wilson95(k: usize, n: usize) -> (f64, f64) {
-    if n == 0 {
-        return (f64::NAN, f64::NAN);
-    }
-    let (z, n, p) = (1.959_963_984_540_054, n as f64, k as f64 / n as f64);
-    let centre = (p + z * z / (2.0 * n)) / (1.0 + z * z / n);
-    let half = z * (p * (1.0 - p) / n + z * z / (4.0 * n * n)).sqrt() / (1.0 + z * z / n);
-    // At the ends the interval closes exactly on 0 or 1 (rounding would leave 1e-18).
-    let lo = if k == 0 {
-        0.0
-    } else {
-        (centre - half).max(0.0)
-    };
-    let hi = if k as f64 == n {
-        1.0
-    } else {
-        (centre + half).min(1.0)
-    };
-    (lo, hi)
-}
-
-/// Mean and sample standard deviation (n − 1; 0 for one value).
-pub fn mean_std(v: &[f64]) -> (f64, f64) {
-    let n = v.len() as f64;
-    let m = v.iter().sum::<f64>() / n;
-    let var = if v.len() > 1 {
-        v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0)
-    } else {
-        0.0
-    };
-    (m, var.sqrt())
-}
-
-fn bootstrap_ci(v: &[f64]) -> (f64, f64) {
-    let mut rng = ChaCha8Rng::seed_from_u64(0x7ab1e1);
-    let mut means: Vec<f64> = (0..2000)
-        .map(|_| {
-            (0..v.len())
-                .map(|_| v[rng.random_range(0..v.len())])
-                .sum::<f64>()
-                / v.len() as f64
-        })
-        .collect();
-    means.sort_by(f64::total_cmp);
-    (means[49], means[1949])
 }
 
 /// Reads every `episodes.parquet` below `run_dir` into one table.

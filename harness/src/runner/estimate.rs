@@ -47,8 +47,7 @@ pub struct JobCost {
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v.get(v.len() / 2).copied().unwrap_or(0.0)
+    crate::stats::median(&mut v).unwrap_or(0.0)
 }
 
 /// Seconds per step of `steps` random actions in `cfg` (obstacle present), the median of three.

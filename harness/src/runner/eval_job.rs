@@ -32,9 +32,7 @@ fn headline_note(rows: &[EpisodeRow]) -> Option<String> {
         .filter(|r| r.controller == c.controller && r.variant == c.variant)
         .map(|r| r.e_m * 1e3)
         .collect();
-    let n = e.len() as f64;
-    let mean = e.iter().sum::<f64>() / n;
-    let sd = (e.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0).max(1.0)).sqrt();
+    let (mean, sd) = crate::stats::mean_std(&e);
     let max = e.iter().copied().fold(0.0, f64::max);
     let hits = rows
         .iter()

@@ -33,13 +33,7 @@ impl Band {
         let points = at
             .into_iter()
             .map(|(step, v)| {
-                let n = v.len() as f64;
-                let m = v.iter().sum::<f64>() / n;
-                let sd = if v.len() > 1 {
-                    (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0)).sqrt()
-                } else {
-                    0.0
-                };
+                let (m, sd) = crate::stats::mean_std(&v);
                 (step as f64, m, sd)
             })
             .collect();

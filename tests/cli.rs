@@ -1028,7 +1028,7 @@ fn scenarios_that_name_one_pool_are_reported_together_and_a_renamed_pool_redoes_
     assert!(a["pooled_scenarios"].is_null());
     let k = a["collisions"].as_u64().unwrap() + b["collisions"].as_u64().unwrap();
     assert_eq!(pooled["collisions"].as_u64(), Some(k));
-    let (_, hi) = harness::report::stats::wilson95(k as usize, 10);
+    let (_, hi) = harness::stats::wilson95(k as usize, 10);
     assert_eq!(pooled["collision_ci95_hi"].as_f64(), Some(hi));
     let max_e = a["e_max_mm"]
         .as_f64()

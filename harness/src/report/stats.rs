@@ -17,7 +17,7 @@ use std::path::Path;
 use super::ReportError;
 use crate::results::io::{files_named, read_frame, Columns};
 use crate::results::summary::{GroupKey, GroupStats};
-pub use crate::stats::{bootstrap_ci, mean_std, t975, wilson95};
+use crate::stats::{bootstrap_ci, mean_std, t975, wilson95};
 
 /// The columns a report needs from one episode row (mm where a length).
 #[derive(Debug, Clone)]

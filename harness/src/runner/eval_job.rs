@@ -167,9 +167,8 @@ impl Pass<'_> {
         hardware: &mut Option<Box<dyn Backend>>,
     ) -> Result<Vec<EpisodeResult>, String> {
         let (sc, seed) = (&self.job.scenario, self.job.seed);
-        let err = |e: &dyn std::fmt::Display| e.to_string();
         if sc.backend.kind == BackendKind::Sim {
-            let mut env = ReachAvoidEnv::new(self.env.clone(), seed).map_err(|e| err(&e))?;
+            let mut env = ReachAvoidEnv::new(self.env.clone(), seed).map_err(|e| e.to_string())?;
             return evaluate_observed(
                 &mut env,
                 self.episodes,
@@ -178,23 +177,23 @@ impl Pass<'_> {
                 Some(self.feed),
                 finished,
             )
-            .map_err(|e| err(&e));
+            .map_err(|e| e.to_string());
         }
         // Reseeded per pass so each pass sees the noise a fresh session would.
-        let model = Arc::new(load_robot(&sc.env.robot).map_err(|e| err(&e))?);
+        let model = Arc::new(load_robot(&sc.env.robot).map_err(|e| e.to_string())?);
         let backend = match hardware.take() {
             Some(mut b) => {
-                b.reseed(seed).map_err(|e| err(&e))?;
+                b.reseed(seed).map_err(|e| e.to_string())?;
                 b
             }
             None => {
-                let (home, _) = home_and_tool(&sc.env, &model).map_err(|e| err(&e))?;
+                let (home, _) = home_and_tool(&sc.env, &model).map_err(|e| e.to_string())?;
                 backend::build(&sc.backend, &sc.env, Arc::clone(&model), &home, seed)
-                    .map_err(|e| err(&e))?
+                    .map_err(|e| e.to_string())?
             }
         };
         let mut env = ReachAvoidEnv::with_backend(self.env.clone(), model, backend, seed)
-            .map_err(|e| err(&e))?;
+            .map_err(|e| e.to_string())?;
         let r = evaluate_observed(
             &mut env,
             self.episodes,
@@ -204,7 +203,7 @@ impl Pass<'_> {
             finished,
         );
         *hardware = Some(env.into_backend());
-        r.map_err(|e| err(&e))
+        r.map_err(|e| e.to_string())
     }
 }
 

@@ -4,9 +4,10 @@
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use super::trajectory::{equal_aspect, Chart, ObstacleDraw, TrajPoint};
+use super::trajectory::{equal_aspect, ObstacleDraw, TrajPoint};
 use super::{
-    actor_style, err, padded, Plot, CAPTION_PX, FONT, LABEL_PX, OBSTACLE, TITLE_PX, TOL_MUTED,
+    actor_style, err, padded, Chart, Plot, CAPTION_PX, FONT, LABEL_PX, OBSTACLE, TITLE_PX,
+    TOL_MUTED,
 };
 
 /// One episode's sensor hits.

@@ -6,8 +6,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::collections::BTreeMap;
 
-use super::trajectory::Chart;
-use super::{err, padded, Plot, CAPTION_PX, FONT, LABEL_PX, OKABE_ITO, TITLE_PX};
+use super::{err, padded, Chart, Plot, CAPTION_PX, FONT, LABEL_PX, OKABE_ITO, TITLE_PX};
 use crate::report::read::{CurvePoint, TrainCurves};
 
 /// Mean and σ across seeds at each logged step.

@@ -5,8 +5,8 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use super::{err, CAPTION_PX, FONT, LABEL_PX, OKABE_ITO, TITLE_PX};
-use crate::report::stats::wilson95;
 use crate::results::summary::GroupStats;
+use crate::stats::wilson95;
 
 /// One row: a (cell, controller) group's two rates with their intervals (fractions, 0–1).
 #[derive(Debug, Clone, PartialEq)]

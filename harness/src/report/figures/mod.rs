@@ -25,6 +25,16 @@ use std::path::{Path, PathBuf};
 
 use crate::results::record::Assignment;
 
+/// A chart with f64 axes, as every figure here draws.
+pub(super) type Chart<'a, DB> = plotters::prelude::ChartContext<
+    'a,
+    DB,
+    plotters::coord::cartesian::Cartesian2d<
+        plotters::coord::types::RangedCoordf64,
+        plotters::coord::types::RangedCoordf64,
+    >,
+>;
+
 /// Agent#1 (obstacle avoidance, `a_obs`): the paper's purple.
 pub const AGENT1: RGBColor = RGBColor(140, 40, 170);
 /// Agent#2 (reach, `a_dtr`): the paper's cyan.

@@ -12,7 +12,8 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use super::{
-    actor_style, err, padded, Plot, CAPTION_PX, FONT, LABEL_PX, OBSTACLE, OKABE_ITO, TITLE_PX,
+    actor_style, err, padded, Chart, Plot, CAPTION_PX, FONT, LABEL_PX, OBSTACLE, OKABE_ITO,
+    TITLE_PX,
 };
 
 /// One drawn point: step, TCP (mm), acting agent.
@@ -388,13 +389,6 @@ pub fn equal_aspect(
         ((mid - want / 2.0)..(mid + want / 2.0), yr)
     }
 }
-
-/// A chart with f64 axes, as every figure here draws.
-pub(super) type Chart<'a, DB> = ChartContext<
-    'a,
-    DB,
-    Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
->;
 
 /// The path as a thin grey line with one dot per step in the actor's colour (contacts marked).
 fn draw_points<DB: DrawingBackend>(

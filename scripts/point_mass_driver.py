@@ -15,7 +15,7 @@ def reply(**fields):
 def state(dof):
     return {"tcp_m": tcp, "tcp_xyzw": [0.0, 0.0, 0.0, 1.0], "vel_mps": [0.0, 0.0, 0.0],
             "q": [0.0] * dof,
-            "truth": {"d_obs_m": 1.5, "contact": False, "min_link_dist_m": 1.5, "present": 0,
+            "truth": {"d_obs_m": 1.5, "contact": False, "clearance_m": 1.5, "present": 0,
                       "obstacle_vec_m": [0.0, 0.0, 0.0]}}
 
 

@@ -1,25 +1,9 @@
 //! End-to-end tests: run the `harness` binary as a user would and check its output and exit codes.
 
+#[path = "../harness/tests/common/mod.rs"]
+mod common;
+use common::{assert_success, command as harness, repo, tmpdir};
 use std::process::Command;
-
-fn harness() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_harness"))
-}
-
-/// Fails the test with the command's stderr unless it exited 0.
-fn assert_success(out: &std::process::Output) {
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-}
-
-fn tmpdir(name: &str) -> std::path::PathBuf {
-    let d = std::env::temp_dir().join(format!("harness-e2e-{}-{name}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
 
 #[test]
 fn bench_env_json_reports_steps_per_second_for_both_modes_and_both_d_obs_sources() {
@@ -137,10 +121,6 @@ fn bench_train_runs_real_training_and_reports_env_steps_per_second() {
         "one update per step after 100 warm-up steps"
     );
     assert!(r["env_steps_per_s"].as_f64().unwrap() > 0.0);
-}
-
-fn repo() -> std::path::PathBuf {
-    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
 }
 
 /// A scenario small enough for tests: two tiny agents, 6 test episodes.

@@ -3,17 +3,11 @@
 //! and the sensor head) must produce valid PNG and SVG files of the documented sizes, and an
 //! `index.html` that references only local files that exist.
 
+#[path = "../harness/tests/common/mod.rs"]
+mod common;
+use common::{command as harness, repo};
 use std::path::{Path, PathBuf};
-use std::process::Command;
 use std::sync::OnceLock;
-
-fn harness() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_harness"))
-}
-
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
-}
 
 const TRAIN: &str = r#"
 schema = 1

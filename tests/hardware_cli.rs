@@ -3,25 +3,13 @@
 //! report, a controller that stops replying, Ctrl-C) and through the process plugin with the
 //! reference driver `harness emulate driver`, compared with the simulator's own run.
 
+#[path = "../harness/tests/common/mod.rs"]
+mod common;
+use common::{command as harness, repo, tmpdir};
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
-
-fn harness() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_harness"))
-}
-
-fn repo() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
-}
-
-fn tmpdir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("harness-hw-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
 
 /// The first `n` rows of the Table 2 points.
 fn small_testset(dir: &Path, n: usize) -> PathBuf {

@@ -28,8 +28,8 @@ pub struct EpisodeResult {
     pub contact: bool,
     /// Smallest ground-truth `d_obs` during the episode (m).
     pub min_d_obs_m: f64,
-    /// Smallest link–obstacle distance during the episode (m).
-    pub min_link_dist_m: f64,
+    /// Smallest link–obstacle distance during the episode, the episode's clearance (m).
+    pub min_clearance_m: f64,
     /// TCP path length (m).
     pub path_length_m: f64,
     /// Steps run.
@@ -186,7 +186,7 @@ impl Tally {
         self.steps += 1;
         self.contact |= r.meas.contact;
         self.min_d = self.min_d.min(r.d_obs_truth_m);
-        self.min_l = self.min_l.min(r.meas.min_link_dist_m);
+        self.min_l = self.min_l.min(r.meas.clearance_m);
         self.path += (0..3)
             .map(|i| (r.tcp_m[i] - self.prev[i]).powi(2))
             .sum::<f64>()
@@ -225,7 +225,7 @@ impl Tally {
             final_error_m: (off[0] * off[0] + off[1] * off[1] + off[2] * off[2]).sqrt(),
             contact: self.contact,
             min_d_obs_m: self.min_d,
-            min_link_dist_m: self.min_l,
+            min_clearance_m: self.min_l,
             path_length_m: self.path,
             steps: self.steps,
             diverged: self.diverged,
@@ -270,7 +270,7 @@ fn step_row(
             })
             .collect(),
         contact: r.meas.contact,
-        min_link_dist_m: r.meas.min_link_dist_m,
+        clearance_m: r.meas.clearance_m,
         reward,
         acting,
         obstacles_present: r.meas.present as u32,

@@ -316,7 +316,7 @@ fn contact_is_detected_when_a_link_is_driven_into_an_obstacle_and_not_otherwise(
     for _ in 0..15 {
         e.step(&[0.0, 1.0, 0.0]).unwrap();
         assert!(!e.record().meas.contact);
-        assert!(e.record().meas.min_link_dist_m > 0.0);
+        assert!(e.record().meas.clearance_m > 0.0);
     }
 }
 
@@ -729,7 +729,7 @@ fn arm_distance_sees_the_forearm_that_the_tcp_distance_misses() {
     let b = arm.reset_to(ep()).unwrap().observation[9];
     let m = arm.record().meas;
     assert!(b < a, "arm {b} < tcp {a}");
-    assert_eq!(b, m.min_link_dist_m.clamp(0.0, 1.5) as f32);
+    assert_eq!(b, m.clearance_m.clamp(0.0, 1.5) as f32);
 }
 
 #[test]
@@ -823,7 +823,7 @@ fn an_obstacle_due_around_the_arm_waits_until_the_arm_is_clear() {
         for _ in 0..12 {
             e.step(&[0.0, -1.0, 0.0]).unwrap();
             let m = e.record().meas;
-            log.push((m.present, m.contact, m.min_link_dist_m));
+            log.push((m.present, m.contact, m.clearance_m));
         }
         log
     };

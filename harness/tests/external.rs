@@ -9,14 +9,10 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 mod common;
-use common::{episodes, harness};
+use common::{episodes, harness, repo};
 use harness::env::ReachAvoidEnv;
 use harness::scenario;
 use polars::prelude::*;
-
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
-}
 
 /// Episodes of a run keyed by controller, variant and episode, without the scenario's name.
 fn by_cell(run: &Path) -> Vec<DataFrame> {
@@ -30,7 +26,7 @@ fn by_cell(run: &Path) -> Vec<DataFrame> {
 
 fn eval(scenario: &str, out: &Path, name: &str, env: &[(&str, String)]) {
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_harness"));
-    cmd.current_dir(root()).env("CI", "true");
+    cmd.current_dir(repo()).env("CI", "true");
     for (k, v) in env {
         cmd.env(k, v);
     }
@@ -177,11 +173,11 @@ fn the_installed_python_package_registers_reach_avoid_for_gymnasium_make_and_pas
         eprintln!("skipped: {py} has no reach_avoid_gym installed (pip install ./python)");
         return;
     }
-    let file = root().join("scenarios/paper/table1.toml");
+    let file = repo().join("scenarios/paper/table1.toml");
     let o = Command::new(&py)
         .current_dir(away.path())
         .env("HARNESS_BIN", env!("CARGO_BIN_EXE_harness"))
-        .arg(root().join("python/tests/make_check.py"))
+        .arg(repo().join("python/tests/make_check.py"))
         .arg(&file)
         .output()
         .unwrap();
@@ -190,7 +186,7 @@ fn the_installed_python_package_registers_reach_avoid_for_gymnasium_make_and_pas
         serde_json::from_str(String::from_utf8_lossy(&o.stdout).trim()).unwrap();
     let module = line["module"].as_str().unwrap();
     assert!(
-        !module.starts_with(root().join("python").to_str().unwrap()),
+        !module.starts_with(repo().join("python").to_str().unwrap()),
         "imported from the checkout, not the installed package: {module}"
     );
     let sc = scenario::load(&file, &[]).unwrap();
@@ -207,9 +203,9 @@ fn the_installed_python_package_registers_reach_avoid_for_gymnasium_make_and_pas
 fn the_python_environment_passes_check_env_and_matches_the_harness_step_for_step() {
     let Some(py) = python() else { return };
     let (episode, steps) = (3usize, 40usize);
-    let file = root().join("scenarios/paper/table1.toml");
+    let file = repo().join("scenarios/paper/table1.toml");
     let o = Command::new(&py)
-        .current_dir(root())
+        .current_dir(repo())
         .env("HARNESS_BIN", env!("CARGO_BIN_EXE_harness"))
         .args(["python/tests/env_check.py", file.to_str().unwrap()])
         .args([episode.to_string(), steps.to_string()])

@@ -4,7 +4,8 @@
 //! the run in bounded time with END and a message naming the fault, and the emulator's record of
 //! every command it received staying within the limits.
 
-use std::path::PathBuf;
+mod common;
+use common::repo;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
@@ -20,13 +21,9 @@ use harness::eval::{evaluate, EpisodeResult};
 use harness::protocol::mxt::{self, data_type, offset, Dat, Packet, PACKET_LEN};
 use harness::runner::Job;
 
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
-}
-
 /// The Table 2 eval jobs (cell 0 ground truth, cell 1 sensor head).
 fn table2_jobs() -> Vec<Job> {
-    let file = root().join("scenarios/paper/table2.toml");
+    let file = repo().join("scenarios/paper/table2.toml");
     harness::runner::plan(&[file], &[], &std::env::temp_dir(), "hw-test")
         .unwrap()
         .into_iter()

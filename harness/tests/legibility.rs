@@ -5,12 +5,8 @@
 use std::path::{Path, PathBuf};
 
 mod common;
-use common::harness;
+use common::{harness, repo};
 use harness::results::summary::{read_summary, GroupStats};
-
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
-}
 
 fn files_under(dir: &Path, ext: &str, out: &mut Vec<PathBuf>) {
     for e in std::fs::read_dir(dir).unwrap() {
@@ -24,13 +20,13 @@ fn files_under(dir: &Path, ext: &str, out: &mut Vec<PathBuf>) {
 }
 
 fn committed(rel: &str) -> Vec<GroupStats> {
-    read_summary(&root().join(rel)).unwrap()
+    read_summary(&repo().join(rel)).unwrap()
 }
 
 #[test]
 fn no_committed_scenario_line_is_longer_than_120_characters() {
     let mut files = Vec::new();
-    files_under(&root().join("scenarios"), "toml", &mut files);
+    files_under(&repo().join("scenarios"), "toml", &mut files);
     assert!(files.len() > 50, "{} scenario files", files.len());
     let long: Vec<String> = files
         .iter()
@@ -49,7 +45,7 @@ fn no_committed_scenario_line_is_longer_than_120_characters() {
 #[test]
 fn every_committed_summary_names_its_cells_in_at_most_80_characters() {
     let mut files = Vec::new();
-    files_under(&root().join("reports"), "json", &mut files);
+    files_under(&repo().join("reports"), "json", &mut files);
     let summaries: Vec<&PathBuf> = files
         .iter()
         .filter(|f| f.file_name().is_some_and(|n| n == "summary.json"))
@@ -83,7 +79,7 @@ fn every_committed_summary_names_its_cells_in_at_most_80_characters() {
     ] {
         assert!(cells.contains(name), "{cells:?}");
     }
-    let report = std::fs::read_to_string(root().join("reports/benchmark/report.md")).unwrap();
+    let report = std::fs::read_to_string(repo().join("reports/benchmark/report.md")).unwrap();
     assert!(report.contains("### benchmark-static · head-three-rings"));
     assert!(report
         .lines()
@@ -344,7 +340,7 @@ fn a_system_named_like_a_controller_or_with_a_bad_spec_is_refused_by_field() {
 #[test]
 fn every_committed_report_table_names_its_cells_in_at_most_80_characters() {
     let mut files = Vec::new();
-    files_under(&root().join("reports"), "md", &mut files);
+    files_under(&repo().join("reports"), "md", &mut files);
     let reports: Vec<&PathBuf> = files
         .iter()
         .filter(|f| {

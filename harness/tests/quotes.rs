@@ -2,12 +2,10 @@
 //! they are marked with (`harness::report::quotes`). `UPDATE_QUOTES=1` rewrites the generated
 //! tables from their artifacts instead of failing on them.
 
+mod common;
+use common::repo;
 use harness::report::quotes::check_document;
 use std::path::{Path, PathBuf};
-
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
-}
 
 fn markdown_under(dir: &Path, only_readme: bool, out: &mut Vec<PathBuf>) {
     for e in std::fs::read_dir(dir).unwrap() {
@@ -24,7 +22,7 @@ fn markdown_under(dir: &Path, only_readme: bool, out: &mut Vec<PathBuf>) {
 
 #[test]
 fn every_marked_number_in_the_readme_docs_and_report_readmes_equals_its_artifact() {
-    let root = root();
+    let root = repo();
     let mut docs = vec![root.join("README.md")];
     markdown_under(&root.join("docs"), false, &mut docs);
     markdown_under(&root.join("reports"), true, &mut docs);

@@ -1,13 +1,9 @@
 //! Scenario resolution: `extends`, overrides and their precedence, sweep-cell expansion.
 
+mod common;
+use common::tmpdir as tmp;
 use harness::runner::cells;
 use harness::scenario::{self, parse_value, EnsembleVote};
-
-fn tmp(name: &str) -> std::path::PathBuf {
-    let d = std::env::temp_dir().join(format!("harness-scn-{}-{name}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
 
 const BASE: &str = r#"
 [env.control]

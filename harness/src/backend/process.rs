@@ -193,7 +193,7 @@ impl ProcessBackend {
             truth: s.truth.map(|t| Measurement {
                 d_obs_m: t.d_obs_m,
                 contact: t.contact,
-                min_link_dist_m: t.min_link_dist_m,
+                clearance_m: t.clearance_m,
                 present: t.present,
                 obstacle_vec_m: t.obstacle_vec_m,
                 nearest_pair: None,

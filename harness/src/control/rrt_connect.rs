@@ -267,7 +267,7 @@ impl RrtConnect {
             &q,
             self.setting.absent_distance_m,
         );
-        (!m.contact && m.min_link_dist_m >= margin).then_some(q)
+        (!m.contact && m.clearance_m >= margin).then_some(q)
     }
 
     /// Joint angles that put the TCP at `p` (inside the workspace) with the fixed tool

@@ -22,7 +22,7 @@ fn wire(s: &BackendState) -> WireState {
         truth: s.truth.map(|m| WireTruth {
             d_obs_m: m.d_obs_m,
             contact: m.contact,
-            min_link_dist_m: m.min_link_dist_m,
+            clearance_m: m.clearance_m,
             present: m.present,
             obstacle_vec_m: m.obstacle_vec_m,
         }),

@@ -142,7 +142,7 @@ fn ik_at(
 /// obstacle of `scene`.
 fn arm_within(cfg: &EnvConfig, model: &RobotModel, scene: &Scene, q: &[f64], margin: f64) -> bool {
     let m = crate::sim::measure_pose(model, scene, q, cfg.absent_distance_m);
-    m.contact || m.min_link_dist_m < margin
+    m.contact || m.clearance_m < margin
 }
 
 /// Draws the sampled obstacle: its spec, and the same obstacle where it stands (after its motion,

@@ -147,7 +147,7 @@ impl<B: Backend> ReachAvoidEnv<B> {
             meas: Measurement {
                 d_obs_m: cfg.absent_distance_m,
                 contact: false,
-                min_link_dist_m: cfg.absent_distance_m,
+                clearance_m: cfg.absent_distance_m,
                 present: 0,
                 obstacle_vec_m: [0.0; 3],
                 nearest_pair: None,
@@ -299,14 +299,14 @@ impl<B: Backend> ReachAvoidEnv<B> {
         let mut m = st.truth.unwrap_or(Measurement {
             d_obs_m: absent,
             contact: false,
-            min_link_dist_m: f64::NAN,
+            clearance_m: f64::NAN,
             present: 0,
             obstacle_vec_m: [0.0; 3],
             nearest_pair: None,
             nearest_box_m: None,
         });
         if st.truth.is_some() && self.cfg.observation.obstacle_distance == ObstacleDistance::Arm {
-            m.d_obs_m = m.min_link_dist_m.clamp(0.0, absent);
+            m.d_obs_m = m.clearance_m.clamp(0.0, absent);
         }
         let truth = if st.truth.is_some() {
             m.d_obs_m

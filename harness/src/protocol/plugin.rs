@@ -59,8 +59,10 @@ pub struct WireTruth {
     pub d_obs_m: f64,
     /// Whether any link touches an obstacle.
     pub contact: bool,
-    /// Smallest link–obstacle distance (m).
-    pub min_link_dist_m: f64,
+    /// Smallest link–obstacle distance, the clearance (m); `clearance_m` is read as
+    /// the same (its name before 2026-12-24).
+    #[serde(alias = "clearance_m")]
+    pub clearance_m: f64,
     /// Obstacles present.
     pub present: usize,
     /// TCP → nearest obstacle point (m).

@@ -104,9 +104,9 @@ pub fn read_job(dir: &Path) -> Result<JobData, ReportError> {
     let ids = c.u64("episode")?;
     let xyz = |p: &str| -> Result<[Vec<f64>; 3], ReportError> {
         Ok([
-            c.f64(&format!("{p}_x"))?,
-            c.f64(&format!("{p}_y"))?,
-            c.f64(&format!("{p}_z"))?,
+            c.f64(&format!("{p}_x_m"))?,
+            c.f64(&format!("{p}_y_m"))?,
+            c.f64(&format!("{p}_z_m"))?,
         ])
     };
     let (start, goal) = (xyz("start")?, xyz("goal")?);
@@ -165,7 +165,7 @@ fn read_steps(file: &Path) -> Result<Vec<StepRec>, ReportError> {
     let (ctrl, var) = (c.str("controller")?, c.str("variant")?);
     let ids = c.u64("episode")?;
     let t = c.u32("t")?;
-    let tcp = [c.f64("tcp_x")?, c.f64("tcp_y")?, c.f64("tcp_z")?];
+    let tcp = [c.f64("tcp_x_m")?, c.f64("tcp_y_m")?, c.f64("tcp_z_m")?];
     let acting = c.u32("acting")?;
     let contact = c.bool("contact")?;
     // Older runs lack the presence column: treat every obstacle as present throughout.
@@ -176,13 +176,13 @@ fn read_steps(file: &Path) -> Result<Vec<StepRec>, ReportError> {
     };
     let mut sensors = Vec::new();
     for i in 0.. {
-        if !c.has(&format!("s{i}_hit_x")) {
+        if !c.has(&format!("s{i}_hit_x_m")) {
             break;
         }
         sensors.push([
-            c.f64(&format!("s{i}_hit_x"))?,
-            c.f64(&format!("s{i}_hit_y"))?,
-            c.f64(&format!("s{i}_hit_z"))?,
+            c.f64(&format!("s{i}_hit_x_m"))?,
+            c.f64(&format!("s{i}_hit_y_m"))?,
+            c.f64(&format!("s{i}_hit_z_m"))?,
         ]);
     }
     Ok((0..df.height())

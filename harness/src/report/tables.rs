@@ -184,22 +184,14 @@ pub type Headlines = std::collections::BTreeMap<String, String>;
 /// names, else the two-agent system, else the shielded one, else the first single learned
 /// agent.
 fn headline_group<'a>(groups: &[&'a GroupStats], named: Option<&str>) -> Option<&'a GroupStats> {
-    let with = |g: &&&GroupStats| g.key.variant != "without_obstacle";
-    if let Some(c) = named {
-        if let Some(g) = groups.iter().filter(with).find(|g| g.key.controller == c) {
-            return Some(g);
-        }
-    }
-    let pick = |prefix: &str| {
-        groups
-            .iter()
-            .filter(with)
-            .find(|g| g.key.controller.starts_with(prefix))
-            .copied()
-    };
-    crate::results::record::HEADLINE_KINDS
+    let with: Vec<&GroupStats> = groups
         .iter()
-        .find_map(|p| pick(p))
+        .filter(|g| g.key.variant != "without_obstacle")
+        .copied()
+        .collect();
+    let names: Vec<&str> = with.iter().map(|g| g.key.controller.as_str()).collect();
+    let c = crate::results::record::choose_headline(&names, named)?;
+    with.into_iter().find(|g| g.key.controller == c)
 }
 
 /// The compact table a run's report starts with: per scenario and cell, the learned system

@@ -245,10 +245,30 @@ impl<'a> Columns<'a> {
         Self { df, file }
     }
 
+    /// `name`, or the name the column had in files written before it was renamed
+    /// ([`RENAMED_COLUMNS`], and `s{i}_hit_{x,y,z}` for `s{i}_hit_{x,y,z}_m`).
+    fn present_name(&self, name: &str) -> String {
+        let old = RENAMED_COLUMNS
+            .iter()
+            .find(|(new, _)| *new == name)
+            .map(|(_, old)| old.to_string())
+            .or_else(|| {
+                let sensor = name.starts_with('s') && name.contains("_hit_");
+                sensor
+                    .then(|| name.strip_suffix("_m"))
+                    .flatten()
+                    .map(str::to_string)
+            });
+        match old {
+            Some(old) if self.df.column(name).is_err() && self.df.column(&old).is_ok() => old,
+            _ => name.to_string(),
+        }
+    }
+
     fn series(&self, name: &str) -> Result<polars::prelude::Series, ResultsError> {
         Ok(self
             .df
-            .column(name)
+            .column(&self.present_name(name))
             .map_err(|e| ResultsError::format(self.file, format!("column {name}: {e}")))?
             .as_materialized_series()
             .clone())
@@ -307,11 +327,33 @@ impl<'a> Columns<'a> {
             .collect())
     }
 
-    /// Whether the table has the column.
+    /// Whether the table has the column (under its name or the one it had before).
     pub fn has(&self, name: &str) -> bool {
-        self.df.column(name).is_ok()
+        self.df.column(&self.present_name(name)).is_ok()
     }
 }
+
+/// Columns renamed on 2026-12-24 to carry their unit (or, `clearance_m`, the glossary's word),
+/// as (new name, old name): result files written before still read. The sensor columns
+/// `s{i}_hit_{x,y,z}` became `…_m` too.
+const RENAMED_COLUMNS: &[(&str, &str)] = &[
+    ("start_x_m", "start_x"),
+    ("start_y_m", "start_y"),
+    ("start_z_m", "start_z"),
+    ("goal_x_m", "goal_x"),
+    ("goal_y_m", "goal_y"),
+    ("goal_z_m", "goal_z"),
+    ("obstacle_x_m", "obstacle_x"),
+    ("obstacle_y_m", "obstacle_y"),
+    ("obstacle_z_m", "obstacle_z"),
+    ("final_x_m", "final_x"),
+    ("final_y_m", "final_y"),
+    ("final_z_m", "final_z"),
+    ("tcp_x_m", "tcp_x"),
+    ("tcp_y_m", "tcp_y"),
+    ("tcp_z_m", "tcp_z"),
+    ("clearance_m", "min_link_dist_m"),
+];
 
 /// Every file below `dir` (itself included) whose name satisfies `wanted`, depth first in
 /// name order: the one walk over a run directory that reports, checks and figures share.
@@ -428,5 +470,27 @@ mod tests {
         let pq = dir.path().join("t.parquet");
         write_frame(&pq, &mut df).unwrap();
         assert_eq!(read_frame(&pq).unwrap(), df);
+    }
+
+    #[test]
+    fn columns_renamed_to_carry_their_unit_still_read_from_older_files() {
+        use polars::prelude::{Column, DataFrame};
+        let df = DataFrame::new_infer_height(vec![
+            Column::new("start_x".into(), vec![0.5f64]),
+            Column::new("s3_hit_y".into(), vec![0.25f64]),
+            Column::new("tcp_z_m".into(), vec![1.0f64]),
+        ])
+        .unwrap();
+        let file = Path::new("old/episodes.parquet");
+        let c = Columns::new(&df, file);
+        assert_eq!(c.f64("start_x_m").unwrap(), vec![0.5]);
+        assert_eq!(c.f64("s3_hit_y_m").unwrap(), vec![0.25]);
+        assert!(c.has("s3_hit_y_m") && !c.has("s3_hit_x_m"));
+        assert_eq!(c.f64("tcp_z_m").unwrap(), vec![1.0]);
+        let err = c.f64("goal_x_m").unwrap_err().to_string();
+        assert!(
+            err.contains("old/episodes.parquet") && err.contains("goal_x_m"),
+            "{err}"
+        );
     }
 }

@@ -212,6 +212,19 @@ pub fn pools_of_run(run_dir: &Path) -> Result<BTreeMap<String, String>, ResultsE
 /// single agent.
 pub const HEADLINE_KINDS: [&str; 3] = ["two_agent:", "shielded:two_agent:", "agent:"];
 
+/// The one headline rule (the report's table, the sweep's status line and a scenario's default
+/// all use it): among `controllers` (in their order), the one `named` (`report.headline`),
+/// else the first of each [`HEADLINE_KINDS`] prefix in turn.
+pub fn choose_headline<'a>(controllers: &[&'a str], named: Option<&str>) -> Option<&'a str> {
+    if let Some(c) = named.and_then(|n| controllers.iter().find(|c| **c == n)) {
+        return Some(c);
+    }
+    HEADLINE_KINDS
+        .iter()
+        .find_map(|p| controllers.iter().find(|c| c.starts_with(p)))
+        .copied()
+}
+
 /// The controller each scenario of these records names for its report's headline
 /// (`report.headline`), by scenario name, and for each pool (`pooled:<pool>`) the one its
 /// first such scenario by name names.
@@ -259,4 +272,40 @@ pub fn rules_of_run(run_dir: &Path) -> Result<Vec<RegressRule>, ResultsError> {
         }
     }
     Ok(rules)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::choose_headline;
+
+    #[test]
+    fn the_named_headline_wins_else_two_agent_before_shielded_before_one_agent() {
+        let all = [
+            "straight_line",
+            "agent:reach",
+            "shielded:two_agent:a,r",
+            "two_agent:a,r",
+        ];
+        assert_eq!(choose_headline(&all, None), Some("two_agent:a,r"));
+        assert_eq!(
+            choose_headline(&all, Some("agent:reach")),
+            Some("agent:reach")
+        );
+        assert_eq!(
+            choose_headline(&all[..3], None),
+            Some("shielded:two_agent:a,r")
+        );
+        assert_eq!(choose_headline(&all[..2], None), Some("agent:reach"));
+        assert_eq!(choose_headline(&all[..1], None), None);
+        // A scenario's named system label wins though it has no kind's prefix; a name that
+        // is not among the controllers falls back to the rule.
+        assert_eq!(
+            choose_headline(&["suite", "agent:x"], Some("suite")),
+            Some("suite")
+        );
+        assert_eq!(
+            choose_headline(&["suite", "agent:x"], Some("gone")),
+            Some("agent:x")
+        );
+    }
 }

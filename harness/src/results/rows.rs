@@ -8,7 +8,69 @@ use std::path::Path;
 
 use super::io::{write_frame, ResultsError};
 
-/// One evaluation episode, as stored in `episodes.csv` (metres, seconds).
+/// A value as it goes into a table column: the same number or string, an index as `u64`.
+pub trait ColumnValue {
+    /// The column's element type.
+    type Out;
+    /// The value in that type.
+    fn column_value(&self) -> Self::Out;
+}
+
+macro_rules! column_value_as_is {
+    ($($t:ty),*) => {$(
+        impl ColumnValue for $t {
+            type Out = $t;
+            fn column_value(&self) -> $t {
+                *self
+            }
+        }
+    )*};
+}
+column_value_as_is!(f64, u64, u32, i64, bool);
+
+impl ColumnValue for usize {
+    type Out = u64;
+    fn column_value(&self) -> u64 {
+        *self as u64
+    }
+}
+
+impl ColumnValue for String {
+    type Out = String;
+    fn column_value(&self) -> String {
+        self.clone()
+    }
+}
+
+/// Declares a row struct whose fields are its table's columns: the names, their order and
+/// their types come from the struct alone, so the CSV and Parquet tables ([`Self::frame`]) and
+/// the JSON (serde) cannot disagree with it.
+macro_rules! table_row {
+    ($(#[$m:meta])* pub struct $name:ident { $($(#[$fm:meta])* pub $field:ident : $ty:ty,)* }) => {
+        $(#[$m])*
+        pub struct $name { $($(#[$fm])* pub $field: $ty,)* }
+
+        impl $name {
+            /// The table's column names, in order: the fields' names.
+            pub const COLUMNS: &'static [&'static str] = &[$(stringify!($field)),*];
+
+            /// The table of `rows`, one column per field, in field order.
+            pub fn frame(rows: &[Self]) -> Result<DataFrame, String> {
+                DataFrame::new_infer_height(vec![$(
+                    Column::new(
+                        stringify!($field).into(),
+                        rows.iter().map(|r| r.$field.column_value()).collect::<Vec<_>>(),
+                    )
+                ),*])
+                .map_err(|e| e.to_string())
+            }
+        }
+    };
+}
+
+table_row! {
+/// One evaluation episode, as stored in `episodes.csv` and `episodes.parquet`: the columns are
+/// these fields, in this order (metres, seconds; the unit ends each physical column's name).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct EpisodeRow {
     /// Scenario name.
@@ -28,29 +90,29 @@ pub struct EpisodeRow {
     /// Whether the episode had an obstacle.
     pub obstacle: bool,
     /// Start TCP position, x (m).
-    pub start_x: f64,
+    pub start_x_m: f64,
     /// Start TCP position, y (m).
-    pub start_y: f64,
+    pub start_y_m: f64,
     /// Start TCP position, z (m).
-    pub start_z: f64,
+    pub start_z_m: f64,
     /// Goal, x (m).
-    pub goal_x: f64,
+    pub goal_x_m: f64,
     /// Goal, y (m).
-    pub goal_y: f64,
+    pub goal_y_m: f64,
     /// Goal, z (m).
-    pub goal_z: f64,
+    pub goal_z_m: f64,
     /// First obstacle's reference point, x (m); 0 without obstacle.
-    pub obstacle_x: f64,
+    pub obstacle_x_m: f64,
     /// First obstacle's reference point, y (m).
-    pub obstacle_y: f64,
+    pub obstacle_y_m: f64,
     /// First obstacle's reference point, z (m).
-    pub obstacle_z: f64,
+    pub obstacle_z_m: f64,
     /// Final TCP position, x (m).
-    pub final_x: f64,
+    pub final_x_m: f64,
     /// Final TCP position, y (m).
-    pub final_y: f64,
+    pub final_y_m: f64,
     /// Final TCP position, z (m).
-    pub final_z: f64,
+    pub final_z_m: f64,
     /// Final error e = ‖p_T − g‖ (m).
     pub e_m: f64,
     /// |Δx| at the end (m).
@@ -90,6 +152,7 @@ pub struct EpisodeRow {
     /// Wall time of the episode (s).
     pub wall_s: f64,
 }
+}
 
 macro_rules! col {
     ($rows:expr, $name:expr, $f:expr) => {
@@ -97,56 +160,10 @@ macro_rules! col {
     };
 }
 
-/// The episode table (the columns of [`EpisodeRow`], in field order).
-pub fn episodes_frame(rows: &[EpisodeRow]) -> Result<DataFrame, String> {
-    DataFrame::new_infer_height(vec![
-        col!(rows, "scenario", |r| r.scenario.clone()),
-        col!(rows, "cell", |r| r.cell.clone()),
-        col!(rows, "cell_label", |r| r.cell_label.clone()),
-        col!(rows, "controller", |r| r.controller.clone()),
-        col!(rows, "variant", |r| r.variant.clone()),
-        col!(rows, "seed", |r| r.seed),
-        col!(rows, "episode", |r| r.episode as u64),
-        col!(rows, "obstacle", |r| r.obstacle),
-        col!(rows, "start_x", |r| r.start_x),
-        col!(rows, "start_y", |r| r.start_y),
-        col!(rows, "start_z", |r| r.start_z),
-        col!(rows, "goal_x", |r| r.goal_x),
-        col!(rows, "goal_y", |r| r.goal_y),
-        col!(rows, "goal_z", |r| r.goal_z),
-        col!(rows, "obstacle_x", |r| r.obstacle_x),
-        col!(rows, "obstacle_y", |r| r.obstacle_y),
-        col!(rows, "obstacle_z", |r| r.obstacle_z),
-        col!(rows, "final_x", |r| r.final_x),
-        col!(rows, "final_y", |r| r.final_y),
-        col!(rows, "final_z", |r| r.final_z),
-        col!(rows, "e_m", |r| r.e_m),
-        col!(rows, "ex_m", |r| r.ex_m),
-        col!(rows, "ey_m", |r| r.ey_m),
-        col!(rows, "ez_m", |r| r.ez_m),
-        col!(rows, "reached", |r| r.reached),
-        col!(rows, "success", |r| r.success),
-        col!(rows, "collision", |r| r.collision),
-        col!(rows, "min_clearance_m", |r| r.min_clearance_m),
-        col!(rows, "min_d_obs_m", |r| r.min_d_obs_m),
-        col!(rows, "path_length_m", |r| r.path_length_m),
-        col!(rows, "steps", |r| r.steps),
-        col!(rows, "diverged", |r| r.diverged),
-        col!(rows, "agent1_steps", |r| r.agent1_steps),
-        col!(rows, "agent2_steps", |r| r.agent2_steps),
-        col!(rows, "mean_d_tr_m", |r| r.mean_d_tr_m),
-        col!(rows, "steps_to_goal", |r| r.steps_to_goal),
-        col!(rows, "first_appeared_step", |r| r.first_appeared_step),
-        col!(rows, "never_appeared", |r| r.never_appeared),
-        col!(rows, "wall_s", |r| r.wall_s),
-    ])
-    .map_err(|e| e.to_string())
-}
-
 /// Writes `episodes.parquet` and `episodes.csv` into `dir`.
 pub fn write_episodes(dir: &Path, rows: &[EpisodeRow]) -> Result<(), ResultsError> {
     let path = dir.join("episodes.parquet");
-    let mut df = episodes_frame(rows).map_err(|e| ResultsError::format(&path, e))?;
+    let mut df = EpisodeRow::frame(rows).map_err(|e| ResultsError::format(&path, e))?;
     write_frame(&path, &mut df)?;
     write_frame(&dir.join("episodes.csv"), &mut df)
 }
@@ -189,7 +206,7 @@ pub struct StepRow {
     /// Any link contact after the step.
     pub contact: bool,
     /// Smallest link–obstacle distance (m).
-    pub min_link_dist_m: f64,
+    pub clearance_m: f64,
     /// Reward of the step.
     pub reward: f32,
     /// Agent that acted (1 or 2; 0 for single controllers).
@@ -213,7 +230,7 @@ pub struct JobKey<'a> {
 pub type TaggedStep = (String, String, StepRow);
 
 /// The step table: key columns, the step's values, and for a simulated head five columns per
-/// sensor `i` — `s{i}_range_m`, `s{i}_status`, and the implied obstacle point `s{i}_hit_{x,y,z}`
+/// sensor `i` — `s{i}_range_m`, `s{i}_status`, and the implied obstacle point `s{i}_hit_{x,y,z}_m`
 /// (m; NaN when the reading is not valid).
 pub fn steps_frame(job: &JobKey, steps: &[TaggedStep]) -> Result<DataFrame, String> {
     let n_head = steps.iter().map(|s| s.2.head.len()).max().unwrap_or(0);
@@ -232,13 +249,13 @@ pub fn steps_frame(job: &JobKey, steps: &[TaggedStep]) -> Result<DataFrame, Stri
         col!(steps, "command_x_m", |s| s.2.command_m[0]),
         col!(steps, "command_y_m", |s| s.2.command_m[1]),
         col!(steps, "command_z_m", |s| s.2.command_m[2]),
-        col!(steps, "tcp_x", |s| s.2.tcp_m[0]),
-        col!(steps, "tcp_y", |s| s.2.tcp_m[1]),
-        col!(steps, "tcp_z", |s| s.2.tcp_m[2]),
+        col!(steps, "tcp_x_m", |s| s.2.tcp_m[0]),
+        col!(steps, "tcp_y_m", |s| s.2.tcp_m[1]),
+        col!(steps, "tcp_z_m", |s| s.2.tcp_m[2]),
         col!(steps, "d_obs_m", |s| s.2.d_obs_m),
         col!(steps, "d_obs_truth_m", |s| s.2.d_obs_truth_m),
         col!(steps, "contact", |s| s.2.contact),
-        col!(steps, "min_link_dist_m", |s| s.2.min_link_dist_m),
+        col!(steps, "clearance_m", |s| s.2.clearance_m),
         col!(steps, "reward", |s| s.2.reward),
         col!(steps, "acting", |s| u32::from(s.2.acting)),
         col!(steps, "obstacles_present", |s| s.2.obstacles_present),
@@ -272,7 +289,7 @@ pub fn steps_frame(job: &JobKey, steps: &[TaggedStep]) -> Result<DataFrame, Stri
             head(&s.2, i).status
         )));
         for (k, axis) in ["x", "y", "z"].iter().enumerate() {
-            cols.push(col!(steps, format!("s{i}_hit_{axis}"), |s| point(
+            cols.push(col!(steps, format!("s{i}_hit_{axis}_m"), |s| point(
                 &s.2, i, k
             )));
         }
@@ -322,4 +339,56 @@ pub fn write_progress(dir: &Path, agent: &str, rows: &[ProgressRow]) -> Result<(
     let path = dir.join(format!("progress-{agent}.csv"));
     let mut df = super::io::records_frame(rows).map_err(|e| ResultsError::format(&path, e))?;
     write_frame(&path, &mut df)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn row() -> EpisodeRow {
+        let mut v = serde_json::Map::new();
+        for name in EpisodeRow::COLUMNS {
+            v.insert(name.to_string(), serde_json::json!(0));
+        }
+        for name in ["scenario", "cell", "cell_label", "controller", "variant"] {
+            v.insert(name.into(), serde_json::json!("x"));
+        }
+        for name in ["obstacle", "reached", "success", "collision", "diverged"] {
+            v.insert(name.into(), serde_json::json!(false));
+        }
+        v.insert("e_m".into(), serde_json::json!(0.004));
+        serde_json::from_value(serde_json::Value::Object(v)).unwrap()
+    }
+
+    #[test]
+    fn the_episode_table_json_and_struct_name_the_same_columns_in_the_same_order() {
+        let r = row();
+        let df = EpisodeRow::frame(&[r.clone(), r.clone()]).unwrap();
+        let names: Vec<&str> = df.get_column_names().iter().map(|n| n.as_str()).collect();
+        assert_eq!(names, EpisodeRow::COLUMNS);
+        let json = serde_json::to_value(&r).unwrap();
+        let keys: Vec<&str> = json
+            .as_object()
+            .unwrap()
+            .keys()
+            .map(String::as_str)
+            .collect();
+        assert_eq!(keys, EpisodeRow::COLUMNS);
+        assert_eq!(df.height(), 2);
+        assert_eq!(df.column("e_m").unwrap().f64().unwrap().get(0), Some(0.004));
+    }
+
+    #[test]
+    fn every_float_column_of_the_episode_table_ends_in_its_unit() {
+        let df = EpisodeRow::frame(&[row()]).unwrap();
+        for c in df.columns() {
+            if c.dtype().is_float() {
+                let name = c.name().as_str();
+                assert!(
+                    name.ends_with("_m") || name.ends_with("_s"),
+                    "float column {name} does not end in _m or _s"
+                );
+            }
+        }
+    }
 }

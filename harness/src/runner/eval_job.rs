@@ -12,21 +12,26 @@ use crate::env::{EpisodeSpec, ReachAvoidEnv};
 use crate::eval::{evaluate_observed, EpisodeResult};
 use crate::results::io::write_json;
 use crate::results::obstacles::{EpisodeObstacles, Footprint, ObstacleOutline, ObstaclesFile};
+use crate::results::record::choose_headline;
 use crate::results::rows::{write_episodes, write_steps, EpisodeRow, JobKey, StepRow, TaggedStep};
 use crate::results::SUCCESS_M;
 use agents::seed::derive_seed;
 
-/// One line on the learned system with the obstacle (two-agent, else shielded, else an agent,
-/// else the first controller): what a user waiting on a sweep wants to see first.
-fn headline_note(rows: &[EpisodeRow]) -> Option<String> {
-    let pick = |p: &str| {
-        rows.iter()
-            .find(|r| r.controller.starts_with(p) && r.variant != "without_obstacle")
+/// One line on the headline system with the obstacle (`report.headline`, else the rule of
+/// [`choose_headline`], else the first controller): what a user waiting on a sweep wants to see
+/// first.
+fn headline_note(rows: &[EpisodeRow], named: Option<&str>) -> Option<String> {
+    let with: Vec<&str> = rows
+        .iter()
+        .filter(|r| r.variant != "without_obstacle")
+        .map(|r| r.controller.as_str())
+        .collect();
+    let c = match choose_headline(&with, named) {
+        Some(name) => rows
+            .iter()
+            .find(|r| r.controller == name && r.variant != "without_obstacle")?,
+        None => rows.first()?,
     };
-    let c = pick("two_agent:")
-        .or_else(|| pick("shielded:two_agent:"))
-        .or_else(|| pick("agent:"))
-        .or_else(|| rows.first())?;
     let e: Vec<f64> = rows
         .iter()
         .filter(|r| r.controller == c.controller && r.variant == c.variant)
@@ -104,7 +109,7 @@ pub(super) fn run_eval(job: &Job, progress: &dyn Progress) -> Result<Option<Stri
         b.stop().map_err(|e| e.to_string())?;
     }
     write_results(job, &episodes, &rows, &steps).map_err(|e| e.to_string())?;
-    Ok(headline_note(&rows))
+    Ok(headline_note(&rows, job.report_spec().headline.as_deref()))
 }
 
 /// The passes over the episodes: with and without the obstacles (`eval.without_obstacle`),
@@ -252,18 +257,18 @@ fn episode_row(
         seed: job.seed,
         episode: r.id,
         obstacle: r.obstacle,
-        start_x: ep.start_m[0],
-        start_y: ep.start_m[1],
-        start_z: ep.start_m[2],
-        goal_x: ep.goal_m[0],
-        goal_y: ep.goal_m[1],
-        goal_z: ep.goal_m[2],
-        obstacle_x: o[0],
-        obstacle_y: o[1],
-        obstacle_z: o[2],
-        final_x: r.final_tcp_m[0],
-        final_y: r.final_tcp_m[1],
-        final_z: r.final_tcp_m[2],
+        start_x_m: ep.start_m[0],
+        start_y_m: ep.start_m[1],
+        start_z_m: ep.start_m[2],
+        goal_x_m: ep.goal_m[0],
+        goal_y_m: ep.goal_m[1],
+        goal_z_m: ep.goal_m[2],
+        obstacle_x_m: o[0],
+        obstacle_y_m: o[1],
+        obstacle_z_m: o[2],
+        final_x_m: r.final_tcp_m[0],
+        final_y_m: r.final_tcp_m[1],
+        final_z_m: r.final_tcp_m[2],
         e_m: r.final_error_m,
         ex_m: r.final_offset_m[0].abs(),
         ey_m: r.final_offset_m[1].abs(),
@@ -271,7 +276,7 @@ fn episode_row(
         reached: r.final_error_m < SUCCESS_M,
         success: r.final_error_m < SUCCESS_M && !r.contact,
         collision: r.contact,
-        min_clearance_m: r.min_link_dist_m,
+        min_clearance_m: r.min_clearance_m,
         min_d_obs_m: r.min_d_obs_m,
         path_length_m: r.path_length_m,
         steps: r.steps,
@@ -321,5 +326,39 @@ fn obstacles_file(episodes: &[EpisodeSpec], dt_s: f64, max_steps: u32) -> Obstac
                     .collect(),
             })
             .collect(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn row(controller: &str, e_m: f64) -> EpisodeRow {
+        let mut v = serde_json::Map::new();
+        for name in EpisodeRow::COLUMNS {
+            v.insert(name.to_string(), serde_json::json!(0));
+        }
+        for (name, s) in [("controller", controller), ("variant", "with_obstacle")] {
+            v.insert(name.into(), serde_json::json!(s));
+        }
+        for name in ["scenario", "cell", "cell_label"] {
+            v.insert(name.into(), serde_json::json!(""));
+        }
+        for name in ["obstacle", "reached", "success", "collision", "diverged"] {
+            v.insert(name.into(), serde_json::json!(false));
+        }
+        v.insert("e_m".into(), serde_json::json!(e_m));
+        serde_json::from_value(serde_json::Value::Object(v)).unwrap()
+    }
+
+    /// Regression: the sweep's status line took the first `agent:` row where the scenario's
+    /// `report.headline` named a system.
+    #[test]
+    fn the_status_line_shows_the_controller_report_headline_names() {
+        let rows = [row("agent:x", 0.02), row("suite", 0.001)];
+        let note = headline_note(&rows, Some("suite")).unwrap();
+        assert!(note.starts_with("suite: e 1.00 ± 0.00 mm"), "{note}");
+        let note = headline_note(&rows, None).unwrap();
+        assert!(note.starts_with("agent:x: e 20.00"), "{note}");
     }
 }

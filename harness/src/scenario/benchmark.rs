@@ -123,7 +123,7 @@ pub fn admit(
         return Err(Rejection::GoalPoseTouches);
     }
     let clear: Vec<StepClearance> = reference.along(&arm, &ep.obstacles);
-    let fair = |t: usize| clear[t].min_link_dist_m >= filter.appear_margin_m;
+    let fair = |t: usize| clear[t].clearance_m >= filter.appear_margin_m;
     if !fair(0) {
         return Err(Rejection::StartTooClose);
     }

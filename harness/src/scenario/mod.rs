@@ -965,9 +965,8 @@ impl Scenario {
             .iter()
             .map(|c| c.to_string())
             .collect();
-        crate::results::record::HEADLINE_KINDS
-            .iter()
-            .find_map(|p| specs.iter().find(|s| s.starts_with(p)))
+        let specs: Vec<&str> = specs.iter().map(String::as_str).collect();
+        crate::results::record::choose_headline(&specs, None)
             .map(|s| Systems::new(&self.systems).label(s))
     }
 

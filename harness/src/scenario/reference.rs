@@ -35,7 +35,7 @@ pub struct ReferenceModel {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StepClearance {
     /// Smallest link–obstacle distance (m) over the obstacles present at that step.
-    pub min_link_dist_m: f64,
+    pub clearance_m: f64,
     /// Whether a link touches an obstacle.
     pub contact: bool,
 }
@@ -108,7 +108,7 @@ impl ReferenceModel {
         let scene = Scene::all_present(obstacles, step, self.cfg.control.control_dt_s);
         let m = measure_pose(self.env.model(), &scene, q, self.cfg.absent_distance_m);
         StepClearance {
-            min_link_dist_m: m.min_link_dist_m,
+            clearance_m: m.clearance_m,
             contact: m.contact,
         }
     }

@@ -333,13 +333,13 @@ pub struct Measurement {
     /// Whether any link collider intersects any present obstacle.
     pub contact: bool,
     /// Smallest distance from any link collider to any present obstacle (m), for analysis.
-    pub min_link_dist_m: f64,
+    pub clearance_m: f64,
     /// Number of obstacles present.
     pub present: usize,
     /// Vector from the TCP to the nearest obstacle surface point (m); zeros when none is present
     /// within `absent_distance_m`.
     pub obstacle_vec_m: [f64; 3],
-    /// The arm–obstacle point pair of `min_link_dist_m` (for the clearance's gradient); `None`
+    /// The arm–obstacle point pair of `clearance_m` (for the clearance's gradient); `None`
     /// when not asked for, when no obstacle is present within `absent_distance_m` or when the
     /// two touch.
     pub nearest_pair: Option<ArmPair>,
@@ -581,7 +581,7 @@ impl Scene {
         Measurement {
             d_obs_m: d_obs,
             contact: min_link <= 0.0,
-            min_link_dist_m: if min_link.is_finite() {
+            clearance_m: if min_link.is_finite() {
                 min_link
             } else {
                 absent_distance_m

@@ -23,14 +23,37 @@ pub fn episodes(run: &Path) -> Vec<(PathBuf, polars::prelude::DataFrame)> {
 }
 
 /// The repository root, where the tests run the binary.
-fn root() -> PathBuf {
+pub fn repo() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+/// The harness binary as a command, for tests that set its arguments, directory and streams
+/// themselves.
+pub fn command() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_harness"))
+}
+
+/// A fresh, empty scratch folder for this test process, named `name`.
+pub fn tmpdir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("harness-test-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// Fails the test with the command's stderr unless it exited 0.
+pub fn assert_success(out: &std::process::Output) {
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
 }
 
 /// Runs the harness binary in the repository root under `CI=true`: (exit code, stdout, stderr).
 pub fn harness(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_harness"))
-        .current_dir(root())
+    let out = command()
+        .current_dir(repo())
         .env("CI", "true")
         .args(args)
         .output()

@@ -91,7 +91,10 @@ fn success_means_reached_without_contact_so_the_straight_line_never_succeeds_on_
     let bench = committed("reports/benchmark/summary.json");
     let line: Vec<&GroupStats> = bench
         .iter()
-        .filter(|g| g.key.controller == "straight_line" && g.key.variant == "with_obstacle")
+        .filter(|g| {
+            g.key.controller == "straight_line"
+                && g.key.variant == harness::results::Variant::WithObstacle
+        })
         .filter(|g| g.key.scenario != "benchmark-paper-strict")
         .collect();
     assert!(line.len() >= 30, "six suites and their pool, five cells");

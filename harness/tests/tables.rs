@@ -24,7 +24,7 @@ fn unnamed(cells: &[(&str, &str)]) -> Vec<GroupStats> {
                 cell: cell.to_string(),
                 cell_label: label.to_string(),
                 controller: "straight_line".into(),
-                variant: "as_given".into(),
+                variant: harness::results::Variant::AsGiven,
             },
             ..Default::default()
         })
@@ -167,7 +167,7 @@ fn a_scenario_that_names_its_headline_controller_gets_it_and_the_others_keep_the
             g.key.scenario == "pooled:benchmark"
                 && g.key.cell == "ground-truth"
                 && g.key.controller == suite
-                && g.key.variant == "with_obstacle"
+                && g.key.variant == harness::results::Variant::WithObstacle
         })
         .unwrap();
     let sum: usize = bench
@@ -177,7 +177,7 @@ fn a_scenario_that_names_its_headline_controller_gets_it_and_the_others_keep_the
                 && g.key.scenario != "benchmark-paper-strict"
                 && g.key.cell == "ground-truth"
                 && g.key.controller == suite
-                && g.key.variant == "with_obstacle"
+                && g.key.variant == harness::results::Variant::WithObstacle
         })
         .map(|g| g.collisions)
         .sum();

@@ -10,7 +10,7 @@ use std::io::Read;
 use std::time::{Duration, Instant};
 
 use super::BackendError;
-use crate::config::ConfigError;
+use crate::config::FieldError;
 use crate::protocol::head_frame::{FrameDecoder, RawReading};
 use crate::sim::tof::{Reading, SensorHead, SensorHeadConfig};
 
@@ -56,23 +56,23 @@ impl Default for HeadLinkConfig {
 
 impl HeadLinkConfig {
     /// Checks the values; the error names the field.
-    pub fn validate(&self) -> Result<(), ConfigError> {
+    pub fn validate(&self) -> Result<(), FieldError> {
         if !(self.stale_after_s > 0.0 && self.stale_after_s.is_finite()) {
-            return Err(ConfigError::new(
+            return Err(FieldError::new(
                 "backend.head.stale_after_s",
                 "a positive finite time (s)",
                 self.stale_after_s,
             ));
         }
         if !(self.hard_clearance_m >= 0.0 && self.hard_clearance_m.is_finite()) {
-            return Err(ConfigError::new(
+            return Err(FieldError::new(
                 "backend.head.hard_clearance_m",
                 "a finite distance ≥ 0 (m)",
                 self.hard_clearance_m,
             ));
         }
         if self.kind == HeadLinkKind::Serial && self.port.is_empty() {
-            return Err(ConfigError::new(
+            return Err(FieldError::new(
                 "backend.head.port",
                 "a serial device (/dev/ttyUSB0) or tcp://host:port",
                 "\"\"",
@@ -133,16 +133,14 @@ const NAME: &str = "sensor head";
 
 impl HeadLink {
     /// Opens the port named by `cfg` for a head laid out as `head` (mounts, range cap).
-    pub fn new(cfg: &HeadLinkConfig, head: &SensorHeadConfig) -> Result<Self, ConfigError> {
+    pub fn new(cfg: &HeadLinkConfig, head: &SensorHeadConfig) -> Result<Self, FieldError> {
         cfg.validate()?;
-        let geometry = SensorHead::new(head.clone(), 0).map_err(|e| {
-            ConfigError::new(format!("sensor_head.{}", e.field), e.expected, e.found)
-        })?;
+        let geometry = SensorHead::new(head.clone(), 0)?;
         let source: Box<dyn ByteSource> = if let Some(addr) = cfg.port.strip_prefix("tcp://") {
             let s = std::net::TcpStream::connect(addr)
                 .and_then(|s| s.set_nonblocking(true).map(|()| s))
                 .map_err(|e| {
-                    ConfigError::new(
+                    FieldError::new(
                         "backend.head.port",
                         "a reachable head stream",
                         format!("{addr}: {e}"),
@@ -154,7 +152,7 @@ impl HeadLink {
                 .timeout(Duration::from_millis(1))
                 .open()
                 .map_err(|e| {
-                    ConfigError::new(
+                    FieldError::new(
                         "backend.head.port",
                         "a serial device that opens",
                         format!("{}: {e}", cfg.port),

@@ -15,7 +15,7 @@
 //! run. Replies are matched to requests by `CCount` (this implementation's reading: the
 //! controller echoes the PC's counter; with `ccount_echo = false` any reply is accepted).
 
-use nalgebra::{Isometry3, Translation3, UnitQuaternion};
+use nalgebra::{Isometry3, UnitQuaternion};
 use serde::{Deserialize, Serialize};
 use std::net::UdpSocket;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -26,7 +26,7 @@ use super::head_link::{HeadLink, HeadLinkKind};
 use super::{
     Backend, BackendConfig, BackendError, BackendState, EpisodeStart, Health, ObstacleSource,
 };
-use crate::config::{Aabb, ConfigError, EnvConfig};
+use crate::config::{Aabb, EnvConfig, FieldError};
 use crate::protocol::mxt::{self, data_type, Dat, Packet};
 use crate::sim::robot::RobotModel;
 use crate::sim::tof::ArmPose;
@@ -140,10 +140,10 @@ impl Default for MelfaConfig {
 
 impl MelfaConfig {
     /// Checks the values; the error names the field.
-    pub fn validate(&self) -> Result<(), ConfigError> {
+    pub fn validate(&self) -> Result<(), FieldError> {
         let pos = |field: &str, v: f64| {
             crate::sim::check::positive(v)
-                .map_err(|e| ConfigError::new(format!("backend.melfa.{field}"), e, v))
+                .map_err(|e| FieldError::new(format!("backend.melfa.{field}"), e, v))
         };
         pos("period_s", self.period_s)?;
         pos("recv_timeout_s", self.recv_timeout_s)?;
@@ -154,7 +154,7 @@ impl MelfaConfig {
             ("reset_speed_scale", self.reset_speed_scale),
         ] {
             if !(v > 0.0 && v <= 1.0) {
-                return Err(ConfigError::new(
+                return Err(FieldError::new(
                     format!("backend.melfa.{f}"),
                     "a fraction in (0, 1]",
                     v,
@@ -162,14 +162,14 @@ impl MelfaConfig {
             }
         }
         if !(self.workspace_margin_m >= 0.0 && self.workspace_margin_m.is_finite()) {
-            return Err(ConfigError::new(
+            return Err(FieldError::new(
                 "backend.melfa.workspace_margin_m",
                 "a finite margin ≥ 0 (m)",
                 self.workspace_margin_m,
             ));
         }
         if self.max_consecutive_losses == 0 {
-            return Err(ConfigError::new(
+            return Err(FieldError::new(
                 "backend.melfa.max_consecutive_losses",
                 "at least 1",
                 0,
@@ -179,7 +179,7 @@ impl MelfaConfig {
             if v.rsplit_once(':')
                 .is_none_or(|(_, p)| p.parse::<u16>().is_err())
             {
-                return Err(ConfigError::new(
+                return Err(FieldError::new(
                     format!("backend.melfa.{f}"),
                     "host:port (e.g. 192.168.0.20:10000)",
                     format!("{v:?}"),
@@ -535,7 +535,7 @@ impl MelfaBackend {
         model: Arc<RobotModel>,
         home: &[f64],
         env_seed: u64,
-    ) -> Result<Self, ConfigError> {
+    ) -> Result<Self, FieldError> {
         let world = match backend.obstacles {
             ObstacleSource::Virtual => Some(World::new(
                 env.control.control_dt_s,
@@ -553,7 +553,7 @@ impl MelfaBackend {
             HeadLinkKind::Simulated => None,
         };
         if backend.obstacles == ObstacleSource::Real && head.is_none() {
-            return Err(ConfigError::new(
+            return Err(FieldError::new(
                 "backend.head.kind",
                 "\"serial\" when backend.obstacles = \"real\" (the head is the only obstacle sensor)",
                 "\"simulated\"",
@@ -752,15 +752,11 @@ impl MelfaBackend {
         // The same start configuration as the simulator's (IK from home).
         let sol =
             super::start_configuration(&self.model, ep, tool, &self.home, &self.env.robot.ik)?;
-        let target = Isometry3::from_parts(
-            Translation3::from(nalgebra::Vector3::from(ep.start_m)),
-            *tool,
-        );
         self.connect()?;
         // A straight Cartesian path to the start (it stays inside the convex safety box), in
         // pieces no longer than one control step, each a slow joint move.
         let p0 = self.model.fk(&self.q_sent).translation.vector;
-        let p1 = target.translation.vector;
+        let p1 = nalgebra::Vector3::from(ep.start_m);
         let pieces = ((p1 - p0).norm() / self.env.control.max_step_m)
             .ceil()
             .max(1.0) as usize;
@@ -769,10 +765,11 @@ impl MelfaBackend {
                 sol.q.clone()
             } else {
                 let p = p0 + (p1 - p0) * (k as f64 / pieces as f64);
-                let pose = Isometry3::from_parts(Translation3::from(p), *tool);
-                self.model
-                    .ik(&pose, &self.q_sent, &self.home, &self.env.robot.ik)
-                    .q
+                let ik = &self.env.robot.ik;
+                (self
+                    .model
+                    .ik_at(p.into(), tool, &self.q_sent, &self.home, ik))
+                .q
             };
             self.joint_move(&q, self.cfg.reset_speed_scale)?;
         }

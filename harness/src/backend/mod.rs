@@ -201,7 +201,7 @@ impl BackendConfig {
     }
 
     /// Checks the values; the error names the field (relative to `backend`).
-    pub fn validate(&self) -> Result<(), crate::config::ConfigError> {
+    pub fn validate(&self) -> Result<(), crate::config::FieldError> {
         self.melfa.validate()?;
         self.process.validate(self.kind == BackendKind::Process)?;
         self.head.validate()?;
@@ -209,7 +209,7 @@ impl BackendConfig {
             && self.obstacles == ObstacleSource::Real
             && self.head.kind != head_link::HeadLinkKind::Serial
         {
-            return Err(crate::config::ConfigError::new(
+            return Err(crate::config::FieldError::new(
                 "backend.head.kind",
                 "\"serial\" when backend.obstacles = \"real\" (the head is the only obstacle sensor)",
                 "\"simulated\"",
@@ -228,9 +228,7 @@ pub fn start_configuration(
     home: &[f64],
     ik: &crate::sim::robot::IkOptions,
 ) -> Result<crate::sim::robot::IkSolution, BackendError> {
-    let [x, y, z] = ep.start_m;
-    let target = Isometry3::from_parts(nalgebra::Translation3::new(x, y, z), *tool);
-    let sol = model.ik(&target, home, home, ik);
+    let sol = model.ik_at(ep.start_m, tool, home, home, ik);
     if !sol.converged {
         return Err(BackendError::Episode(format!(
             "start {:?} is unreachable with the fixed tool orientation (IK error {:.2} mm)",

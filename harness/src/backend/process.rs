@@ -10,7 +10,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use super::{Backend, BackendConfig, BackendError, BackendState, EpisodeStart, Health};
-use crate::config::{ConfigError, EnvConfig};
+use crate::config::{EnvConfig, FieldError};
 use crate::protocol::pipe::{LineProcess, PipeError};
 use crate::protocol::plugin::{Reply, Request, WireState, VERSION};
 use crate::sim::obstacle::Measurement;
@@ -41,16 +41,16 @@ impl Default for ProcessConfig {
 
 impl ProcessConfig {
     /// Checks the values (`command` is required when `active`).
-    pub fn validate(&self, active: bool) -> Result<(), ConfigError> {
+    pub fn validate(&self, active: bool) -> Result<(), FieldError> {
         if active && self.command.is_empty() {
-            return Err(ConfigError::new(
+            return Err(FieldError::new(
                 "backend.process.command",
                 "the driver's program and arguments, e.g. [\"python3\", \"driver.py\"]",
                 "[]",
             ));
         }
         if !(self.timeout_s > 0.0 && self.timeout_s.is_finite()) {
-            return Err(ConfigError::new(
+            return Err(FieldError::new(
                 "backend.process.timeout_s",
                 "a positive finite time (s)",
                 self.timeout_s,
@@ -78,7 +78,7 @@ impl ProcessBackend {
         env: &EnvConfig,
         backend: &BackendConfig,
         model: Arc<RobotModel>,
-    ) -> Result<Self, ConfigError> {
+    ) -> Result<Self, FieldError> {
         backend.process.validate(true)?;
         Ok(Self {
             env: env.clone(),

@@ -5,7 +5,7 @@ use nalgebra::{Isometry3, UnitQuaternion};
 use std::sync::Arc;
 
 use super::{Backend, BackendError, BackendState, EpisodeStart, Health};
-use crate::config::{ConfigError, DObsSource, EnvConfig};
+use crate::config::{DObsSource, EnvConfig, FieldError};
 use crate::sim::robot::RobotModel;
 use crate::sim::tof::SensorHead;
 use crate::sim::world::World;
@@ -17,14 +17,12 @@ pub fn simulated_head(
     cfg: &EnvConfig,
     env_seed: u64,
     model: &RobotModel,
-) -> Result<Option<SensorHead>, ConfigError> {
+) -> Result<Option<SensorHead>, FieldError> {
     if cfg.observation.d_obs_source != DObsSource::SensorHead {
         return Ok(None);
     }
     let seed = agents::seed::derive_seed(&[&env_seed.to_string(), "sensor_head"]);
-    SensorHead::on_arm(cfg.sensor_head.clone(), seed, model)
-        .map(Some)
-        .map_err(|e| ConfigError::new(format!("sensor_head.{}", e.field), e.expected, e.found))
+    SensorHead::on_arm(cfg.sensor_head.clone(), seed, model).map(Some)
 }
 
 /// The simulator backend.

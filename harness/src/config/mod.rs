@@ -16,31 +16,7 @@ use crate::sim::tof::SensorHeadConfig;
 pub const OBS_DIM: usize = 11;
 
 /// An invalid configuration value.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("{field}: expected {expected}, found {found}")]
-pub struct ConfigError {
-    /// Dotted field path, e.g. `workspace.min_m[0]`.
-    pub field: String,
-    /// What was expected.
-    pub expected: String,
-    /// What was found.
-    pub found: String,
-}
-
-impl ConfigError {
-    /// Builds an error.
-    pub fn new(
-        field: impl Into<String>,
-        expected: impl Into<String>,
-        found: impl ToString,
-    ) -> Self {
-        Self {
-            field: field.into(),
-            expected: expected.into(),
-            found: found.to_string(),
-        }
-    }
-}
+pub use crate::sim::check::FieldError;
 
 pub use crate::sim::SimMode;
 pub use robot::{home_and_tool, load_robot, BuildError};
@@ -127,11 +103,11 @@ impl Aabb {
         [0, 1, 2].map(|i| p[i].clamp(self.min_m[i], self.max_m[i]))
     }
 
-    fn validate(&self, field: &str, allow_flat: bool) -> Result<(), ConfigError> {
+    fn validate(&self, field: &str, allow_flat: bool) -> Result<(), FieldError> {
         for i in 0..3 {
             for (name, v) in [("min_m", self.min_m[i]), ("max_m", self.max_m[i])] {
                 if !v.is_finite() {
-                    return Err(ConfigError::new(
+                    return Err(FieldError::new(
                         format!("{field}.{name}[{i}]"),
                         "a finite number (m)",
                         v,
@@ -144,7 +120,7 @@ impl Aabb {
                 self.min_m[i] >= self.max_m[i]
             };
             if bad {
-                return Err(ConfigError::new(
+                return Err(FieldError::new(
                     format!("{field}.min_m[{i}]"),
                     format!("a value below {field}.max_m[{i}] = {}", self.max_m[i]),
                     self.min_m[i],
@@ -286,9 +262,9 @@ impl RandomShape {
         }
     }
 
-    fn validate(&self, field: &str) -> Result<(), ConfigError> {
+    fn validate(&self, field: &str) -> Result<(), FieldError> {
         if !(0.0..=1.0).contains(&self.p_cylinder) {
-            return Err(ConfigError::new(
+            return Err(FieldError::new(
                 format!("{field}.p_cylinder"),
                 "a probability in [0, 1]",
                 self.p_cylinder,
@@ -323,7 +299,7 @@ impl RandomShape {
         ];
         for (name, lo, hi) in ranges {
             if !(lo > 0.0 && lo.is_finite() && hi.is_finite() && lo <= hi) {
-                return Err(ConfigError::new(
+                return Err(FieldError::new(
                     format!("{field}.{name}"),
                     "a positive length no larger than its maximum (m)",
                     format!("{lo}..{hi}"),
@@ -720,18 +696,18 @@ impl Default for EnvConfig {
 }
 
 /// `Ok` when `v` is a positive finite number, else an error naming `field`.
-fn positive(field: &str, v: f64) -> Result<(), ConfigError> {
-    check::positive(v).map_err(|expected| ConfigError::new(field, expected, v))
+fn positive(field: &str, v: f64) -> Result<(), FieldError> {
+    check::positive(v).map_err(|expected| FieldError::new(field, expected, v))
 }
 
 /// `Ok` when `v` is a probability in [0, 1], else an error naming `field`.
-fn probability(field: &str, v: f64) -> Result<(), ConfigError> {
-    check::probability(v).map_err(|expected| ConfigError::new(field, expected, v))
+fn probability(field: &str, v: f64) -> Result<(), FieldError> {
+    check::probability(v).map_err(|expected| FieldError::new(field, expected, v))
 }
 
 /// `Ok` when `v` is a non-negative finite number, else an error naming `field`.
-fn non_negative(field: &str, v: f64) -> Result<(), ConfigError> {
-    check::non_negative(v).map_err(|expected| ConfigError::new(field, expected, v))
+fn non_negative(field: &str, v: f64) -> Result<(), FieldError> {
+    check::non_negative(v).map_err(|expected| FieldError::new(field, expected, v))
 }
 
 impl EnvConfig {
@@ -741,20 +717,20 @@ impl EnvConfig {
     }
 
     /// Checks every numeric field; the error names the field.
-    pub fn validate(&self) -> Result<(), ConfigError> {
+    pub fn validate(&self) -> Result<(), FieldError> {
         self.validate_control()?;
         self.validate_robot()?;
         self.validate_episode()?;
         self.validate_reward_and_rest()
     }
 
-    fn validate_control(&self) -> Result<(), ConfigError> {
+    fn validate_control(&self) -> Result<(), FieldError> {
         let c = &self.control;
         positive("control.max_step_m", c.max_step_m)?;
         positive("control.control_dt_s", c.control_dt_s)?;
         positive("control.physics.dt_s", c.physics.dt_s)?;
         if c.physics.dt_s > c.control_dt_s {
-            return Err(ConfigError::new(
+            return Err(FieldError::new(
                 "control.physics.dt_s",
                 format!("at most control.control_dt_s = {}", c.control_dt_s),
                 c.physics.dt_s,
@@ -766,10 +742,10 @@ impl EnvConfig {
         Ok(())
     }
 
-    fn validate_robot(&self) -> Result<(), ConfigError> {
+    fn validate_robot(&self) -> Result<(), FieldError> {
         let r = &self.robot;
         if !(r.speed_scale > 0.0 && r.speed_scale <= 1.0) {
-            return Err(ConfigError::new(
+            return Err(FieldError::new(
                 "robot.speed_scale",
                 "a fraction in (0, 1]",
                 r.speed_scale,
@@ -777,7 +753,7 @@ impl EnvConfig {
         }
         for (i, v) in r.home_deg.iter().enumerate() {
             if !v.is_finite() {
-                return Err(ConfigError::new(
+                return Err(FieldError::new(
                     format!("robot.home_deg[{i}]"),
                     "a finite angle (deg)",
                     v,
@@ -786,7 +762,7 @@ impl EnvConfig {
         }
         if let Some(rpy) = r.tool_rpy_rad {
             if rpy.iter().any(|v| !v.is_finite()) {
-                return Err(ConfigError::new(
+                return Err(FieldError::new(
                     "robot.tool_rpy_rad",
                     "three finite angles (rad)",
                     format!("{rpy:?}"),
@@ -794,7 +770,7 @@ impl EnvConfig {
             }
         }
         if r.ik.max_iters == 0 {
-            return Err(ConfigError::new("robot.ik.max_iters", "at least 1", 0));
+            return Err(FieldError::new("robot.ik.max_iters", "at least 1", 0));
         }
         positive("robot.ik.tol_pos_m", r.ik.tol_pos_m)?;
         positive("robot.ik.tol_rot_rad", r.ik.tol_rot_rad)?;
@@ -804,10 +780,10 @@ impl EnvConfig {
         Ok(())
     }
 
-    fn validate_episode(&self) -> Result<(), ConfigError> {
+    fn validate_episode(&self) -> Result<(), FieldError> {
         let e = &self.episode;
         if e.max_steps == 0 {
-            return Err(ConfigError::new("episode.max_steps", "at least 1", 0));
+            return Err(FieldError::new("episode.max_steps", "at least 1", 0));
         }
         probability("episode.p_obs", e.p_obs)?;
         probability("episode.p_gptp", e.p_gptp)?;
@@ -819,11 +795,11 @@ impl EnvConfig {
         non_negative("episode.appear_clearance_m", e.appear_clearance_m)?;
         non_negative("episode.start_margin_m", e.start_margin_m)?;
         if e.max_draws == 0 {
-            return Err(ConfigError::new("episode.max_draws", "at least 1", 0));
+            return Err(FieldError::new("episode.max_draws", "at least 1", 0));
         }
         if let Some(m) = e.appear_step_max {
             if m < e.appear_step || m >= e.max_steps {
-                return Err(ConfigError::new(
+                return Err(FieldError::new(
                     "episode.appear_step_max",
                     format!(
                         "a step from appear_step ({}) to max_steps − 1 ({})",
@@ -836,9 +812,9 @@ impl EnvConfig {
         }
         e.obstacle_shape
             .validate("episode.obstacle_shape")
-            .map_err(|s| ConfigError::new(s.field, s.expected, s.found))?;
+            .map_err(|s| FieldError::new(s.field, s.expected, s.found))?;
         if e.obstacle_velocity_mps.iter().any(|v| !v.is_finite()) {
-            return Err(ConfigError::new(
+            return Err(FieldError::new(
                 "episode.obstacle_velocity_mps",
                 "three finite numbers (m/s)",
                 format!("{:?}", e.obstacle_velocity_mps),
@@ -851,7 +827,7 @@ impl EnvConfig {
             let f = format!("episode.extra_obstacles[{i}]");
             x.shape
                 .validate(&format!("{f}.shape"))
-                .map_err(|s| ConfigError::new(s.field, s.expected, s.found))?;
+                .map_err(|s| FieldError::new(s.field, s.expected, s.found))?;
             x.region.validate(&format!("{f}.region"), true)?;
             non_negative(&format!("{f}.min_gap_m"), x.min_gap_m)?;
         }
@@ -864,7 +840,7 @@ impl EnvConfig {
                     && e.obstacle_region.min_m[i] + lo[i] <= e.workspace.max_m[i]
             });
             if !overlaps {
-                return Err(ConfigError::new(
+                return Err(FieldError::new(
                     "episode.obstacle_region",
                     "a region where the obstacle reaches into episode.workspace",
                     format!(
@@ -877,7 +853,7 @@ impl EnvConfig {
         Ok(())
     }
 
-    fn validate_reward_and_rest(&self) -> Result<(), ConfigError> {
+    fn validate_reward_and_rest(&self) -> Result<(), FieldError> {
         let w = &self.reward;
         non_negative("reward.w_obs", w.w_obs)?;
         non_negative("reward.d_robs_m", w.d_robs_m)?;
@@ -889,14 +865,12 @@ impl EnvConfig {
             positive("termination.success_m", s)?;
         }
         positive("absent_distance_m", self.absent_distance_m)?;
-        self.sensor_head.validate().map_err(|e| {
-            ConfigError::new(format!("sensor_head.{}", e.field), e.expected, e.found)
-        })?;
+        self.sensor_head.validate()?;
         Ok(())
     }
 
     /// Parses TOML text (unknown fields rejected) and validates it.
-    pub fn from_toml(text: &str) -> Result<Self, ConfigError> {
+    pub fn from_toml(text: &str) -> Result<Self, FieldError> {
         // Start from the paper defaults so that omitted top-level fields keep them.
         #[derive(Deserialize)]
         #[serde(deny_unknown_fields)]
@@ -919,7 +893,7 @@ impl EnvConfig {
             sensor_head: Option<SensorHeadConfig>,
         }
         let p: Partial = toml::from_str(text).map_err(|e| {
-            ConfigError::new(
+            FieldError::new(
                 e.span().map_or("<toml>".to_string(), |s| {
                     format!("byte {}..{}", s.start, s.end)
                 }),

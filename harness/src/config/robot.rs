@@ -5,7 +5,7 @@
 use nalgebra::UnitQuaternion;
 use std::path::Path;
 
-use super::{ConfigError, EnvConfig, RobotConfig};
+use super::{EnvConfig, FieldError, RobotConfig};
 use crate::sim::robot::{RobotError, RobotModel};
 use crate::sim::{builtin_robot, BUILTIN_ROBOTS};
 
@@ -14,7 +14,7 @@ use crate::sim::{builtin_robot, BUILTIN_ROBOTS};
 pub enum BuildError {
     /// A configuration value is invalid.
     #[error(transparent)]
-    Config(#[from] ConfigError),
+    Config(#[from] FieldError),
     /// The robot description is invalid.
     #[error(transparent)]
     Robot(#[from] RobotError),
@@ -29,7 +29,7 @@ pub fn load_robot(cfg: &RobotConfig) -> Result<RobotModel, BuildError> {
         Some(path) => RobotModel::from_urdf_file(path, &cfg.tcp_link)?,
         None => {
             let text = builtin_robot(&cfg.model).ok_or_else(|| {
-                ConfigError::new(
+                FieldError::new(
                     "robot.model",
                     format!("one of {BUILTIN_ROBOTS:?} (or set robot.urdf)"),
                     format!("{:?}", cfg.model),
@@ -43,7 +43,7 @@ pub fn load_robot(cfg: &RobotConfig) -> Result<RobotModel, BuildError> {
         }
     };
     if cfg.home_deg.len() != model.dof() {
-        return Err(ConfigError::new(
+        return Err(FieldError::new(
             "robot.home_deg",
             format!(
                 "{} angles (the robot has {} joints)",
@@ -64,7 +64,7 @@ pub fn home_and_tool(
 ) -> Result<(Vec<f64>, UnitQuaternion<f64>), BuildError> {
     let home: Vec<f64> = cfg.robot.home_deg.iter().map(|d| d.to_radians()).collect();
     if home.len() != model.dof() {
-        return Err(ConfigError::new(
+        return Err(FieldError::new(
             "robot.home_deg",
             format!("{} angles", model.dof()),
             home.len(),

@@ -12,7 +12,7 @@
 //! obstacle appears, every `replan_every` steps while one moves and, after a failed plan, every
 //! `replan_every` steps (holding still meanwhile). Seeded: the same episode gives the same path.
 
-use nalgebra::{Isometry3, Translation3, UnitQuaternion};
+use nalgebra::UnitQuaternion;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -276,11 +276,8 @@ impl RrtConnect {
         if !self.setting.workspace.contains(p) {
             return None;
         }
-        let target = Isometry3::from_parts(Translation3::new(p[0], p[1], p[2]), self.setting.tool);
-        let sol = self
-            .setting
-            .model
-            .ik(&target, seed_q, &self.setting.home, &self.setting.ik);
+        let s = &self.setting;
+        let sol = s.model.ik_at(p, &s.tool, seed_q, &s.home, &s.ik);
         sol.converged.then_some(sol.q)
     }
 

@@ -213,7 +213,7 @@ pub fn head_stream(a: &HeadArgs) -> Result<super::head::HeadStream, EmulateError
     let tcp = nalgebra::Isometry3::from_parts(nalgebra::Translation3::new(p[0], p[1], p[2]), tool);
     let scene = Scene::all_present(&episode.obstacles, 0, 0.0);
     let head = crate::sim::tof::SensorHead::new(env.sensor_head.clone(), 1)
-        .map_err(|e| config(format!("sensor_head.{}: {}", e.field, e.expected)))?;
+        .map_err(|e| config(format!("{}: {}", e.field, e.expected)))?;
     Ok(super::head::HeadStream {
         head,
         scene,

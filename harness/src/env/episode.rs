@@ -8,7 +8,8 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::config::{EnvConfig, GptpReading};
-use crate::sim::obstacle::{ObstacleSpec, Scene, ShapeError};
+use crate::sim::check::FieldError;
+use crate::sim::obstacle::{ObstacleSpec, Scene};
 use crate::sim::robot::{to_parry, RobotModel};
 
 /// One episode: start and goal TCP positions and the obstacles (empty = no obstacle).
@@ -26,10 +27,10 @@ pub struct EpisodeSpec {
 
 impl EpisodeSpec {
     /// Checks numbers and shapes.
-    pub fn validate(&self) -> Result<(), ShapeError> {
+    pub fn validate(&self) -> Result<(), FieldError> {
         for (name, v) in [("start_m", self.start_m), ("goal_m", self.goal_m)] {
             if v.iter().any(|x| !x.is_finite()) {
-                return Err(ShapeError {
+                return Err(FieldError {
                     field: name.into(),
                     expected: "three finite numbers (m)".into(),
                     found: format!("{v:?}"),
@@ -133,8 +134,7 @@ fn ik_at(
     tool_rot: UnitQuaternion<f64>,
     p: [f64; 3],
 ) -> Option<Vec<f64>> {
-    let target = Isometry3::from_parts(Translation3::new(p[0], p[1], p[2]), tool_rot);
-    let sol = model.ik(&target, home, home, &cfg.robot.ik);
+    let sol = model.ik_at(p, &tool_rot, home, home, &cfg.robot.ik);
     sol.converged.then_some(sol.q)
 }
 

@@ -17,6 +17,7 @@ use std::path::Path;
 use super::ReportError;
 use crate::results::io::{files_named, read_frame, Columns};
 use crate::results::summary::{GroupKey, GroupStats};
+use crate::results::Variant;
 use crate::stats::{bootstrap_ci, mean_std, t975, wilson95};
 
 /// The columns a report needs from one episode row (mm where a length).
@@ -91,7 +92,14 @@ fn read_groups(run_dir: &Path) -> Result<BTreeMap<GroupKey, Vec<Ep>>, ReportErro
             cell: first("cell")?,
             cell_label: first("cell_label")?,
             controller: first("controller")?,
-            variant: first("variant")?,
+            variant: {
+                let v = first("variant")?;
+                Variant::parse(&v).ok_or_else(|| {
+                    bad(format!(
+                        "column variant: {v:?} is not as_given, with_obstacle or without_obstacle"
+                    ))
+                })?
+            },
         };
         let (e, ex, ey, ez, clear) = (
             f("e_m")?,

@@ -166,7 +166,7 @@ fn cell_name(
 /// the obstacle, on the Table 1 or Table 2 protocol (scenarios `table1`, `table2`).
 pub fn paper_row(g: &GroupStats) -> Option<PaperRow> {
     let k = &g.key;
-    if !k.controller.starts_with("two_agent:") || k.variant == "without_obstacle" {
+    if !k.controller.starts_with("two_agent:") || !k.variant.has_obstacles() {
         return None;
     }
     match k.scenario.as_str() {
@@ -186,7 +186,7 @@ pub type Headlines = std::collections::BTreeMap<String, String>;
 fn headline_group<'a>(groups: &[&'a GroupStats], named: Option<&str>) -> Option<&'a GroupStats> {
     let with: Vec<&GroupStats> = groups
         .iter()
-        .filter(|g| g.key.variant != "without_obstacle")
+        .filter(|g| g.key.variant.has_obstacles())
         .copied()
         .collect();
     let names: Vec<&str> = with.iter().map(|g| g.key.controller.as_str()).collect();
@@ -456,9 +456,7 @@ pub fn leaderboard(stats: &[GroupStats]) -> String {
         let with: Vec<&GroupStats> = stats
             .iter()
             .filter(|g| {
-                g.key.scenario == scenario
-                    && g.key.cell == cell
-                    && g.key.variant != "without_obstacle"
+                g.key.scenario == scenario && g.key.cell == cell && g.key.variant.has_obstacles()
             })
             .collect();
         let Some(line) = with.iter().find(|g| g.key.controller == "straight_line") else {

@@ -25,6 +25,61 @@ pub const SUCCESS_M: f64 = 0.01;
 /// Final error (m) above which an episode counts as stuck (or lost): `stuck_rate`.
 pub const STUCK_M: f64 = 0.05;
 
+/// Which pass over a job's episodes a row belongs to (`variant` in every result file).
+#[derive(
+    Debug,
+    Default,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    PartialOrd,
+    Ord,
+    Hash,
+    serde::Serialize,
+    serde::Deserialize,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum Variant {
+    /// The episodes as the test set gives them (`eval.without_obstacle = false`).
+    #[default]
+    AsGiven,
+    /// The episodes with their obstacles (`eval.without_obstacle = true`).
+    WithObstacle,
+    /// The same episodes with every obstacle removed.
+    WithoutObstacle,
+}
+
+impl Variant {
+    /// The name result files store.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Variant::AsGiven => "as_given",
+            Variant::WithObstacle => "with_obstacle",
+            Variant::WithoutObstacle => "without_obstacle",
+        }
+    }
+
+    /// The variant a stored name means; `None` for any other string.
+    pub fn parse(name: &str) -> Option<Self> {
+        [Self::AsGiven, Self::WithObstacle, Self::WithoutObstacle]
+            .into_iter()
+            .find(|v| v.as_str() == name)
+    }
+
+    /// Whether the episodes of this pass have their obstacles (every variant but
+    /// `without_obstacle`): the pass a headline and a leaderboard show.
+    pub fn has_obstacles(self) -> bool {
+        self != Variant::WithoutObstacle
+    }
+}
+
+impl std::fmt::Display for Variant {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
 /// `n` with a comma between groups of three digits (`2,496,000`).
 pub fn thousands(n: u64) -> String {
     let digits = n.to_string();

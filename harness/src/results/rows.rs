@@ -35,6 +35,13 @@ impl ColumnValue for usize {
     }
 }
 
+impl ColumnValue for super::Variant {
+    type Out = &'static str;
+    fn column_value(&self) -> &'static str {
+        self.as_str()
+    }
+}
+
 impl ColumnValue for String {
     type Out = String;
     fn column_value(&self) -> String {
@@ -82,7 +89,7 @@ pub struct EpisodeRow {
     /// Controller, as in `eval.controllers`.
     pub controller: String,
     /// `as_given`, `with_obstacle` or `without_obstacle`.
-    pub variant: String,
+    pub variant: super::Variant,
     /// Seed of the job.
     pub seed: u64,
     /// Episode id in the test set (0-based).
@@ -227,7 +234,7 @@ pub struct JobKey<'a> {
 }
 
 /// A step with the controller and variant it belongs to.
-pub type TaggedStep = (String, String, StepRow);
+pub type TaggedStep = (String, super::Variant, StepRow);
 
 /// The step table: key columns, the step's values, and for a simulated head five columns per
 /// sensor `i` — `s{i}_range_m`, `s{i}_status`, and the implied obstacle point `s{i}_hit_{x,y,z}_m`
@@ -238,7 +245,7 @@ pub fn steps_frame(job: &JobKey, steps: &[TaggedStep]) -> Result<DataFrame, Stri
         col!(steps, "scenario", |_| job.scenario.to_string()),
         col!(steps, "cell", |_| job.cell.to_string()),
         col!(steps, "controller", |s| s.0.clone()),
-        col!(steps, "variant", |s| s.1.clone()),
+        col!(steps, "variant", |s| s.1.as_str()),
         col!(steps, "seed", |_| job.seed),
         col!(steps, "episode", |s| s.2.episode as u64),
         col!(steps, "t", |s| s.2.t),
@@ -350,9 +357,10 @@ mod tests {
         for name in EpisodeRow::COLUMNS {
             v.insert(name.to_string(), serde_json::json!(0));
         }
-        for name in ["scenario", "cell", "cell_label", "controller", "variant"] {
+        for name in ["scenario", "cell", "cell_label", "controller"] {
             v.insert(name.into(), serde_json::json!("x"));
         }
+        v.insert("variant".into(), serde_json::json!("with_obstacle"));
         for name in ["obstacle", "reached", "success", "collision", "diverged"] {
             v.insert(name.into(), serde_json::json!(false));
         }

@@ -21,7 +21,7 @@ pub struct GroupKey {
     /// Controller.
     pub controller: String,
     /// Variant (`as_given`, `with_obstacle`, `without_obstacle`).
-    pub variant: String,
+    pub variant: super::Variant,
 }
 
 /// The numeric fields of a group's record (what a `[tune]` objective can name), in record

@@ -14,7 +14,7 @@ use crate::results::io::write_json;
 use crate::results::obstacles::{EpisodeObstacles, Footprint, ObstacleOutline, ObstaclesFile};
 use crate::results::record::choose_headline;
 use crate::results::rows::{write_episodes, write_steps, EpisodeRow, JobKey, StepRow, TaggedStep};
-use crate::results::SUCCESS_M;
+use crate::results::{Variant, SUCCESS_M};
 use agents::seed::derive_seed;
 
 /// One line on the headline system with the obstacle (`report.headline`, else the rule of
@@ -23,13 +23,13 @@ use agents::seed::derive_seed;
 fn headline_note(rows: &[EpisodeRow], named: Option<&str>) -> Option<String> {
     let with: Vec<&str> = rows
         .iter()
-        .filter(|r| r.variant != "without_obstacle")
+        .filter(|r| r.variant.has_obstacles())
         .map(|r| r.controller.as_str())
         .collect();
     let c = match choose_headline(&with, named) {
         Some(name) => rows
             .iter()
-            .find(|r| r.controller == name && r.variant != "without_obstacle")?,
+            .find(|r| r.controller == name && r.variant.has_obstacles())?,
         None => rows.first()?,
     };
     let e: Vec<f64> = rows
@@ -98,10 +98,10 @@ pub(super) fn run_eval(job: &Job, progress: &dyn Progress) -> Result<Option<Stri
             };
             let res = pass.run(ctrl.as_mut(), rec, &mut finished, &mut hardware)?;
             for r in &res {
-                rows.push(episode_row(job, &controller, variant, &eps[r.id], r));
+                rows.push(episode_row(job, &controller, *variant, &eps[r.id], r));
             }
             for s in st {
-                steps.push((controller.clone(), variant.to_string(), s));
+                steps.push((controller.clone(), *variant, s));
             }
         }
     }
@@ -114,12 +114,9 @@ pub(super) fn run_eval(job: &Job, progress: &dyn Progress) -> Result<Option<Stri
 
 /// The passes over the episodes: with and without the obstacles (`eval.without_obstacle`),
 /// else the episodes as given.
-fn variants(
-    without_obstacle: bool,
-    episodes: &[EpisodeSpec],
-) -> Vec<(&'static str, Vec<EpisodeSpec>)> {
+fn variants(without_obstacle: bool, episodes: &[EpisodeSpec]) -> Vec<(Variant, Vec<EpisodeSpec>)> {
     if !without_obstacle {
-        return vec![("as_given", episodes.to_vec())];
+        return vec![(Variant::AsGiven, episodes.to_vec())];
     }
     let free = episodes
         .iter()
@@ -129,8 +126,8 @@ fn variants(
         })
         .collect();
     vec![
-        ("with_obstacle", episodes.to_vec()),
-        ("without_obstacle", free),
+        (Variant::WithObstacle, episodes.to_vec()),
+        (Variant::WithoutObstacle, free),
     ]
 }
 
@@ -243,7 +240,7 @@ fn write_results(
 fn episode_row(
     job: &Job,
     controller: &str,
-    variant: &str,
+    variant: Variant,
     ep: &EpisodeSpec,
     r: &EpisodeResult,
 ) -> EpisodeRow {
@@ -253,7 +250,7 @@ fn episode_row(
         cell: job.cell.id.clone(),
         cell_label: job.cell.label.clone(),
         controller: controller.into(),
-        variant: variant.into(),
+        variant,
         seed: job.seed,
         episode: r.id,
         obstacle: r.obstacle,

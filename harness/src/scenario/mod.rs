@@ -16,7 +16,7 @@ use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
-use crate::config::{ConfigError, EnvConfig};
+use crate::config::{EnvConfig, FieldError};
 pub use crate::control::agent::EnsembleVote;
 use crate::control::potential_field::PotentialFieldConfig;
 use crate::control::process::ProcessPolicyConfig;
@@ -65,7 +65,7 @@ impl ScenarioError {
         }
     }
 
-    fn from_config(file: &Path, prefix: &str, e: ConfigError) -> Self {
+    fn from_config(file: &Path, prefix: &str, e: FieldError) -> Self {
         Self::new(file, format!("{prefix}{}", e.field), e.expected, e.found)
     }
 }

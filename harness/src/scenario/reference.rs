@@ -63,14 +63,8 @@ impl ReferenceModel {
     /// from home; `None` when IK does not converge.
     pub fn pose_at(&self, p: [f64; 3]) -> Option<Vec<f64>> {
         let home = self.env.home().to_vec();
-        let target = nalgebra::Isometry3::from_parts(
-            nalgebra::Translation3::new(p[0], p[1], p[2]),
-            self.env.tool_rotation(),
-        );
-        let sol = self
-            .env
-            .model()
-            .ik(&target, &home, &home, &self.cfg.robot.ik);
+        let tool = self.env.tool_rotation();
+        let sol = (self.env.model()).ik_at(p, &tool, &home, &home, &self.cfg.robot.ik);
         sol.converged.then_some(sol.q)
     }
 

@@ -1,5 +1,36 @@
-//! The numeric checks every configuration table makes of its fields. Each says, when a value
-//! fails, what was expected, in the words the error messages use; the caller names the field.
+//! The numeric checks every configuration table makes of its fields, and the one error shape of
+//! the configuration layers ([`FieldError`]: field, expected, found). Each check says, when a
+//! value fails, what was expected, in the words the error messages use; the caller names the
+//! field.
+
+/// A configuration value that is not what its field takes: the error of every table the
+/// simulator and the environment read (robot, control, episode, obstacles, sensor head). The
+/// scenario layer adds the file and the line (`ScenarioError`).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{field}: expected {expected}, found {found}")]
+pub struct FieldError {
+    /// Dotted field path, e.g. `workspace.min_m[0]` or `sensor_head.rings[1].count`.
+    pub field: String,
+    /// What was expected.
+    pub expected: String,
+    /// What was found.
+    pub found: String,
+}
+
+impl FieldError {
+    /// The error of `field`.
+    pub fn new(
+        field: impl Into<String>,
+        expected: impl Into<String>,
+        found: impl ToString,
+    ) -> Self {
+        Self {
+            field: field.into(),
+            expected: expected.into(),
+            found: found.to_string(),
+        }
+    }
+}
 
 /// A positive finite number.
 pub fn positive(v: f64) -> Result<(), &'static str> {

@@ -7,6 +7,7 @@ use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use parry3d::shape::SharedShape;
 use serde::{Deserialize, Serialize};
 
+use super::check::FieldError;
 use super::robot::{to_parry, LinkShape};
 
 /// The geometry of one obstacle. Vertical extents are along base z.
@@ -81,23 +82,11 @@ pub struct ObstacleSpec {
     pub appear_after: Option<usize>,
 }
 
-/// Why an obstacle description is invalid.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("{field}: expected {expected}, found {found}")]
-pub struct ShapeError {
-    /// Field path relative to the obstacle.
-    pub field: String,
-    /// What was expected.
-    pub expected: String,
-    /// What was found.
-    pub found: String,
-}
-
-fn positive(field: &str, v: f64) -> Result<(), ShapeError> {
+fn positive(field: &str, v: f64) -> Result<(), FieldError> {
     if v > 0.0 && v.is_finite() {
         Ok(())
     } else {
-        Err(ShapeError {
+        Err(FieldError {
             field: field.into(),
             expected: "a positive finite length (m)".into(),
             found: v.to_string(),
@@ -124,7 +113,7 @@ impl ShapeSpec {
     }
 
     /// Checks sizes; `field` is the path used in errors.
-    pub fn validate(&self, field: &str) -> Result<(), ShapeError> {
+    pub fn validate(&self, field: &str) -> Result<(), FieldError> {
         match self {
             ShapeSpec::Cuboid { size_m } => {
                 for (i, v) in size_m.iter().enumerate() {
@@ -138,7 +127,7 @@ impl ShapeSpec {
             ShapeSpec::Human { height_m } => positive(&format!("{field}.height_m"), *height_m)?,
             ShapeSpec::Set { parts } => {
                 if parts.is_empty() {
-                    return Err(ShapeError {
+                    return Err(FieldError {
                         field: format!("{field}.parts"),
                         expected: "at least one part".into(),
                         found: "an empty list".into(),
@@ -146,14 +135,14 @@ impl ShapeSpec {
                 }
                 for (i, p) in parts.iter().enumerate() {
                     if matches!(p.shape, ShapeSpec::Set { .. }) {
-                        return Err(ShapeError {
+                        return Err(FieldError {
                             field: format!("{field}.parts[{i}].shape"),
                             expected: "cuboid, cylinder or human".into(),
                             found: "a nested set".into(),
                         });
                     }
                     if p.offset_m.iter().any(|v| !v.is_finite()) {
-                        return Err(ShapeError {
+                        return Err(FieldError {
                             field: format!("{field}.parts[{i}].offset_m"),
                             expected: "finite numbers (m)".into(),
                             found: format!("{:?}", p.offset_m),
@@ -282,14 +271,14 @@ impl ObstacleSpec {
     }
 
     /// Validates shape and numbers; `field` is the path used in errors.
-    pub fn validate(&self, field: &str) -> Result<(), ShapeError> {
+    pub fn validate(&self, field: &str) -> Result<(), FieldError> {
         self.shape.validate(&format!("{field}.shape"))?;
         for (name, v) in [
             ("position_m", self.position_m),
             ("velocity_mps", self.velocity_mps),
         ] {
             if v.iter().any(|x| !x.is_finite()) {
-                return Err(ShapeError {
+                return Err(FieldError {
                     field: format!("{field}.{name}"),
                     expected: "three finite numbers".into(),
                     found: format!("{v:?}"),
@@ -297,14 +286,14 @@ impl ObstacleSpec {
             }
         }
         if self.move_steps.is_some() && self.velocity_mps == [0.0; 3] {
-            return Err(ShapeError {
+            return Err(FieldError {
                 field: format!("{field}.move_steps"),
                 expected: "a non-zero velocity_mps to go with it".into(),
                 found: "velocity_mps = [0, 0, 0]".into(),
             });
         }
         if !self.yaw_rad.is_finite() {
-            return Err(ShapeError {
+            return Err(FieldError {
                 field: format!("{field}.yaw_rad"),
                 expected: "a finite angle (rad)".into(),
                 found: self.yaw_rad.to_string(),

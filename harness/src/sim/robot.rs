@@ -381,6 +381,21 @@ impl RobotModel {
         best
     }
 
+    /// IK at a point: the TCP at `p_m` (m, base frame) with the tool orientation `tool`, from
+    /// `q0` with [`Self::ik`]'s restarts from `home` (rad). The one way the episode generator,
+    /// the backends, the reference arm and the planner pose the arm at a position.
+    pub fn ik_at(
+        &self,
+        p_m: [f64; 3],
+        tool: &UnitQuaternion<f64>,
+        q0: &[f64],
+        home: &[f64],
+        opt: &IkOptions,
+    ) -> IkSolution {
+        let target = Isometry3::from_parts(Translation3::new(p_m[0], p_m[1], p_m[2]), *tool);
+        self.ik(&target, q0, home, opt)
+    }
+
     fn ik_from(&self, target: &Isometry3<f64>, q0: &[f64], opt: &IkOptions) -> IkSolution {
         let mut q = q0.to_vec();
         self.clamp_to_limits(&mut q);

@@ -35,7 +35,7 @@ use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
 use std::collections::VecDeque;
 
-use super::check;
+use super::check::{self, FieldError};
 use super::obstacle::Scene;
 use super::robot::RobotModel;
 use crate::protocol::head_frame::{self, FrameDecoder, HeadFrame, RawReading, MAX_SENSORS};
@@ -238,38 +238,21 @@ impl Default for SensorHeadConfig {
     }
 }
 
-/// An invalid sensor-head setting: field (relative to `sensor_head`), expectation, value.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("sensor_head.{field}: expected {expected}, found {found}")]
-pub struct HeadConfigError {
-    /// Field name.
-    pub field: String,
-    /// What was expected.
-    pub expected: String,
-    /// What was found.
-    pub found: String,
-}
-
-impl HeadConfigError {
-    fn new(field: &str, expected: &str, found: String) -> Self {
-        HeadConfigError {
-            field: field.into(),
-            expected: expected.into(),
-            found,
-        }
-    }
+/// An error of the sensor head's field `field` (the path below `sensor_head`).
+fn head_err(field: &str, expected: &str, found: String) -> FieldError {
+    FieldError::new(format!("sensor_head.{field}"), expected, found)
 }
 
 impl SensorHeadConfig {
     /// Checks every field.
-    pub fn validate(&self) -> Result<(), HeadConfigError> {
+    pub fn validate(&self) -> Result<(), FieldError> {
         self.validate_layout()?;
         self.validate_signal()
     }
 
     /// Checks where the sensors sit and look: counts, rings, mounts, offsets, cone.
-    fn validate_layout(&self) -> Result<(), HeadConfigError> {
-        let err = HeadConfigError::new;
+    fn validate_layout(&self) -> Result<(), FieldError> {
+        let err = head_err;
         let nonneg =
             |field: &str, v: f64| check::non_negative(v).map_err(|e| err(field, e, v.to_string()));
         if self.count == 0 || self.total_count() > MAX_SENSORS {
@@ -332,8 +315,8 @@ impl SensorHeadConfig {
     }
 
     /// Checks each ring of sensors.
-    fn validate_rings(&self) -> Result<(), HeadConfigError> {
-        let err = HeadConfigError::new;
+    fn validate_rings(&self) -> Result<(), FieldError> {
+        let err = head_err;
         let nonneg =
             |field: &str, v: f64| check::non_negative(v).map_err(|e| err(field, e, v.to_string()));
         for (i, r) in self.rings.iter().enumerate() {
@@ -356,8 +339,8 @@ impl SensorHeadConfig {
     }
 
     /// Checks what the sensors measure: ranges, signal, noise, timing.
-    fn validate_signal(&self) -> Result<(), HeadConfigError> {
-        let err = HeadConfigError::new;
+    fn validate_signal(&self) -> Result<(), FieldError> {
+        let err = head_err;
         let pos =
             |field: &str, v: f64| check::positive(v).map_err(|e| err(field, e, v.to_string()));
         let nonneg =
@@ -547,7 +530,7 @@ pub struct SensorHead {
 impl SensorHead {
     /// Builds a head on the TCP alone from a validated configuration; `seed` seeds offsets,
     /// noise and dropouts. A mount on another link is refused: that needs [`Self::on_arm`].
-    pub fn new(cfg: SensorHeadConfig, seed: u64) -> Result<Self, HeadConfigError> {
+    pub fn new(cfg: SensorHeadConfig, seed: u64) -> Result<Self, FieldError> {
         Self::build(cfg, seed, None)
     }
 
@@ -557,7 +540,7 @@ impl SensorHead {
         cfg: SensorHeadConfig,
         seed: u64,
         model: &RobotModel,
-    ) -> Result<Self, HeadConfigError> {
+    ) -> Result<Self, FieldError> {
         Self::build(cfg, seed, Some(model))
     }
 
@@ -565,7 +548,7 @@ impl SensorHead {
         cfg: SensorHeadConfig,
         seed: u64,
         model: Option<&RobotModel>,
-    ) -> Result<Self, HeadConfigError> {
+    ) -> Result<Self, FieldError> {
         cfg.validate()?;
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         check_links(&cfg, model)?;
@@ -929,7 +912,7 @@ fn reading(
 
 /// Every link the head's mounts and rings name must be a link of `model` (the simulated arm;
 /// without one, only the wrist head): checked before any mount is placed.
-fn check_links(cfg: &SensorHeadConfig, model: Option<&RobotModel>) -> Result<(), HeadConfigError> {
+fn check_links(cfg: &SensorHeadConfig, model: Option<&RobotModel>) -> Result<(), FieldError> {
     let named = cfg
         .mounts
         .iter()
@@ -945,8 +928,8 @@ fn check_links(cfg: &SensorHeadConfig, model: Option<&RobotModel>) -> Result<(),
     for (field, link) in named {
         let known = model.map(|m| m.link_frames.contains_key(link));
         if known != Some(true) {
-            return Err(HeadConfigError {
-                field,
+            return Err(FieldError {
+                field: format!("sensor_head.{field}"),
                 expected: match model {
                     Some(m) => format!(
                         "a link of the robot ({})",

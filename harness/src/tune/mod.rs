@@ -40,7 +40,7 @@ pub struct Objective {
     /// `with_obstacle`, `without_obstacle` or `as_given`; default: the variant with the
     /// obstacle (`with_obstacle`, or `as_given` where `eval.without_obstacle` is off).
     #[serde(default)]
-    pub variant: Option<String>,
+    pub variant: Option<crate::results::Variant>,
 }
 
 /// `[tune.sampler]`.
@@ -410,8 +410,8 @@ pub fn objective_value(stats: &[GroupStats], o: &Objective) -> Option<f64> {
         .filter(|g| {
             g.key.controller == o.controller
                 && match &o.variant {
-                    Some(v) => &g.key.variant == v,
-                    None => g.key.variant != "without_obstacle",
+                    Some(v) => g.key.variant == *v,
+                    None => g.key.variant.has_obstacles(),
                 }
         })
         .filter_map(|g| serde_json::to_value(g).ok()?.get(&o.metric)?.as_f64())

@@ -20,6 +20,7 @@ use crate::report::ReportError;
 use crate::results::obstacles::{Footprint, ObstacleOutline};
 use crate::results::record::JobRecord;
 use crate::results::summary::GroupStats;
+use crate::results::Variant;
 
 /// Final errors (mm) per (cell label, controller, variant) of one scenario.
 type GroupErrors = BTreeMap<(String, String, String), Vec<f64>>;
@@ -59,11 +60,11 @@ fn main_controller(job: &JobData) -> Option<String> {
 }
 
 fn variant_pair(job: &JobData) -> (String, Option<String>) {
-    let has = |v: &str| job.episodes.iter().any(|e| e.variant == v);
-    if has("with_obstacle") {
+    let has = |v: Variant| job.episodes.iter().any(|e| e.variant == v.as_str());
+    if has(Variant::WithObstacle) {
         (
-            "with_obstacle".into(),
-            has("without_obstacle").then(|| "without_obstacle".to_string()),
+            Variant::WithObstacle.to_string(),
+            has(Variant::WithoutObstacle).then(|| Variant::WithoutObstacle.to_string()),
         )
     } else {
         (
@@ -647,7 +648,7 @@ fn leaderboard_figures(
     for scenario in scenarios {
         let with: Vec<&GroupStats> = stats
             .iter()
-            .filter(|g| g.key.scenario == scenario && g.key.variant != "without_obstacle")
+            .filter(|g| g.key.scenario == scenario && g.key.variant.has_obstacles())
             .collect();
         if !with.iter().any(|g| g.key.controller == "straight_line") {
             continue;

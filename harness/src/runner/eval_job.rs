@@ -171,15 +171,7 @@ impl Pass<'_> {
         let (sc, seed) = (&self.job.scenario, self.job.seed);
         if sc.backend.kind == BackendKind::Sim {
             let mut env = ReachAvoidEnv::new(self.env.clone(), seed).map_err(|e| e.to_string())?;
-            return evaluate_observed(
-                &mut env,
-                self.episodes,
-                ctrl,
-                rec,
-                Some(self.feed),
-                finished,
-            )
-            .map_err(|e| e.to_string());
+            return self.on(&mut env, ctrl, rec, finished);
         }
         // Reseeded per pass so each pass sees the noise a fresh session would.
         let model = Arc::new(load_robot(&sc.env.robot).map_err(|e| e.to_string())?);
@@ -196,16 +188,21 @@ impl Pass<'_> {
         };
         let mut env = ReachAvoidEnv::with_backend(self.env.clone(), model, backend, seed)
             .map_err(|e| e.to_string())?;
-        let r = evaluate_observed(
-            &mut env,
-            self.episodes,
-            ctrl,
-            rec,
-            Some(self.feed),
-            finished,
-        );
+        let r = self.on(&mut env, ctrl, rec, finished);
         *hardware = Some(env.into_backend());
-        r.map_err(|e| e.to_string())
+        r
+    }
+
+    /// The pass on `env`: the one episode loop ([`evaluate_observed`]).
+    fn on<B: Backend>(
+        &self,
+        env: &mut ReachAvoidEnv<B>,
+        ctrl: &mut dyn control::Policy,
+        rec: Option<&mut Vec<StepRow>>,
+        finished: &mut dyn FnMut(usize),
+    ) -> Result<Vec<EpisodeResult>, String> {
+        evaluate_observed(env, self.episodes, ctrl, rec, Some(self.feed), finished)
+            .map_err(|e| e.to_string())
     }
 }
 

@@ -6,8 +6,8 @@ use plotters::prelude::*;
 
 use super::trajectory::{equal_aspect, ObstacleDraw, TrajPoint};
 use super::{
-    actor_style, err, padded, Chart, Plot, CAPTION_PX, FONT, LABEL_PX, OBSTACLE, TITLE_PX,
-    TOL_MUTED,
+    actor_style, draw_mesh, err, padded, Chart, Plot, CAPTION_PX, FONT, LABEL_PX, OBSTACLE,
+    TITLE_PX, TOL_MUTED,
 };
 
 /// One episode's sensor hits.
@@ -78,17 +78,7 @@ impl Plot for CloudFigure {
             .y_label_area_size(70)
             .build_cartesian_2d(xr, yr)
             .map_err(err)?;
-        chart
-            .configure_mesh()
-            .x_desc("x (mm)")
-            .y_desc("y (mm)")
-            .x_label_formatter(&|v| format!("{v:.0}"))
-            .y_label_formatter(&|v| format!("{v:.0}"))
-            .label_style((FONT, LABEL_PX))
-            .axis_desc_style((FONT, LABEL_PX))
-            .light_line_style(WHITE.mix(0.0))
-            .draw()
-            .map_err(err)?;
+        draw_mesh(&mut chart, "x (mm)", "y (mm)")?;
         self.draw_series(&mut chart, &mut legend)?;
         self.draw_legend(&side, &legend)
     }

@@ -6,7 +6,9 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::collections::BTreeMap;
 
-use super::{err, padded, Chart, Plot, CAPTION_PX, FONT, LABEL_PX, OKABE_ITO, TITLE_PX};
+use super::{
+    draw_legend, err, padded, Chart, Plot, CAPTION_PX, FONT, LABEL_PX, OKABE_ITO, TITLE_PX,
+};
 use crate::report::read::{CurvePoint, TrainCurves};
 
 /// Mean and σ across seeds at each logged step.
@@ -170,15 +172,7 @@ fn panel<DB: DrawingBackend>(
         }
         draw_band(&mut chart, band, color, label, marker)?;
     }
-    chart
-        .configure_series_labels()
-        .position(corner)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK.mix(0.4))
-        .label_font((FONT, LABEL_PX))
-        .draw()
-        .map_err(err)?;
-    Ok(())
+    draw_legend(&mut chart, corner)
 }
 
 /// One curve: its ±σ band, its mean line (on the legend as `label`), and dots at the points

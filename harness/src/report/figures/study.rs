@@ -6,7 +6,7 @@
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use super::{err, padded, Plot, CAPTION_PX, FONT, LABEL_PX, OKABE_ITO, TITLE_PX};
+use super::{draw_legend, err, padded, Plot, CAPTION_PX, FONT, LABEL_PX, OKABE_ITO, TITLE_PX};
 
 /// How a trial ended, as drawn.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -173,15 +173,7 @@ fn history_values<DB: DrawingBackend>(
             .label("pruned (no objective)")
             .legend(move |(x, y)| Cross::new((x, y), 6, pruned.stroke_width(2)));
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::LowerRight)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK.mix(0.4))
-        .label_font((FONT, LABEL_PX))
-        .draw()
-        .map_err(err)?;
-    Ok(())
+    draw_legend(&mut chart, SeriesLabelPosition::LowerRight)
 }
 
 /// The intermediate values each trial reported during training, the pruner's input.

@@ -12,8 +12,8 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use super::{
-    actor_style, err, padded, Chart, Plot, CAPTION_PX, FONT, LABEL_PX, OBSTACLE, OKABE_ITO,
-    TITLE_PX,
+    actor_style, draw_legend, draw_mesh, err, padded, Chart, Plot, CAPTION_PX, FONT, OBSTACLE,
+    OKABE_ITO, TITLE_PX,
 };
 
 /// One drawn point: step, TCP (mm), acting agent.
@@ -160,17 +160,7 @@ impl TrajectoryFigure {
             .y_label_area_size(70)
             .build_cartesian_2d(xr.clone(), yr.clone())
             .map_err(err)?;
-        chart
-            .configure_mesh()
-            .x_desc("x (mm)")
-            .y_desc("y (mm)")
-            .x_label_formatter(&|v| format!("{v:.0}"))
-            .y_label_formatter(&|v| format!("{v:.0}"))
-            .label_style((FONT, LABEL_PX))
-            .axis_desc_style((FONT, LABEL_PX))
-            .light_line_style(WHITE.mix(0.0))
-            .draw()
-            .map_err(err)?;
+        draw_mesh(&mut chart, "x (mm)", "y (mm)")?;
         if with_obstacles {
             self.top_obstacles(&mut chart)?;
         }
@@ -198,14 +188,7 @@ impl TrajectoryFigure {
         }
         self.start_and_goal(&mut chart)?;
         if col == 0 {
-            chart
-                .configure_series_labels()
-                .position(self.legend_corner(xr, yr))
-                .background_style(WHITE.mix(0.85))
-                .border_style(BLACK.mix(0.4))
-                .label_font((FONT, LABEL_PX))
-                .draw()
-                .map_err(err)?;
+            draw_legend(&mut chart, self.legend_corner(xr, yr))?;
         }
         Ok(())
     }
@@ -319,17 +302,7 @@ impl TrajectoryFigure {
             .y_label_area_size(70)
             .build_cartesian_2d(0f64..f64::from(max_t), range)
             .map_err(err)?;
-        chart
-            .configure_mesh()
-            .x_desc("step")
-            .y_desc(format!("{name} (mm)"))
-            .x_label_formatter(&|v| format!("{v:.0}"))
-            .y_label_formatter(&|v| format!("{v:.0}"))
-            .label_style((FONT, LABEL_PX))
-            .axis_desc_style((FONT, LABEL_PX))
-            .light_line_style(WHITE.mix(0.0))
-            .draw()
-            .map_err(err)?;
+        draw_mesh(&mut chart, "step", &format!("{name} (mm)"))?;
         if with_obstacles {
             for o in &self.obstacles {
                 if let Some(t0) = o.first_step {

@@ -590,16 +590,17 @@ fn a_ring_on_an_unknown_link_or_without_the_arm_is_refused_naming_the_ring() {
         },
     ];
     let e = SensorHead::on_arm(cfg.clone(), 0, &model).err().unwrap();
-    assert_eq!(e.field, "rings[1].link");
+    // The field's whole path below the environment, as every configuration error names it.
+    assert_eq!(e.field, "sensor_head.rings[1].link");
     assert!(e.expected.contains("link4"), "{e}");
     let e = SensorHead::new(cfg.clone(), 0).err().unwrap();
-    assert_eq!(e.field, "rings[0].link");
+    assert_eq!(e.field, "sensor_head.rings[0].link");
     cfg.rings[1].count = 0;
-    assert_eq!(cfg.validate().unwrap_err().field, "rings[1].count");
+    assert_eq!(cfg.validate().unwrap_err().field, "sensor_head.rings[1].count");
     cfg.rings[1].count = 30;
     assert_eq!(
         cfg.validate().unwrap_err().field,
-        "count",
+        "sensor_head.count",
         "more than a frame carries"
     );
     // Through the environment: the scenario's field.

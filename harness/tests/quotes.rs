@@ -81,3 +81,39 @@ fn a_quoted_number_that_differs_from_its_artifact_or_a_stale_table_is_reported_w
         "the regenerated text is the fresh table"
     );
 }
+
+#[test]
+fn numbers_quote_csv_tables_and_markdown_tables_as_well_as_json() {
+    let tmp = tempfile::tempdir().unwrap();
+    std::fs::write(
+        tmp.path().join("s.csv"),
+        "scenario,cell,e_mean_mm,collisions\na,x,1.25,2\nb,x,3.5,0\n",
+    )
+    .unwrap();
+    std::fs::write(
+        tmp.path().join("t.md"),
+        "Some prose.\n\n| scenario | cell | \\|ex\\| | collisions |\n|---|---|---|---|\n\
+         | zoo-a | cell-1 (d_obs_source=\"sensor_head\") | 0.41 ± 0.30 | 4 |\n\
+         | zoo-a | cell-0 (d_obs_source=\"ground_truth\") | 0.46 ± 1.21 | 0 |\n",
+    )
+    .unwrap();
+    let doc = Path::new("doc.md");
+    let good =
+        "e 1.25<!--q s.csv scenario=a e_mean_mm--> mm, 2<!--q s.csv scenario=a collisions--> \
+                contacts; the head touched 4<!--q t.md scenario=zoo-a;cell=cell-1* collisions-->\n";
+    let c = check_document(tmp.path(), doc, good);
+    assert_eq!((c.checked, c.drifts.len()), (3, 0), "{:?}", c.drifts);
+    // The control: a drifted CSV number, a drifted table cell, and a prefix matching two rows.
+    let bad = good
+        .replace("2<!--q", "3<!--q")
+        .replace("4<!--q", "5<!--q")
+        .replace("cell=cell-1*", "cell=cell-*");
+    let c = check_document(tmp.path(), doc, &bad);
+    assert_eq!(c.drifts.len(), 2, "{:?}", c.drifts);
+    assert!(
+        c.drifts[0].message.contains("collisions = 2"),
+        "{}",
+        c.drifts[0]
+    );
+    assert!(c.drifts[1].message.contains("2 records"), "{}", c.drifts[1]);
+}

@@ -596,7 +596,10 @@ fn a_ring_on_an_unknown_link_or_without_the_arm_is_refused_naming_the_ring() {
     let e = SensorHead::new(cfg.clone(), 0).err().unwrap();
     assert_eq!(e.field, "sensor_head.rings[0].link");
     cfg.rings[1].count = 0;
-    assert_eq!(cfg.validate().unwrap_err().field, "sensor_head.rings[1].count");
+    assert_eq!(
+        cfg.validate().unwrap_err().field,
+        "sensor_head.rings[1].count"
+    );
     cfg.rings[1].count = 30;
     assert_eq!(
         cfg.validate().unwrap_err().field,

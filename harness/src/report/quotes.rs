@@ -4,11 +4,13 @@
 //! when rendered:
 //!
 //! - `<!--q-from reports/benchmark/summary.json scenario=pooled:benchmark;variant=with_obstacle-->`
-//!   sets the artifact (a JSON array of records or one object, path from the repository root)
+//!   sets the artifact (a JSON array of records or one object, a CSV table, or a Markdown
+//!   file's first table; path from the repository root)
 //!   and the record fields every following marker matches, until the next `q-from`;
 //! - `98.2 %<!--q cell=head-arm;controller=straight_line success_rate%-->` says the number
 //!   before it is the `success_rate` (× 100 for `%`) of the one record whose fields match the
-//!   `q-from` fields and these (`key=value`, `;` between them; a value may hold commas). A
+//!   `q-from` fields and these (`key=value`, `;` between them; a value may hold commas; a
+//!   value ending in `*` matches by prefix). A
 //!   marker may name its own artifact first: `<!--q reports/zoo/summary.json cell=head e_max_mm-->`.
 //!
 //! Markers inside fenced code blocks are examples and are not checked.
@@ -70,7 +72,8 @@ fn parse_where(s: &str) -> Result<Where, String> {
     Ok(w)
 }
 
-/// The one record of `records` whose fields equal `w`'s.
+/// The one record of `records` whose fields equal `w`'s (a value ending in `*` matches the
+/// fields that start with the rest: a Markdown table's cell with spaces in it).
 fn select<'a>(
     records: &'a [serde_json::Value],
     w: &Where,
@@ -82,8 +85,13 @@ fn select<'a>(
     let found: Vec<&serde_json::Value> = records
         .iter()
         .filter(|r| {
-            w.iter()
-                .all(|(k, v)| r.get(k).map(text).as_deref() == Some(v))
+            w.iter().all(|(k, v)| {
+                let field = r.get(k).map(text);
+                match v.strip_suffix('*') {
+                    Some(prefix) => field.is_some_and(|f| f.starts_with(prefix)),
+                    None => field.as_deref() == Some(v),
+                }
+            })
         })
         .collect();
     match found.as_slice() {
@@ -115,7 +123,14 @@ fn last_number(text: &str) -> Option<(f64, usize, String)> {
     Some((if negative { -value } else { value }, decimals, written))
 }
 
-/// Reads a JSON array of records (an object is one record), once per path.
+/// Whether a marker's token names an artifact (a file quotes can be read from).
+fn is_artifact(token: &str) -> bool {
+    [".json", ".csv", ".md"].iter().any(|x| token.ends_with(x))
+}
+
+/// Reads an artifact's records once per path: a JSON array of records (an object is one
+/// record), a CSV table's rows, or the rows of a Markdown file's first table (a cell that is a
+/// number is a number; the header names the fields).
 fn records<'a>(
     cache: &'a mut BTreeMap<PathBuf, Result<Vec<serde_json::Value>, String>>,
     root: &Path,
@@ -125,7 +140,15 @@ fn records<'a>(
     cache
         .entry(path.clone())
         .or_insert_with(|| {
+            if file.ends_with(".csv") {
+                let df = crate::results::io::read_frame(&path).map_err(|e| e.to_string())?;
+                let rows = crate::results::io::frame_records(&df);
+                return Ok(rows.into_iter().map(serde_json::Value::Object).collect());
+            }
             let text = std::fs::read_to_string(&path).map_err(|e| format!("{file}: {e}"))?;
+            if file.ends_with(".md") {
+                return markdown_table(&text).ok_or_else(|| format!("{file}: no table"));
+            }
             match serde_json::from_str(&text) {
                 Ok(serde_json::Value::Array(records)) => Ok(records),
                 Ok(record @ serde_json::Value::Object(_)) => Ok(vec![record]),
@@ -135,6 +158,42 @@ fn records<'a>(
         })
         .as_deref()
         .map_err(|e| e.clone())
+}
+
+/// The rows of the first pipe table of a Markdown text as records keyed by its header (`\|`
+/// is a literal bar); `None` without a table.
+fn markdown_table(text: &str) -> Option<Vec<serde_json::Value>> {
+    let cells = |line: &str| -> Vec<String> {
+        let inner = line.trim().trim_start_matches('|').trim_end_matches('|');
+        inner
+            .replace("\\|", "\u{1}")
+            .split('|')
+            .map(|c| c.trim().replace('\u{1}', "|"))
+            .collect()
+    };
+    let mut lines = text
+        .lines()
+        .skip_while(|l| !l.trim_start().starts_with('|'));
+    let header = cells(lines.next()?);
+    lines.next()?;
+    let rows = lines
+        .take_while(|l| l.trim_start().starts_with('|'))
+        .map(|l| {
+            let record: serde_json::Map<String, serde_json::Value> = header
+                .iter()
+                .zip(cells(l))
+                .map(|(k, v)| {
+                    let value = match v.parse::<f64>() {
+                        Ok(x) if x.is_finite() => serde_json::json!(x),
+                        _ => serde_json::Value::String(v),
+                    };
+                    (k.clone(), value)
+                })
+                .collect();
+            serde_json::Value::Object(record)
+        })
+        .collect();
+    Some(rows)
 }
 
 /// Artifacts read so far: file → its records, or why it could not be read.
@@ -253,7 +312,7 @@ fn check_marker(
     let mut tokens: Vec<&str> = body.split_whitespace().collect();
     let field = tokens.pop().ok_or("a marker without a field")?;
     let file = match tokens.first() {
-        Some(t) if t.ends_with(".json") => tokens.remove(0).to_string(),
+        Some(t) if is_artifact(t) => tokens.remove(0).to_string(),
         _ => from
             .map(|f| f.0.clone())
             .ok_or("no artifact: add a `<!--q-from FILE-->`")?,

@@ -232,6 +232,36 @@ pub fn records_frame<T: Serialize>(records: &[T]) -> Result<DataFrame, String> {
     DataFrame::new_infer_height(cols).map_err(|e| e.to_string())
 }
 
+/// The rows of a table as JSON records (the inverse of [`records_frame`]): numbers, booleans
+/// and strings as they are, nulls as `null`, any other type as its text.
+pub fn frame_records(df: &DataFrame) -> Vec<serde_json::Map<String, serde_json::Value>> {
+    use polars::prelude::AnyValue;
+    use serde_json::Value;
+    let cols = df.columns();
+    (0..df.height())
+        .map(|i| {
+            cols.iter()
+                .map(|c| {
+                    let v = match c.get(i) {
+                        Ok(AnyValue::Null) | Err(_) => Value::Null,
+                        Ok(AnyValue::Boolean(b)) => Value::Bool(b),
+                        Ok(AnyValue::String(s)) => Value::String(s.to_string()),
+                        Ok(AnyValue::StringOwned(s)) => Value::String(s.to_string()),
+                        Ok(AnyValue::Float64(x)) => serde_json::json!(x),
+                        Ok(AnyValue::Float32(x)) => serde_json::json!(x),
+                        Ok(AnyValue::Int64(x)) => serde_json::json!(x),
+                        Ok(AnyValue::Int32(x)) => serde_json::json!(x),
+                        Ok(AnyValue::UInt64(x)) => serde_json::json!(x),
+                        Ok(AnyValue::UInt32(x)) => serde_json::json!(x),
+                        Ok(other) => Value::String(other.to_string()),
+                    };
+                    (c.name().to_string(), v)
+                })
+                .collect()
+        })
+        .collect()
+}
+
 /// Typed access to the columns of a table read from `file`, with errors that name the file
 /// and the column. Nulls read as NaN, 0, false or an empty string.
 pub struct Columns<'a> {

@@ -416,7 +416,7 @@ pub fn objective_value(stats: &[GroupStats], o: &Objective) -> Option<f64> {
         })
         .filter_map(|g| serde_json::to_value(g).ok()?.get(&o.metric)?.as_f64())
         .collect();
-    let v = vals.iter().sum::<f64>() / vals.len() as f64;
+    let v = crate::stats::mean_std(&vals).0;
     (!vals.is_empty() && v.is_finite()).then_some(v)
 }
 

@@ -19,15 +19,22 @@ fn main() {
     for dir in ["src", "../agents/src", "../Cargo.toml"] {
         println!("cargo:rerun-if-changed={dir}");
     }
+    // Only files that exist: cargo takes a missing one as changed and rebuilds the crate on
+    // every invocation (a repository without `packed-refs`, a branch whose ref is packed).
+    let watch = |path: String| {
+        if std::path::Path::new(&path).exists() {
+            println!("cargo:rerun-if-changed={path}");
+        }
+    };
     if let Some(gitdir) = git(&["rev-parse", "--absolute-git-dir"]) {
-        println!("cargo:rerun-if-changed={gitdir}/HEAD");
-        println!("cargo:rerun-if-changed={gitdir}/index");
+        watch(format!("{gitdir}/HEAD"));
+        watch(format!("{gitdir}/index"));
         if let (Some(common), Some(head_ref)) = (
             git(&["rev-parse", "--path-format=absolute", "--git-common-dir"]),
             git(&["symbolic-ref", "-q", "HEAD"]),
         ) {
-            println!("cargo:rerun-if-changed={common}/{head_ref}");
-            println!("cargo:rerun-if-changed={common}/packed-refs");
+            watch(format!("{common}/{head_ref}"));
+            watch(format!("{common}/packed-refs"));
         }
     }
     let commit = git(&["rev-parse", "HEAD"]).unwrap_or_default();

@@ -140,6 +140,7 @@ fn assert_separates(stats: &[GroupStats], learned: (&str, usize), control: (&str
 }
 
 #[test]
+#[ignore = "slow tier (trains agents, ~3 min): cargo test --release --workspace -- --include-ignored; CI runs it"]
 fn an_avoider_trained_on_the_walking_person_keeps_clear_of_it_and_one_trained_on_a_standing_box_does_not(
 ) {
     let stats = sweep("scenarios/experiments/walking-learning.toml");
@@ -160,6 +161,7 @@ const THRESHOLD_WALK_PERMILLE: usize = 60;
 const THRESHOLD_CONTROL_PERMILLE: usize = 100;
 
 #[test]
+#[ignore = "slow tier (trains agents, ~3 min): cargo test --release --workspace -- --include-ignored; CI runs it"]
 fn an_avoider_observing_the_head_as_the_arms_distance_arrives_and_one_observing_the_range_does_not()
 {
     let stats = sweep("scenarios/experiments/head-arm-learning.toml");
@@ -233,6 +235,7 @@ fn circling(run: &std::path::Path) -> std::collections::BTreeMap<String, (usize,
 /// committed Agent#2 circles them in a period-2 cycle of 10–25 mm steps. Guards the committed
 /// checkpoint choice, with the committed Agent#2 as the control that fails.
 #[test]
+#[ignore = "slow tier (trains agents, ~3 min): cargo test --release --workspace -- --include-ignored; CI runs it"]
 fn the_suites_agent2_settles_at_goals_beside_an_obstacle_where_the_committed_one_circles() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().to_str().unwrap();
@@ -292,6 +295,7 @@ const CIRCLING_SUITE: usize = 3;
 const CIRCLING_COMMITTED: usize = 8;
 
 #[test]
+#[ignore = "slow tier (trains agents, ~3 min): cargo test --release --workspace -- --include-ignored; CI runs it"]
 fn an_avoider_charged_on_the_clearance_ahead_keeps_clear_of_the_walking_person_and_one_charged_on_the_clearance_now_does_not(
 ) {
     let stats = sweep("scenarios/experiments/lead-learning.toml");
@@ -313,6 +317,7 @@ const THRESHOLD_LEAD_PERMILLE: usize = 10;
 const THRESHOLD_NOW_PERMILLE: usize = 25;
 
 #[test]
+#[ignore = "slow tier (trains agents, ~3 min): cargo test --release --workspace -- --include-ignored; CI runs it"]
 fn an_agent_trained_without_the_obstacle_extent_or_approach_drives_the_same_beside_one_that_reads_them(
 ) {
     let tmp = tempfile::tempdir().unwrap();
@@ -359,6 +364,7 @@ fn an_agent_trained_without_the_obstacle_extent_or_approach_drives_the_same_besi
 }
 
 #[test]
+#[ignore = "slow tier (trains agents, ~3 min): cargo test --release --workspace -- --include-ignored; CI runs it"]
 fn the_head_remembering_what_it_saw_keeps_the_committed_head_agent_off_shapes_it_touches_without() {
     let tmp = tempfile::tempdir().unwrap();
     let eval = |name: &str, memory_s: &str| {
@@ -383,6 +389,7 @@ fn the_head_remembering_what_it_saw_keeps_the_committed_head_agent_off_shapes_it
 }
 
 #[test]
+#[ignore = "slow tier (trains agents, ~3 min): cargo test --release --workspace -- --include-ignored; CI runs it"]
 fn a_stalled_avoider_near_the_goal_hands_over_and_arrives_where_the_block_without_the_release_parks(
 ) {
     let tmp = tempfile::tempdir().unwrap();
@@ -423,6 +430,7 @@ fn a_stalled_avoider_near_the_goal_hands_over_and_arrives_where_the_block_withou
 }
 
 #[test]
+#[ignore = "slow tier (trains agents, ~3 min): cargo test --release --workspace -- --include-ignored; CI runs it"]
 fn a_second_ring_tilted_towards_the_tool_keeps_the_head_agent_off_low_shapes_the_radial_ring_misses(
 ) {
     let tmp = tempfile::tempdir().unwrap();
@@ -445,6 +453,7 @@ fn a_second_ring_tilted_towards_the_tool_keeps_the_head_agent_off_low_shapes_the
 }
 
 #[test]
+#[ignore = "slow tier (trains agents, ~3 min): cargo test --release --workspace -- --include-ignored; CI runs it"]
 fn a_third_ring_tilted_away_from_the_tool_keeps_the_head_agent_off_the_walking_persons_torso() {
     let tmp = tempfile::tempdir().unwrap();
     let down =
@@ -468,6 +477,7 @@ fn a_third_ring_tilted_away_from_the_tool_keeps_the_head_agent_off_the_walking_p
 }
 
 #[test]
+#[ignore = "slow tier (trains agents, ~3 min): cargo test --release --workspace -- --include-ignored; CI runs it"]
 fn an_ensemble_of_head_agent_seeds_touches_the_walking_person_less_than_each_of_its_members() {
     let tmp = tempfile::tempdir().unwrap();
     let seed = |k: usize| {

@@ -348,24 +348,32 @@ pub fn write_progress(dir: &Path, agent: &str, rows: &[ProgressRow]) -> Result<(
     write_frame(&path, &mut df)
 }
 
+/// An episode row for tests: every number 0, every flag false, the variant `with_obstacle`,
+/// the other strings `x`, and the given controller and final error `e_m` (m).
+#[cfg(test)]
+pub(crate) fn test_row(controller: &str, e_m: f64) -> EpisodeRow {
+    let mut v = serde_json::Map::new();
+    for name in EpisodeRow::COLUMNS {
+        v.insert(name.to_string(), serde_json::json!(0));
+    }
+    for name in ["scenario", "cell", "cell_label"] {
+        v.insert(name.into(), serde_json::json!("x"));
+    }
+    v.insert("controller".into(), serde_json::json!(controller));
+    v.insert("variant".into(), serde_json::json!("with_obstacle"));
+    for name in ["obstacle", "reached", "success", "collision", "diverged"] {
+        v.insert(name.into(), serde_json::json!(false));
+    }
+    v.insert("e_m".into(), serde_json::json!(e_m));
+    serde_json::from_value(serde_json::Value::Object(v)).expect("every column is set")
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     fn row() -> EpisodeRow {
-        let mut v = serde_json::Map::new();
-        for name in EpisodeRow::COLUMNS {
-            v.insert(name.to_string(), serde_json::json!(0));
-        }
-        for name in ["scenario", "cell", "cell_label", "controller"] {
-            v.insert(name.into(), serde_json::json!("x"));
-        }
-        v.insert("variant".into(), serde_json::json!("with_obstacle"));
-        for name in ["obstacle", "reached", "success", "collision", "diverged"] {
-            v.insert(name.into(), serde_json::json!(false));
-        }
-        v.insert("e_m".into(), serde_json::json!(0.004));
-        serde_json::from_value(serde_json::Value::Object(v)).unwrap()
+        test_row("x", 0.004)
     }
 
     #[test]

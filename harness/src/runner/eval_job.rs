@@ -327,23 +327,7 @@ fn obstacles_file(episodes: &[EpisodeSpec], dt_s: f64, max_steps: u32) -> Obstac
 mod tests {
     use super::*;
 
-    fn row(controller: &str, e_m: f64) -> EpisodeRow {
-        let mut v = serde_json::Map::new();
-        for name in EpisodeRow::COLUMNS {
-            v.insert(name.to_string(), serde_json::json!(0));
-        }
-        for (name, s) in [("controller", controller), ("variant", "with_obstacle")] {
-            v.insert(name.into(), serde_json::json!(s));
-        }
-        for name in ["scenario", "cell", "cell_label"] {
-            v.insert(name.into(), serde_json::json!(""));
-        }
-        for name in ["obstacle", "reached", "success", "collision", "diverged"] {
-            v.insert(name.into(), serde_json::json!(false));
-        }
-        v.insert("e_m".into(), serde_json::json!(e_m));
-        serde_json::from_value(serde_json::Value::Object(v)).unwrap()
-    }
+    use crate::results::rows::test_row as row;
 
     /// Regression: the sweep's status line took the first `agent:` row where the scenario's
     /// `report.headline` named a system.

@@ -928,19 +928,16 @@ fn check_links(cfg: &SensorHeadConfig, model: Option<&RobotModel>) -> Result<(),
     for (field, link) in named {
         let known = model.map(|m| m.link_frames.contains_key(link));
         if known != Some(true) {
-            return Err(FieldError {
-                field: format!("sensor_head.{field}"),
-                expected: match model {
-                    Some(m) => format!(
-                        "a link of the robot ({})",
-                        m.link_frames.keys().cloned().collect::<Vec<_>>().join(", ")
-                    ),
-                    None => "a sensor on the TCP (mounts on arm links need the simulated \
-                             arm; the hardware head carries the wrist head only)"
-                        .into(),
-                },
-                found: link.clone(),
-            });
+            let expected = match model {
+                Some(m) => format!(
+                    "a link of the robot ({})",
+                    m.link_frames.keys().cloned().collect::<Vec<_>>().join(", ")
+                ),
+                None => "a sensor on the TCP (mounts on arm links need the simulated arm; \
+                         the hardware head carries the wrist head only)"
+                    .into(),
+            };
+            return Err(head_err(&field, &expected, link.clone()));
         }
     }
     Ok(())

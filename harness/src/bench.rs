@@ -23,6 +23,9 @@ pub enum BenchError {
     /// The scenario named by `--scenario` is invalid.
     #[error(transparent)]
     Scenario(#[from] ScenarioError),
+    /// A result could not be turned into JSON.
+    #[error("benchmark result as JSON: {0}")]
+    Json(#[from] serde_json::Error),
 }
 
 /// Simulation modes a benchmark covers.
@@ -84,15 +87,18 @@ pub enum BenchCmd {
         #[arg(long, default_value_t = 5_000)]
         steps: u64,
     },
-    /// The `rrt_connect` planner on a scenario's test set (kinematic mode): how often it
-    /// finds a path, its planning time per plan (median, max) and the executed paths' contacts.
+    /// The `rrt_connect` planner with each collision check (`spheres`, `exact`) on the same
+    /// episodes, the scenarios' test sets in kinematic mode: how often it finds a path, its
+    /// planning time per plan (median, p95, max), poses checked and the executed paths'
+    /// contacts and arrivals, and the median-time ratio.
     Rrt {
         /// Print JSON.
         #[arg(long)]
         json: bool,
-        /// Scenario whose environment, test set and `[rrt_connect]` settings are used.
-        #[arg(long, default_value = "scenarios/benchmark/static.toml")]
-        scenario: std::path::PathBuf,
+        /// Scenarios whose environment, test set and `[rrt_connect]` settings are used
+        /// (repeatable; default: the benchmark's suites that run the planner).
+        #[arg(long)]
+        scenario: Vec<std::path::PathBuf>,
     },
     /// Our damped-least-squares IK against rapier's multibody IK on random workspace targets.
     Ik {
@@ -152,8 +158,12 @@ pub fn run(cmd: &BenchCmd) -> Result<serde_json::Value, BenchError> {
             serde_json::json!({ "bench": "train", "threads": 1, "result": b })
         }
         BenchCmd::Rrt { scenario, .. } => {
-            let b = bench_rrt(scenario)?;
-            serde_json::json!({ "bench": "rrt", "threads": 1, "result": b })
+            let scenarios = if scenario.is_empty() {
+                RRT_SUITES.iter().map(std::path::PathBuf::from).collect()
+            } else {
+                scenario.clone()
+            };
+            serde_json::to_value(bench_rrt(&scenarios)?)?
         }
         BenchCmd::Ik { targets, .. } => {
             let b = bench_ik(*targets, 11)?;
@@ -634,10 +644,21 @@ pub struct RrtBench {
     pub plans: usize,
     /// Plans that found no path.
     pub failures: usize,
+    /// The collision check (`spheres` or `exact`).
+    pub collision: crate::control::rrt_connect::Collision,
+    /// Replans that kept the path because it was still free.
+    pub repairs: usize,
     /// Median planning time per plan (ms).
     pub plan_ms_median: f64,
+    /// 95th percentile of the planning time per plan (ms).
+    pub plan_ms_p95: f64,
     /// Largest planning time of a plan (ms).
     pub plan_ms_max: f64,
+    /// Poses checked (IK and collision) per plan, mean.
+    pub poses_per_plan: f64,
+    /// Planning times of every plan (ms), in order (for the pooled statistics).
+    #[serde(skip)]
+    pub plan_ms: Vec<f64>,
     /// Episodes whose executed path touched an obstacle.
     pub contacts: usize,
     /// Episodes that ended within 10 mm of the goal without contact.
@@ -648,11 +669,97 @@ pub struct RrtBench {
     pub s_per_episode: f64,
 }
 
-/// Runs `rrt_connect` on the test set of `scenario` in kinematic mode.
-pub fn bench_rrt(scenario: &std::path::Path) -> Result<RrtBench, BenchError> {
-    let sc = crate::scenario::load(scenario, &[])?;
-    let episodes = sc.episodes(scenario)?;
-    bench_rrt_on(&sc, &episodes)
+/// The benchmark suites whose controllers include `rrt_connect` (`harness bench rrt`'s default).
+pub const RRT_SUITES: [&str; 7] = [
+    "scenarios/benchmark/static.toml",
+    "scenarios/benchmark/sudden.toml",
+    "scenarios/benchmark/zoo-cylinder.toml",
+    "scenarios/benchmark/zoo-two.toml",
+    "scenarios/benchmark/zoo-random.toml",
+    "scenarios/benchmark/zoo-human.toml",
+    "scenarios/benchmark/paper-strict.toml",
+];
+
+/// `harness bench rrt`: both collision checks on every scenario's episodes.
+#[derive(Debug, Clone, Serialize)]
+pub struct RrtComparison {
+    /// `"rrt"`.
+    pub bench: &'static str,
+    /// Threads (1).
+    pub threads: usize,
+    /// Per scenario: each check's run on its test set.
+    pub results: Vec<RrtPair>,
+    /// Median plan time (ms) over every plan of every scenario, `spheres`.
+    pub spheres_plan_ms_median: f64,
+    /// The same for `exact`.
+    pub exact_plan_ms_median: f64,
+    /// 95th percentile (ms) over every plan, `spheres`.
+    pub spheres_plan_ms_p95: f64,
+    /// The same for `exact`.
+    pub exact_plan_ms_p95: f64,
+    /// `exact_plan_ms_median / spheres_plan_ms_median`.
+    pub median_speedup: f64,
+    /// Episodes that arrived without contact, all scenarios: `spheres`.
+    pub spheres_successes: usize,
+    /// The same for `exact`.
+    pub exact_successes: usize,
+}
+
+/// One scenario of [`RrtComparison`].
+#[derive(Debug, Clone, Serialize)]
+pub struct RrtPair {
+    /// The scenario file.
+    pub scenario: String,
+    /// The `spheres` check.
+    pub spheres: RrtBench,
+    /// The `exact` check.
+    pub exact: RrtBench,
+}
+
+fn percentile(v: &[f64], p: f64) -> f64 {
+    let mut v = v.to_vec();
+    v.sort_by(f64::total_cmp);
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v[((v.len() - 1) as f64 * p).round() as usize]
+}
+
+/// Runs `rrt_connect` with each collision check on the test sets of `scenarios` in kinematic
+/// mode (the rest of each scenario's `[rrt_connect]` as written).
+pub fn bench_rrt(scenarios: &[std::path::PathBuf]) -> Result<RrtComparison, BenchError> {
+    use crate::control::rrt_connect::Collision;
+    let mut results = Vec::new();
+    for path in scenarios {
+        let mut sc = crate::scenario::load(path, &[])?;
+        let episodes = sc.episodes(path)?;
+        sc.rrt_connect.collision = Collision::Spheres;
+        let spheres = bench_rrt_on(&sc, &episodes)?;
+        sc.rrt_connect.collision = Collision::Exact;
+        let exact = bench_rrt_on(&sc, &episodes)?;
+        results.push(RrtPair {
+            scenario: path.display().to_string(),
+            spheres,
+            exact,
+        });
+    }
+    let pooled = |f: fn(&RrtPair) -> &RrtBench| -> Vec<f64> {
+        results.iter().flat_map(|r| f(r).plan_ms.clone()).collect()
+    };
+    let (s, e) = (pooled(|r| &r.spheres), pooled(|r| &r.exact));
+    let (sm, em) = (median(&mut s.clone()), median(&mut e.clone()));
+    Ok(RrtComparison {
+        bench: "rrt",
+        threads: 1,
+        spheres_plan_ms_median: sm,
+        exact_plan_ms_median: em,
+        spheres_plan_ms_p95: percentile(&s, 0.95),
+        exact_plan_ms_p95: percentile(&e, 0.95),
+        median_speedup: em / sm,
+        spheres_successes: results.iter().map(|r| r.spheres.successes).sum(),
+        exact_successes: results.iter().map(|r| r.exact.successes).sum(),
+        results,
+    })
 }
 
 /// Runs `rrt_connect` with `sc`'s settings on `episodes` in kinematic mode (also the dry run's
@@ -680,7 +787,7 @@ pub fn bench_rrt_on(
     let res = crate::eval::evaluate_fed(&mut env, episodes, &mut planner, None, Some(&feed))?;
     let wall = t.elapsed().as_secs_f64();
     let st = stats.borrow();
-    let mut times: Vec<f64> = st.plan_times_s.iter().map(|s| s * 1e3).collect();
+    let times: Vec<f64> = st.plan_times_s.iter().map(|s| s * 1e3).collect();
     let steps: u32 = res.iter().map(|r| r.steps).sum();
     Ok(RrtBench {
         scenario: sc.name.clone(),
@@ -689,8 +796,13 @@ pub fn bench_rrt_on(
         found_rate: (res.len() - st.first_plan_failures) as f64 / res.len().max(1) as f64,
         plans: st.plans,
         failures: st.failures,
+        collision: sc.rrt_connect.collision,
+        repairs: st.repairs,
         plan_ms_max: times.iter().cloned().fold(0.0, f64::max),
-        plan_ms_median: median(&mut times),
+        plan_ms_median: median(&mut times.clone()),
+        plan_ms_p95: percentile(&times, 0.95),
+        poses_per_plan: st.poses_checked as f64 / st.plans.max(1) as f64,
+        plan_ms: times,
         contacts: res.iter().filter(|r| r.contact).count(),
         successes: res
             .iter()

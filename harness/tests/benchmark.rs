@@ -119,20 +119,98 @@ fn a_sudden_obstacle_appears_at_the_step_the_test_set_fixes_whatever_the_control
 }
 
 #[test]
-fn rrt_connect_plans_every_static_suite_episode_and_its_executed_paths_never_touch() {
+fn rrt_connect_plans_every_static_suite_episode_with_either_check_and_the_spheres_lose_none() {
     let file =
         std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/benchmark/static.toml");
-    let b = harness::bench::bench_rrt(&file).unwrap();
-    assert_eq!(b.episodes, 200);
-    assert!(b.found_rate >= 0.99, "{b:?}");
-    assert_eq!(b.contacts, 0, "{b:?}");
-    assert!(b.successes >= 198, "{b:?}");
+    let cmp = harness::bench::bench_rrt(std::slice::from_ref(&file)).unwrap();
+    let (s, e) = (&cmp.results[0].spheres, &cmp.results[0].exact);
+    for b in [s, e] {
+        assert_eq!(b.episodes, 200);
+        assert!(b.found_rate >= 0.99, "{b:?}");
+        assert_eq!(b.contacts, 0, "{b:?}");
+        assert!(b.successes >= 198, "{b:?}");
+    }
+    assert!(s.successes >= e.successes, "{s:?} {e:?}");
+    // The spheres check fewer poses per plan: the advancement skips the free stretches.
+    assert!(s.poses_per_plan < 0.7 * e.poses_per_plan, "{s:?} {e:?}");
     // Seeded: the same episodes give the same outcome.
-    let again = harness::bench::bench_rrt(&file).unwrap();
+    let again = harness::bench::bench_rrt(std::slice::from_ref(&file)).unwrap();
+    let a = &again.results[0].spheres;
     assert_eq!(
-        (again.plans, again.failures, again.successes),
-        (b.plans, b.failures, b.successes)
+        (a.plans, a.failures, a.successes, a.poses_per_plan),
+        (s.plans, s.failures, s.successes, s.poses_per_plan)
     );
+}
+
+#[test]
+fn the_sphere_planners_paths_keep_the_margin_from_the_exact_colliders_all_along() {
+    use harness::control::rrt_connect::{
+        Collision, EpisodeFeed, RrtConfig, RrtConnect, RrtSetting,
+    };
+    let file =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/benchmark/static.toml");
+    let sc = harness::scenario::load(&file, &[]).unwrap();
+    let episodes = sc.episodes(&file).unwrap();
+    let setting = RrtSetting::from_env(&sc.env).unwrap();
+    let (model, tool, home, ik) = (
+        setting.model.clone(),
+        setting.tool,
+        setting.home.clone(),
+        setting.ik,
+    );
+    let feed = EpisodeFeed::default();
+    let cfg = RrtConfig {
+        collision: Collision::Spheres,
+        ..sc.rrt_connect
+    };
+    let mut planner = RrtConnect::new(
+        cfg,
+        setting,
+        &sc.env.observation.layout(),
+        feed.clone(),
+        0,
+        Default::default(),
+    );
+    let mut env = ReachAvoidEnv::new(sc.env.clone(), 0).unwrap();
+    let (mut detours, mut worst) = (0, f64::INFINITY);
+    for ep in &episodes[..60] {
+        harness::eval::evaluate_fed(
+            &mut env,
+            std::slice::from_ref(ep),
+            &mut planner,
+            None,
+            Some(&feed),
+        )
+        .unwrap();
+        let path = planner.path().to_vec();
+        detours += usize::from(path.len() > 2);
+        let scene = harness::sim::obstacle::Scene::all_present(&ep.obstacles, 0, 0.0);
+        // Pose the arm every millimetre of the path as the environment would, from the start.
+        let mut q = model.ik_at(path[0], &tool, &home, &home, &ik).q;
+        for w in path.windows(2) {
+            let n = (((w[1][0] - w[0][0]).powi(2)
+                + (w[1][1] - w[0][1]).powi(2)
+                + (w[1][2] - w[0][2]).powi(2))
+            .sqrt()
+                / 0.001)
+                .ceil()
+                .max(1.0) as usize;
+            for k in 1..=n {
+                let t = k as f64 / n as f64;
+                let p = [0, 1, 2].map(|i| w[0][i] + (w[1][i] - w[0][i]) * t);
+                q = model.ik_at(p, &tool, &q, &home, &ik).q;
+                let m = harness::sim::measure_pose(&model, &scene, &q, 1.5);
+                // The last stretch to a goal within the margin needs only be contact-free.
+                if k < n || w[1] != *path.last().unwrap() {
+                    worst = worst.min(m.clearance_m);
+                }
+                assert!(!m.contact, "episode {:?} touches at {p:?}", ep.start_m);
+            }
+        }
+    }
+    assert!(detours > 40, "{detours} of 60 episodes needed a detour");
+    // The margin (20 mm) holds between the checked poses too, within the IK's path deviation.
+    assert!(worst >= 0.018, "closest approach {worst} m");
 }
 
 #[test]

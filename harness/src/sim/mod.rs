@@ -5,6 +5,7 @@ pub mod check;
 pub mod obstacle;
 pub mod physics;
 pub mod robot;
+pub mod spheres;
 pub mod tof;
 pub mod world;
 

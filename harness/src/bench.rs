@@ -23,6 +23,9 @@ pub enum BenchError {
     /// The scenario named by `--scenario` is invalid.
     #[error(transparent)]
     Scenario(#[from] ScenarioError),
+    /// `--out` could not be written.
+    #[error("{0}: {1}")]
+    Write(std::path::PathBuf, String),
     /// A result could not be turned into JSON.
     #[error("benchmark result as JSON: {0}")]
     Json(#[from] serde_json::Error),
@@ -99,6 +102,10 @@ pub enum BenchCmd {
         /// (repeatable; default: the benchmark's suites that run the planner).
         #[arg(long)]
         scenario: Vec<std::path::PathBuf>,
+        /// Also write the results as a JSON array of flat records, one per suite and check and
+        /// one pooled per check (`suite`, `collision`, the [`RrtBench`] fields), atomically.
+        #[arg(long)]
+        out: Option<std::path::PathBuf>,
     },
     /// Our damped-least-squares IK against rapier's multibody IK on random workspace targets.
     Ik {
@@ -157,13 +164,19 @@ pub fn run(cmd: &BenchCmd) -> Result<serde_json::Value, BenchError> {
             let b = bench_train(*steps, 3)?;
             serde_json::json!({ "bench": "train", "threads": 1, "result": b })
         }
-        BenchCmd::Rrt { scenario, .. } => {
+        BenchCmd::Rrt { scenario, out, .. } => {
             let scenarios = if scenario.is_empty() {
                 RRT_SUITES.iter().map(std::path::PathBuf::from).collect()
             } else {
                 scenario.clone()
             };
-            serde_json::to_value(bench_rrt(&scenarios)?)?
+            let cmp = bench_rrt(&scenarios)?;
+            if let Some(path) = out {
+                let text = serde_json::to_string_pretty(&cmp.records())?;
+                crate::results::io::write_atomic(path, text)
+                    .map_err(|e| BenchError::Write(path.clone(), e.to_string()))?;
+            }
+            serde_json::to_value(cmp)?
         }
         BenchCmd::Ik { targets, .. } => {
             let b = bench_ik(*targets, 11)?;
@@ -714,6 +727,65 @@ pub struct RrtPair {
     pub spheres: RrtBench,
     /// The `exact` check.
     pub exact: RrtBench,
+}
+
+impl RrtComparison {
+    /// Flat records: per suite and check, then pooled per check (`suite = "pooled"`, the
+    /// pooled medians and p95 and the summed counts).
+    pub fn records(&self) -> Vec<serde_json::Value> {
+        let mut out = Vec::new();
+        for r in &self.results {
+            let suite = std::path::Path::new(&r.scenario)
+                .file_stem()
+                .map_or(r.scenario.clone(), |s| s.to_string_lossy().into_owned());
+            for b in [&r.spheres, &r.exact] {
+                let mut v = serde_json::json!({ "suite": suite });
+                if let (Some(m), Ok(serde_json::Value::Object(f))) =
+                    (v.as_object_mut(), serde_json::to_value(b))
+                {
+                    m.extend(f);
+                }
+                out.push(v);
+            }
+        }
+        for (name, median, p95, successes) in [
+            (
+                "spheres",
+                self.spheres_plan_ms_median,
+                self.spheres_plan_ms_p95,
+                self.spheres_successes,
+            ),
+            (
+                "exact",
+                self.exact_plan_ms_median,
+                self.exact_plan_ms_p95,
+                self.exact_successes,
+            ),
+        ] {
+            let plans: usize = self
+                .results
+                .iter()
+                .map(|r| {
+                    if name == "spheres" {
+                        &r.spheres
+                    } else {
+                        &r.exact
+                    }
+                })
+                .map(|b| b.plans)
+                .sum();
+            out.push(serde_json::json!({
+                "suite": "pooled",
+                "collision": name,
+                "plans": plans,
+                "plan_ms_median": median,
+                "plan_ms_p95": p95,
+                "successes": successes,
+                "median_speedup": self.median_speedup,
+            }));
+        }
+        out
+    }
 }
 
 fn percentile(v: &[f64], p: f64) -> f64 {

@@ -11,8 +11,8 @@ use std::process::Command;
 mod common;
 use common::{episodes, harness, repo};
 use harness::env::ReachAvoidEnv;
+use harness::results::polars::prelude::*;
 use harness::scenario;
-use polars::prelude::*;
 
 /// Episodes of a run keyed by controller, variant and episode, without the scenario's name.
 fn by_cell(run: &Path) -> Vec<DataFrame> {

@@ -1,7 +1,7 @@
 //! Readers of the per-job result files that figures need: `steps.parquet`, `episodes.parquet`,
 //! `obstacles.json` and `train-<agent>.json`. Nothing here touches the simulator.
 
-use polars::prelude::DataFrame;
+use crate::results::polars::prelude::DataFrame;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 

@@ -10,7 +10,7 @@
 //! - across seeds (two or more): each seed's statistic over its own episodes, then mean ± the
 //!   exact 95 % Student-t half-width over the seeds.
 
-use polars::prelude::DataFrame;
+use crate::results::polars::prelude::DataFrame;
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
 

@@ -2,7 +2,7 @@
 //! then a rename, through `tempfile`), tables as CSV or Parquet through polars (chosen by the
 //! file's extension), JSON through serde, and the one walker over a run directory.
 
-use polars::prelude::{
+use crate::results::polars::prelude::{
     CsvReadOptions, CsvWriter, DataFrame, ParquetReader, ParquetWriter, SerReader, SerWriter,
 };
 use serde::Serialize;
@@ -179,7 +179,7 @@ pub fn read_frame(path: &Path) -> Result<DataFrame, ResultsError> {
 /// type taken from the values (booleans, unsigned or signed integers, floats, strings; `None`
 /// is null). The records must be flat (no nested objects or arrays).
 pub fn records_frame<T: Serialize>(records: &[T]) -> Result<DataFrame, String> {
-    use polars::prelude::{Column, NamedFrom, Series};
+    use crate::results::polars::prelude::{Column, NamedFrom, Series};
     use serde_json::Value;
     let values: Vec<serde_json::Map<String, Value>> = records
         .iter()
@@ -235,7 +235,7 @@ pub fn records_frame<T: Serialize>(records: &[T]) -> Result<DataFrame, String> {
 /// The rows of a table as JSON records (the inverse of [`records_frame`]): numbers, booleans
 /// and strings as they are, nulls as `null`, any other type as its text.
 pub fn frame_records(df: &DataFrame) -> Vec<serde_json::Map<String, serde_json::Value>> {
-    use polars::prelude::AnyValue;
+    use crate::results::polars::prelude::AnyValue;
     use serde_json::Value;
     let cols = df.columns();
     (0..df.height())
@@ -295,7 +295,7 @@ impl<'a> Columns<'a> {
         }
     }
 
-    fn series(&self, name: &str) -> Result<polars::prelude::Series, ResultsError> {
+    fn series(&self, name: &str) -> Result<crate::results::polars::prelude::Series, ResultsError> {
         Ok(self
             .df
             .column(&self.present_name(name))
@@ -307,7 +307,9 @@ impl<'a> Columns<'a> {
     fn typed<T, C>(
         &self,
         name: &str,
-        cast: impl Fn(&polars::prelude::Series) -> polars::prelude::PolarsResult<&C>,
+        cast: impl Fn(
+            &crate::results::polars::prelude::Series,
+        ) -> crate::results::polars::prelude::PolarsResult<&C>,
         null: T,
     ) -> Result<Vec<T>, ResultsError>
     where
@@ -504,7 +506,7 @@ mod tests {
 
     #[test]
     fn columns_renamed_to_carry_their_unit_still_read_from_older_files() {
-        use polars::prelude::{Column, DataFrame};
+        use crate::results::polars::prelude::{Column, DataFrame};
         let df = DataFrame::new_infer_height(vec![
             Column::new("start_x".into(), vec![0.5f64]),
             Column::new("s3_hit_y".into(), vec![0.25f64]),

@@ -15,6 +15,17 @@ pub mod plan;
 pub mod record;
 pub mod rows;
 pub mod summary;
+/// The table library the results and reports use: polars' core (frames, columns, partitioning)
+/// and its CSV and Parquet I/O, without the umbrella crate's query engine.
+pub mod polars {
+    /// The core prelude and the readers and writers of the I/O crate.
+    pub mod prelude {
+        pub use polars_core::prelude::*;
+        pub use polars_io::prelude::{
+            CsvReadOptions, CsvWriter, ParquetReader, ParquetWriter, SerReader, SerWriter,
+        };
+    }
+}
 
 pub use io::{write_atomic, ResultsError};
 

@@ -2,7 +2,7 @@
 //! `steps.{csv,parquet}`): metres, seconds, radians; one table each, written in both formats
 //! from the same columns.
 
-use polars::prelude::{Column, DataFrame};
+use crate::results::polars::prelude::{Column, DataFrame};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 

@@ -8,7 +8,7 @@ use std::process::Command;
 use harness::results::io::{files_named, read_frame};
 
 /// Every eval directory's episodes without the wall-time column, by path relative to `run`.
-pub fn episodes(run: &Path) -> Vec<(PathBuf, polars::prelude::DataFrame)> {
+pub fn episodes(run: &Path) -> Vec<(PathBuf, harness::results::polars::prelude::DataFrame)> {
     files_named(run, "episodes.csv")
         .unwrap()
         .into_iter()

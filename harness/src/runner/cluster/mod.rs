@@ -301,7 +301,7 @@ fn done_record(dir: &Path, job: &PlannedJob) -> Option<JobRecord> {
 fn same_results(a: &Path, b: &Path, job: &PlannedJob) -> Result<(), String> {
     let (da, db) = (a.join(&job.dir), b.join(&job.dir));
     if job.record == "job-eval.json" {
-        let read = |d: &Path| -> Result<polars::prelude::DataFrame, String> {
+        let read = |d: &Path| -> Result<crate::results::polars::prelude::DataFrame, String> {
             let df = read_frame(&d.join("episodes.csv")).map_err(|e| e.to_string())?;
             Ok(df.drop("wall_s").unwrap_or(df))
         };

@@ -788,13 +788,11 @@ impl RrtComparison {
     }
 }
 
+/// The `p` quantile of `v` ([`crate::stats::quantile`] of its sorted copy).
 fn percentile(v: &[f64], p: f64) -> f64 {
     let mut v = v.to_vec();
     v.sort_by(f64::total_cmp);
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    v[((v.len() - 1) as f64 * p).round() as usize]
+    crate::stats::quantile(&v, p)
 }
 
 /// Runs `rrt_connect` with each collision check on the test sets of `scenarios` in kinematic

@@ -62,6 +62,18 @@ pub fn bootstrap_ci(v: &[f64]) -> (f64, f64) {
     (means[49], means[1949])
 }
 
+/// The `q` quantile (0–1) of `sorted` (ascending), interpolated linearly between the two
+/// nearest ranks; NaN when empty.
+pub fn quantile(sorted: &[f64], q: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    let pos = q * (sorted.len() - 1) as f64;
+    let (i, f) = (pos.floor() as usize, pos.fract());
+    let j = (i + 1).min(sorted.len() - 1);
+    sorted[i] * (1.0 - f) + sorted[j] * f
+}
+
 /// The median of `v` (the upper one of an even count), sorting `v`; `None` when empty.
 pub fn median(v: &mut [f64]) -> Option<f64> {
     v.sort_by(f64::total_cmp);

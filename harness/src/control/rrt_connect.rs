@@ -19,7 +19,7 @@
 //! allows (conservative advancement, below), shortcuts from the poses it found, and keeps its
 //! path when a replan finds it still free (repair before replanning).
 
-use nalgebra::UnitQuaternion;
+use nalgebra::{Isometry3, UnitQuaternion};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -342,13 +342,20 @@ impl RrtConnect {
         margin: f64,
     ) -> Option<(Vec<f64>, f64)> {
         let q = self.pose_at(p, seed_q)?;
-        let c = self.clear_at(obs, &q, margin)?;
+        let c = self.clear_at(obs, &q, margin, &mut Vec::new())?;
         Some((q, c))
     }
 
     /// A lower bound of the clearance (m) of the arm at `q` when it keeps `margin` (and does
-    /// not touch), by the configured check.
-    fn clear_at(&self, obs: &Obstacles, q: &[f64], margin: f64) -> Option<f64> {
+    /// not touch), by the configured check; `spheres` leaves the chain frames at `q` in
+    /// `frames`.
+    fn clear_at(
+        &self,
+        obs: &Obstacles,
+        q: &[f64],
+        margin: f64,
+        frames: &mut Vec<Isometry3<f64>>,
+    ) -> Option<f64> {
         self.checked.set(self.checked.get() + 1);
         match self.cfg.collision {
             Collision::Exact => {
@@ -361,11 +368,10 @@ impl RrtConnect {
                 (!m.contact && m.clearance_m >= margin).then_some(m.clearance_m)
             }
             Collision::Spheres => {
-                let mut frames = Vec::with_capacity(self.setting.model.dof() + 1);
-                self.setting.model.frames(q, &mut frames);
+                self.setting.model.frames(q, frames);
                 self.spheres.clearance(
                     &self.setting.model,
-                    &frames,
+                    frames,
                     &obs.parts,
                     margin,
                     self.exact_pairs.get(),
@@ -447,6 +453,8 @@ impl RrtConnect {
             return None;
         }
         let (mut s, mut q, mut c) = (0.0, qa.to_vec(), ca);
+        let (mut f, mut f1) = (Vec::new(), Vec::new());
+        self.setting.model.frames(qa, &mut f);
         while len - s > 1e-9 {
             let mut h = (2.0 * (c - margin)).clamp(res, self.cfg.advance_max_m.max(res));
             loop {
@@ -460,13 +468,13 @@ impl RrtConnect {
                     }
                     return None;
                 };
-                let c1 = self.clear_at(obs, &q1, margin)?;
+                let c1 = self.clear_at(obs, &q1, margin, &mut f1)?;
                 let stands = h <= res + 1e-12
-                    || (c + c1 - self.spheres.motion_bound(&self.setting.model, &q, &q1)) / 2.0
-                        >= margin;
+                    || (c + c1 - self.spheres.motion_bound(&f, &f1, &q, &q1)) / 2.0 >= margin;
                 if stands {
                     s = if last { len } else { s + h };
                     (q, c) = (q1, c1);
+                    std::mem::swap(&mut f, &mut f1);
                     break;
                 }
                 h = (h / 2.0).max(res);
@@ -494,7 +502,7 @@ impl RrtConnect {
             let Some(qk) = self.pose_at(lerp(a, b, k as f64 / n as f64), &q) else {
                 return false;
             };
-            if self.clear_at(obs, &qk, margin).is_none() {
+            if self.clear_at(obs, &qk, margin, &mut Vec::new()).is_none() {
                 return true;
             }
             q = qk;
@@ -550,7 +558,7 @@ impl RrtConnect {
         self.set_tight(obs, start, q0, goal);
         // The arm stands at the start: touching (an obstacle appeared on it) counts as 0.
         let c_start = match self.cfg.collision {
-            Collision::Spheres => self.clear_at(obs, q0, 0.0).unwrap_or(0.0),
+            Collision::Spheres => self.clear_at(obs, q0, 0.0, &mut Vec::new()).unwrap_or(0.0),
             Collision::Exact => 0.0,
         };
         if self.edge(obs, start, q0, c_start, goal).is_some() {
@@ -640,7 +648,7 @@ impl RrtConnect {
             return false;
         }
         self.set_tight(obs, p, q0, goal);
-        let Some(c0) = self.clear_at(obs, q0, 0.0) else {
+        let Some(c0) = self.clear_at(obs, q0, 0.0, &mut Vec::new()) else {
             return false;
         };
         let mut from = (p, q0.to_vec(), c0);

@@ -32,9 +32,10 @@ struct ColliderSpheres {
     frame: usize,
     bound: Sphere,
     cover: Vec<Sphere>,
-    /// `reach[j]`: the farthest any point of the collider can be from joint `j`'s axis (m),
-    /// in any configuration (the chain's link offsets from that joint on, plus the bound).
-    reach: Vec<f64>,
+    /// The farthest any point of the collider can be from the axis of any joint that moves it
+    /// (m), in any configuration: the chain's link offsets from the first joint on, plus the
+    /// bound.
+    reach_max: f64,
 }
 
 /// An obstacle part with its world bounding box, as [`SphereModel::clearance`] reads it.
@@ -186,19 +187,18 @@ impl SphereModel {
                     centre,
                     radius: f64::from(bs.radius()),
                 };
-                // Joint j's axis passes through frame j + 1's origin.
-                let reach = (0..ls.frame)
-                    .map(|j| {
-                        offsets[j + 1..ls.frame].iter().sum::<f64>()
-                            + bound.centre.norm()
-                            + bound.radius
-                    })
-                    .collect();
+                // Joint j's axis passes through frame j + 1's origin; joint 0's is the
+                // farthest from the collider along the chain.
+                let reach_max = if ls.frame == 0 {
+                    0.0
+                } else {
+                    offsets[1..ls.frame].iter().sum::<f64>() + bound.centre.norm() + bound.radius
+                };
                 ColliderSpheres {
                     frame: ls.frame,
                     bound,
                     cover,
-                    reach,
+                    reach_max,
                 }
             })
             .collect();
@@ -273,10 +273,14 @@ impl SphereModel {
     /// by at most S. A point's distances from its two ends then sum to at most
     /// |Δx| + S·R + S²·r/2. Half the sum of the clearances at both ends minus this bound is then a
     /// lower bound of the clearance all the way.
-    pub fn motion_bound(&self, model: &RobotModel, q0: &[f64], q1: &[f64]) -> f64 {
-        let (mut f0, mut f1) = (Vec::new(), Vec::new());
-        model.frames(q0, &mut f0);
-        model.frames(q1, &mut f1);
+    /// `f0` and `f1` are the chain frames at `q0` and `q1` ([`RobotModel::frames`]).
+    pub fn motion_bound(
+        &self,
+        f0: &[Isometry3<f64>],
+        f1: &[Isometry3<f64>],
+        q0: &[f64],
+        q1: &[f64],
+    ) -> f64 {
         self.colliders
             .iter()
             .map(|c| {
@@ -286,10 +290,9 @@ impl SphereModel {
                     .take(c.frame)
                     .map(|(a, b)| (b - a).abs())
                     .sum();
-                let reach = c.reach.iter().copied().fold(0.0, f64::max);
                 let x0 = f0[c.frame] * Point3::from(c.bound.centre);
                 let x1 = f1[c.frame] * Point3::from(c.bound.centre);
-                (x1 - x0).norm() + turn * c.bound.radius + turn * turn * reach / 2.0
+                (x1 - x0).norm() + turn * c.bound.radius + turn * turn * c.reach_max / 2.0
             })
             .fold(0.0, f64::max)
     }
@@ -419,7 +422,10 @@ mod tests {
         for _ in 0..300 {
             let q0 = random_q(&model, &mut rng);
             let q1: Vec<f64> = q0.iter().map(|q| q + rng.random_range(-0.2..0.2)).collect();
-            let bound = spheres.motion_bound(&model, &q0, &q1);
+            let (mut f0, mut f1) = (Vec::new(), Vec::new());
+            model.frames(&q0, &mut f0);
+            model.frames(&q1, &mut f1);
+            let bound = spheres.motion_bound(&f0, &f1, &q0, &q1);
             let points: Vec<(usize, Point3<f64>)> = model
                 .shapes
                 .iter()

@@ -29,22 +29,16 @@ pub struct ErrorBoxFigure {
 /// Smallest e drawn (mm): the log axis needs a floor.
 pub const E_FLOOR_MM: f64 = 0.05;
 
-fn quantile(sorted: &[f64], q: f64) -> f64 {
-    if sorted.is_empty() {
-        return f64::NAN;
-    }
-    let pos = q * (sorted.len() - 1) as f64;
-    let (i, f) = (pos.floor() as usize, pos.fract());
-    let j = (i + 1).min(sorted.len() - 1);
-    sorted[i] * (1.0 - f) + sorted[j] * f
-}
-
 /// Box statistics of `v`: (q1, median, q3, low whisker, high whisker, outliers); whiskers at the
 /// most extreme values within 1.5 IQR of the box (Tukey).
 pub fn box_stats(v: &[f64]) -> (f64, f64, f64, f64, f64, Vec<f64>) {
     let mut s: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
     s.sort_by(f64::total_cmp);
-    let (q1, med, q3) = (quantile(&s, 0.25), quantile(&s, 0.5), quantile(&s, 0.75));
+    let (q1, med, q3) = (
+        crate::stats::quantile(&s, 0.25),
+        crate::stats::quantile(&s, 0.5),
+        crate::stats::quantile(&s, 0.75),
+    );
     let iqr = q3 - q1;
     let (lo_f, hi_f) = (q1 - 1.5 * iqr, q3 + 1.5 * iqr);
     let lo = s.iter().copied().find(|&x| x >= lo_f).unwrap_or(q1);

@@ -301,3 +301,181 @@ fn plot_draws_one_episode_and_names_a_missing_one() {
     let err = String::from_utf8_lossy(&r.stderr);
     assert!(err.contains("episode 99"), "{err}");
 }
+
+/// The data a replay page embeds.
+fn replay_data(page: &Path) -> serde_json::Value {
+    let html = std::fs::read_to_string(page).unwrap();
+    let start = html.find("application/json\">").unwrap() + "application/json\">".len();
+    let end = start + html[start..].find("</script>").unwrap();
+    serde_json::from_str(&html[start..end].replace("<\\/", "</")).unwrap()
+}
+
+/// Writes the replay of `episode` of the head run's `cell` into `out`; the page's path.
+fn replay(cell: &str, episode: usize, out: &Path, extra: &[&str]) -> std::process::Output {
+    harness()
+        .arg("replay")
+        .arg(runs().join("head"))
+        .args(["--episode", &episode.to_string(), "--cell", cell, "--out"])
+        .arg(out)
+        .args(extra)
+        .output()
+        .unwrap()
+}
+
+#[test]
+fn a_replay_shows_every_controller_on_the_same_episode_with_the_moving_person_and_the_rays() {
+    let out = runs().join("replay");
+    let r = replay("head", 1, &out, &[]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let page = PathBuf::from(String::from_utf8_lossy(&r.stdout).trim());
+    let html = std::fs::read_to_string(&page).unwrap();
+    for remote in ["http://", "https://", "src=\"//"] {
+        assert!(!html.contains(remote), "the page names {remote}");
+    }
+    let d = replay_data(&page);
+    let views = d["views"].as_array().unwrap();
+    let names: Vec<&str> = views
+        .iter()
+        .map(|v| v["controller"].as_str().unwrap())
+        .collect();
+    assert_eq!(
+        names,
+        [
+            "two_agent:avoid,reach",
+            "shielded:two_agent:avoid,reach",
+            "agent:reach",
+            "straight_line"
+        ]
+    );
+    for v in views {
+        let t = v["t"].as_array().unwrap();
+        let n = t.len();
+        assert!(n > 5, "{}: {n} steps", v["controller"]);
+        for key in [
+            "tcp_m",
+            "e_m",
+            "d_obs_m",
+            "acting",
+            "arm",
+            "obstacles",
+            "rays",
+            "touching",
+        ] {
+            assert_eq!(v[key].as_array().unwrap().len(), n, "{key}");
+        }
+        // Ten sensors of the head, each with an aperture and an end.
+        assert_eq!(v["rays"][0].as_array().unwrap().len(), 10);
+        // The person walks for 12 steps and then stands.
+        let at = |k: usize| {
+            v["obstacles"][k][0][1][0].as_array().unwrap()[0]
+                .as_f64()
+                .unwrap()
+        };
+        assert!((at(0) - at(8)).abs() > 0.1, "the person did not move");
+        assert_eq!(at(15), at(n - 1), "the person did not stop");
+    }
+    assert!(views.iter().any(|v| !v["nearest"].is_null()));
+}
+
+#[test]
+fn a_replay_refuses_a_scene_of_another_arm_and_names_a_missing_episode() {
+    let out = runs().join("replay-bad");
+    let r = replay("head", 99, &out, &[]);
+    assert_eq!(r.status.code(), Some(96));
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(err.contains("no recorded episode 99"), "{err}");
+    // The same steps against a scene whose second joint sits 5 cm higher.
+    let job = runs().join("head/figs-head/head/seed-0");
+    let copy = runs().join("tampered/figs-head/head/seed-0");
+    std::fs::create_dir_all(&copy).unwrap();
+    for f in ["episodes.parquet", "steps.parquet", "job-eval.json"] {
+        std::fs::copy(job.join(f), copy.join(f)).unwrap();
+    }
+    let mut scene: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(job.join("scene.json")).unwrap()).unwrap();
+    let z = scene["arm"]["joints"][1]["origin"]["xyz_m"][2]
+        .as_f64()
+        .unwrap();
+    scene["arm"]["joints"][1]["origin"]["xyz_m"][2] = (z + 0.05).into();
+    std::fs::write(copy.join("scene.json"), scene.to_string()).unwrap();
+    let r = harness()
+        .arg("replay")
+        .arg(runs().join("tampered"))
+        .args(["--episode", "1", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert_eq!(r.status.code(), Some(96));
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(
+        err.contains("scene.json") && err.contains("not the arm that ran"),
+        "{err}"
+    );
+}
+
+#[test]
+fn the_report_page_links_replays_of_the_headline_systems_worst_episodes() {
+    let index = std::fs::read_to_string(runs().join("head/index.html")).unwrap();
+    assert!(index.contains("Replays of the worst episodes"));
+    let links: Vec<String> = references(&index)
+        .into_iter()
+        .filter(|r| r.starts_with("replays/") && r.ends_with(".html"))
+        .collect();
+    // Two cells, each at least its largest-e episode.
+    assert!(links.len() >= 2, "{links:?}");
+    for l in &links {
+        assert!(runs().join("head").join(l).exists(), "{l}");
+    }
+}
+
+/// The replay page in Debian's Chromium through playwright-core (scripts/browser): renders
+/// without a console error or a network request, and the slider, play and orbiting each change
+/// the picture. Skips (saying so) without node, chromium or `npm ci` in scripts/browser, unless
+/// `HARNESS_REQUIRE_BROWSER=1` (CI) makes that a failure.
+#[test]
+fn the_replay_page_renders_in_a_headless_browser_and_its_slider_changes_the_picture() {
+    let script = repo().join("scripts/browser/replay-test.mjs");
+    let module = repo().join("scripts/browser/node_modules/playwright-core");
+    let chromium = std::env::var("CHROMIUM").unwrap_or_else(|_| "/usr/bin/chromium".into());
+    let node_ok = std::process::Command::new("node")
+        .arg("--version")
+        .output()
+        .is_ok();
+    let missing: Vec<&str> = [
+        (!node_ok).then_some("node"),
+        (!Path::new(&chromium).exists()).then_some("chromium (apt-get install chromium)"),
+        (!module.exists()).then_some("playwright-core (npm ci in scripts/browser)"),
+    ]
+    .into_iter()
+    .flatten()
+    .collect();
+    if !missing.is_empty() {
+        assert!(
+            std::env::var("HARNESS_REQUIRE_BROWSER").is_err(),
+            "HARNESS_REQUIRE_BROWSER is set but {missing:?} is missing"
+        );
+        eprintln!("skipped: no {}", missing.join(", no "));
+        return;
+    }
+    let out = runs().join("replay-browser");
+    std::fs::create_dir_all(&out).unwrap();
+    let r = replay("head", 0, &out, &[]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let page = PathBuf::from(String::from_utf8_lossy(&r.stdout).trim());
+    let b = std::process::Command::new("node")
+        .arg(&script)
+        .arg(&page)
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(
+        b.status.success(),
+        "{}\n{}",
+        String::from_utf8_lossy(&b.stdout),
+        String::from_utf8_lossy(&b.stderr)
+    );
+    for shot in ["replay-first.png", "replay-later.png"] {
+        let bytes = std::fs::read(out.join(shot)).unwrap();
+        assert!(png_size(&bytes).is_some(), "{shot} is not a PNG");
+    }
+}

@@ -125,7 +125,12 @@ pub fn evaluate_observed<B: Backend>(
             let r = env.record();
             let before = tally.step(r, ep);
             if let Some(rows) = steps_out.as_deref_mut() {
-                rows.push(step_row(id, r, a, before, dt_s, s.reward, acting));
+                let mut row = step_row(id, r, a, before, dt_s, s.reward, acting);
+                row.obstacles_present_mask = env
+                    .backend()
+                    .present_mask()
+                    .unwrap_or_else(|| first_bits(r.meas.present));
+                rows.push(row);
             }
             obs = s.obs;
             if s.terminated || s.truncated {
@@ -274,5 +279,11 @@ fn step_row(
         reward,
         acting,
         obstacles_present: r.meas.present as u32,
+        obstacles_present_mask: 0,
     }
+}
+
+/// The mask of the first `n` obstacles (of 64): a backend that reports a count only.
+fn first_bits(n: usize) -> u64 {
+    (0..n.min(64)).fold(0, |m, i| m | 1 << i)
 }

@@ -115,6 +115,12 @@ pub trait Backend: Send {
 
     /// Current health.
     fn health(&self) -> Health;
+
+    /// Which of the episode's obstacles are present now, bit i for obstacle i (spec order, the
+    /// first 64), where the backend simulates them; `None` where it reports a count only.
+    fn present_mask(&self) -> Option<u64> {
+        None
+    }
 }
 
 impl Backend for Box<dyn Backend> {
@@ -142,6 +148,9 @@ impl Backend for Box<dyn Backend> {
     }
     fn health(&self) -> Health {
         (**self).health()
+    }
+    fn present_mask(&self) -> Option<u64> {
+        (**self).present_mask()
     }
 }
 

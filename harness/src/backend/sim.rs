@@ -101,6 +101,15 @@ impl Backend for SimBackend {
         "sim"
     }
 
+    fn present_mask(&self) -> Option<u64> {
+        let scene = self.world().scene();
+        Some(
+            (0..scene.specs().len().min(64))
+                .filter(|&i| scene.has_appeared(i))
+                .fold(0, |m, i| m | 1 << i),
+        )
+    }
+
     fn reseed(&mut self, seed: u64) -> Result<(), BackendError> {
         let head = simulated_head(&self.cfg, seed, self.arm.model())
             .map_err(|e| BackendError::Episode(e.to_string()))?;

@@ -77,6 +77,8 @@ enum Cmd {
         #[arg(long, default_value = ".")]
         out: PathBuf,
     },
+    /// Write one episode as a self-contained 3D replay page (HTML, works offline from file://).
+    Replay(harness::report::replay::ReplayArgs),
     /// Compare a run with a baseline using the scenarios' [[regress]] rules; exit 100 on a regression.
     Check {
         /// Run directory.
@@ -181,6 +183,11 @@ fn run(cli: Cli) -> Result<(), Failure> {
             if let Some(png) = &fig.png {
                 println!("{}", png.display());
             }
+            Ok(())
+        }
+        Cmd::Replay(a) => {
+            let page = harness::report::replay::write_replay(&a).map_err(config)?;
+            println!("{}", page.display());
             Ok(())
         }
         Cmd::Check { run_dir, baseline } => check(&run_dir, &baseline),

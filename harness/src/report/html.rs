@@ -16,7 +16,7 @@ pub struct PageSection {
     pub figures: Vec<Figure>,
 }
 
-fn escape(s: &str) -> String {
+pub(super) fn escape(s: &str) -> String {
     s.replace('&', "&amp;")
         .replace('<', "&lt;")
         .replace('>', "&gt;")

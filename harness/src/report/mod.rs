@@ -9,6 +9,7 @@ pub mod html;
 pub mod page;
 pub mod quotes;
 pub mod read;
+pub mod replay;
 pub mod stats;
 pub mod tables;
 

@@ -81,9 +81,15 @@ pub fn write_page(
         } else {
             all_md.push_str(&format!("## {}\n\n{md}\n", run_name(dir)));
         }
+        let replays = super::replay::worst_episode_replays(
+            dir,
+            &out.join("replays").join(figures::slug(&run_name(dir))),
+            out,
+            &headlines_of(&records),
+        )?;
         sections.push(html::PageSection {
             title: run_name(dir),
-            markdown: md,
+            markdown: md + &replays,
             figures: figs,
         });
     }

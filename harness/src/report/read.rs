@@ -31,6 +31,17 @@ pub struct StepRec {
     pub contact: bool,
     /// Per sensor of the head: the obstacle point it implies (m), when its reading is valid.
     pub hits: Vec<Option<[f64; 3]>>,
+    /// Joint angles after the step (rad), joint 1 first.
+    pub q_rad: Vec<f64>,
+    /// `d_obs` the controller saw (m).
+    pub d_obs_m: f64,
+    /// Ground-truth `d_obs` (m).
+    pub d_obs_truth_m: f64,
+    /// Smallest link–obstacle distance after the step (m).
+    pub clearance_m: f64,
+    /// Which obstacles are present, bit i for obstacle i (runs written before the mask: the
+    /// first `present`).
+    pub present_mask: u64,
 }
 
 /// Start, goal and outcome of one episode row.
@@ -174,6 +185,20 @@ fn read_steps(file: &Path) -> Result<Vec<StepRec>, ReportError> {
     } else {
         vec![u32::MAX; df.height()]
     };
+    let mask = if c.has("obstacles_present_mask") {
+        c.u64("obstacles_present_mask")?
+    } else {
+        present
+            .iter()
+            .map(|&n| (0..n.min(64)).fold(0, |m, i| m | 1 << i))
+            .collect()
+    };
+    let (d_obs, d_truth) = (c.f64("d_obs_m")?, c.f64("d_obs_truth_m")?);
+    let clearance = c.f64("clearance_m")?;
+    let mut q = Vec::new();
+    while c.has(&format!("q{}_rad", q.len() + 1)) {
+        q.push(c.f64(&format!("q{}_rad", q.len() + 1))?);
+    }
     let mut sensors = Vec::new();
     for i in 0.. {
         if !c.has(&format!("s{i}_hit_x_m")) {
@@ -202,6 +227,11 @@ fn read_steps(file: &Path) -> Result<Vec<StepRec>, ReportError> {
                     p.iter().all(|v| v.is_finite()).then_some(p)
                 })
                 .collect(),
+            q_rad: q.iter().map(|j| j[r]).collect(),
+            d_obs_m: d_obs[r],
+            d_obs_truth_m: d_truth[r],
+            clearance_m: clearance[r],
+            present_mask: mask[r],
         })
         .collect())
 }

@@ -3,7 +3,7 @@
 //! Everything a run leaves on disk is defined here: per-episode and per-step rows
 //! ([`rows`]), the obstacle outlines figures draw ([`obstacles`]), the job record with its
 //! provenance, cell assignments and regression rules ([`record`]), the jobs a run was planned
-//! with ([`plan`]), where a job folder keeps its checkpoints ([`layout`]), and the statistics
+//! with ([`plan`]), the geometry a replay draws ([`scene`]), where a job folder keeps its checkpoints ([`layout`]), and the statistics
 //! of a report ([`summary`]). [`io`] writes them atomically as CSV, Parquet or JSON and reads them
 //! back. This module imports nothing else of the crate, so that reports can depend on it alone.
 //! Column names and units are listed in `docs/results.md`.
@@ -14,6 +14,7 @@ pub mod obstacles;
 pub mod plan;
 pub mod record;
 pub mod rows;
+pub mod scene;
 pub mod summary;
 /// The table library the results and reports use: polars' core (frames, columns, partitioning)
 /// and its CSV and Parquet I/O, without the umbrella crate's query engine.

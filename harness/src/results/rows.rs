@@ -220,6 +220,9 @@ pub struct StepRow {
     pub acting: u8,
     /// Obstacles present after the step.
     pub obstacles_present: u32,
+    /// Which obstacles are present after the step: bit i = obstacle i of the episode (spec
+    /// order; the first 64).
+    pub obstacles_present_mask: u64,
 }
 
 /// What identifies the steps of one job: scenario, cell id and seed.
@@ -266,6 +269,9 @@ pub fn steps_frame(job: &JobKey, steps: &[TaggedStep]) -> Result<DataFrame, Stri
         col!(steps, "reward", |s| s.2.reward),
         col!(steps, "acting", |s| u32::from(s.2.acting)),
         col!(steps, "obstacles_present", |s| s.2.obstacles_present),
+        col!(steps, "obstacles_present_mask", |s| s
+            .2
+            .obstacles_present_mask),
     ];
     let n_q = steps.iter().map(|s| s.2.q_rad.len()).max().unwrap_or(0);
     for j in 0..n_q {

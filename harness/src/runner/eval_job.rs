@@ -14,7 +14,7 @@ use crate::results::io::write_json;
 use crate::results::obstacles::{EpisodeObstacles, Footprint, ObstacleOutline, ObstaclesFile};
 use crate::results::record::choose_headline;
 use crate::results::rows::{write_episodes, write_steps, EpisodeRow, JobKey, StepRow, TaggedStep};
-use crate::results::{Variant, SUCCESS_M};
+use crate::results::{ResultsError, Variant, SUCCESS_M};
 use agents::seed::derive_seed;
 
 /// One line on the headline system with the obstacle (`report.headline`, else the rule of
@@ -207,13 +207,13 @@ impl Pass<'_> {
 }
 
 /// Writes an eval job's episode rows, the obstacles' outlines and (`eval.record_steps`) its
-/// step rows into the job's folder.
+/// step rows and the scene a replay draws into the job's folder.
 fn write_results(
     job: &Job,
     episodes: &[EpisodeSpec],
     rows: &[EpisodeRow],
     steps: &[TaggedStep],
-) -> Result<(), crate::results::ResultsError> {
+) -> Result<(), ResultsError> {
     let sc = &job.scenario;
     write_episodes(&job.dir, rows)?;
     let outlines = obstacles_file(
@@ -223,6 +223,15 @@ fn write_results(
     );
     write_json(&job.dir.join("obstacles.json"), &outlines)?;
     if sc.eval.record_steps {
+        let model = load_robot(&sc.env.robot).map_err(|e| ResultsError::format(&job.dir, e))?;
+        let scene = super::scene::scene_file(
+            &model,
+            Some(&sc.env.sensor_head),
+            episodes,
+            sc.env.control.control_dt_s,
+        )
+        .map_err(|e| ResultsError::format(&job.dir.join("scene.json"), e))?;
+        write_json(&job.dir.join("scene.json"), &scene)?;
         let key = JobKey {
             scenario: &sc.name,
             cell: &job.cell.id,

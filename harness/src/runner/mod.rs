@@ -13,6 +13,7 @@ pub mod estimate;
 mod eval_job;
 mod plan;
 pub mod provenance;
+pub mod scene;
 mod schedule;
 pub mod sweep;
 mod train_job;

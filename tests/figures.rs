@@ -373,6 +373,9 @@ fn a_replay_shows_every_controller_on_the_same_episode_with_the_moving_person_an
         };
         assert!((at(0) - at(8)).abs() > 0.1, "the person did not move");
         assert_eq!(at(15), at(n - 1), "the person did not stop");
+        // The walking person is there from step 0 (no appearance step) and stays.
+        let present = |k: usize| v["obstacles"][k][0][0].as_bool().unwrap();
+        assert!((0..n).all(present));
     }
     assert!(views.iter().any(|v| !v["nearest"].is_null()));
 }

@@ -243,6 +243,34 @@ fn obstacles_appear_at_their_step_and_move_with_their_velocity() {
 }
 
 #[test]
+fn the_presence_mask_names_which_obstacle_stands_not_only_how_many() {
+    use harness::backend::Backend;
+    let mut e = env(SimMode::Kinematic);
+    // Obstacle 0 appears at step 4, obstacle 1 from the start: a count of one cannot say which.
+    let ep = EpisodeSpec {
+        obstacles: vec![
+            ObstacleSpec {
+                appear_step: 4,
+                ..cuboid_at([0.4, -0.9, 0.6])
+            },
+            cuboid_at([0.4, 0.9, 0.6]),
+        ],
+        ..free_episode()
+    };
+    e.reset_to(ep).unwrap();
+    let mut masks = Vec::new();
+    for _ in 0..6 {
+        e.step(&[0.0, 0.0, 0.0]).unwrap();
+        masks.push(e.backend().present_mask());
+    }
+    assert_eq!(
+        masks,
+        [2, 2, 2, 3, 3, 3].map(Some),
+        "bit 1 from the start, bit 0 from step 4"
+    );
+}
+
+#[test]
 fn human_and_set_obstacles_have_the_expected_extent() {
     let h = Scene::new(vec![ObstacleSpec {
         shape: ShapeSpec::Human { height_m: 1.7 },

@@ -231,7 +231,10 @@ fn write_results(
             sc.env.control.control_dt_s,
         )
         .map_err(|e| ResultsError::format(&job.dir.join("scene.json"), e))?;
-        write_json(&job.dir.join("scene.json"), &scene)?;
+        // One line: the episodes' obstacles make a benchmark job's scene long when indented.
+        let path = job.dir.join("scene.json");
+        let text = serde_json::to_string(&scene).map_err(|e| ResultsError::format(&path, e))?;
+        crate::results::write_atomic(&path, text)?;
         let key = JobKey {
             scenario: &sc.name,
             cell: &job.cell.id,

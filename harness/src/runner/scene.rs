@@ -214,6 +214,38 @@ mod tests {
     }
 
     #[test]
+    fn a_mesh_colliders_hull_keeps_its_corners_and_closes_its_surface() {
+        let corners: Vec<parry3d::math::Vector> = [
+            [0.0, 0.0, 0.0],
+            [0.1, 0.0, 0.0],
+            [0.0, 0.2, 0.0],
+            [0.0, 0.0, 0.3],
+        ]
+        .iter()
+        .map(|p| parry3d::math::Vector::new(p[0], p[1], p[2]))
+        .collect();
+        let hull = SharedShape::convex_hull(&corners).unwrap();
+        let Some(Shape::Hull {
+            points_m,
+            triangles,
+        }) = shape(&hull)
+        else {
+            panic!("a convex polyhedron is not a hull");
+        };
+        assert_eq!(points_m.len(), 4);
+        assert_eq!(triangles.len(), 4, "a tetrahedron has four faces");
+        // Closed: every edge is shared by exactly two triangles.
+        let mut edges = std::collections::BTreeMap::new();
+        for t in &triangles {
+            for k in 0..3 {
+                let (a, b) = (t[k].min(t[(k + 1) % 3]), t[k].max(t[(k + 1) % 3]));
+                *edges.entry((a, b)).or_insert(0) += 1;
+            }
+        }
+        assert!(edges.values().all(|&n| n == 2), "{edges:?}");
+    }
+
+    #[test]
     fn a_moving_obstacle_stands_where_the_simulator_puts_it_and_stops_after_its_steps() {
         let spec = ObstacleSpec {
             shape: crate::sim::obstacle::ShapeSpec::Human { height_m: 1.7 },

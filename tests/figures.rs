@@ -414,6 +414,15 @@ fn a_replay_refuses_a_scene_of_another_arm_and_names_a_missing_episode() {
         err.contains("scene.json") && err.contains("not the arm that ran"),
         "{err}"
     );
+    // The report of that run still writes its tables, and says why the job has no replay.
+    let r = harness()
+        .arg("report")
+        .arg(runs().join("tampered"))
+        .output()
+        .unwrap();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let index = std::fs::read_to_string(runs().join("tampered/index.html")).unwrap();
+    assert!(index.contains("no replay:") && index.contains("not the arm that ran"));
 }
 
 #[test]

@@ -76,6 +76,7 @@
       case "cylinder":
         return tubeTris([0, -s.half_height_m, 0], [0, s.half_height_m, 0], s.radius_m, 18, true);
       case "hull":
+      case "mesh":
         return s.triangles.map((t) => t.map((i) => s.points_m[i]));
       default:
         throw new Error("replay: unknown shape kind " + s.kind);

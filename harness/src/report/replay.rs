@@ -133,7 +133,8 @@ fn parry_pose(p: &Isometry3<f64>) -> parry3d::math::Pose {
     )
 }
 
-/// The parry shape of a scene shape; `None` for a hull parry cannot rebuild.
+/// The parry shape of a scene shape; `None` for a hull or mesh parry cannot rebuild (it is
+/// drawn, but not checked for touching).
 fn parry_shape(s: &Shape) -> Option<SharedShape> {
     let v = |p: &[f64; 3]| parry3d::math::Vector::new(p[0] as f32, p[1] as f32, p[2] as f32);
     Some(match s {
@@ -151,6 +152,10 @@ fn parry_shape(s: &Shape) -> Option<SharedShape> {
         Shape::Hull { points_m, .. } => {
             SharedShape::convex_hull(&points_m.iter().map(v).collect::<Vec<_>>())?
         }
+        Shape::Mesh {
+            points_m,
+            triangles,
+        } => SharedShape::trimesh(points_m.iter().map(v).collect(), triangles.clone()).ok()?,
     })
 }
 
@@ -540,7 +545,9 @@ pub fn worst_episode_replays(
         ) else {
             continue;
         };
-        let worst = worst_of(&job, &scene, headline, out_dir, base)?;
+        // A job whose scene a replay refuses keeps its row, with the reason, and the report
+        // goes on: the tables matter more than one job's pictures.
+        let worst = worst_of(&job, &scene, headline, out_dir, base).map_err(|e| e.to_string());
         rows.push((
             job.scenario.clone(),
             job.cell.clone(),
@@ -560,6 +567,16 @@ pub fn worst_episode_replays(
         "\n### Replays of the worst episodes\n\nThe headline system's worst episodes of each job, replayed in 3D with every controller of the job on the same episode (self-contained pages; `harness replay` writes any other).\n\n| scenario | cell | seed | system | contact | stuck (e > 50 mm) | largest e |\n|---|---|---|---|---|---|---|\n",
     );
     for (scenario, cell, seed, system, w) in rows {
+        let w = match w {
+            Ok(w) => w,
+            Err(why) => {
+                let why = why.replace('|', "/");
+                md.push_str(&format!(
+                    "| {scenario} | {cell} | {seed} | {system} | no replay: {why} | — | — |\n"
+                ));
+                continue;
+            }
+        };
         let largest = w.largest.as_ref().map_or("—".into(), |(ep, e, href)| {
             format!("[episode {ep}]({href}): {:.2} mm", e * 1e3)
         });

@@ -61,6 +61,13 @@ pub enum Shape {
         /// Triangles as corner indices, counter-clockwise seen from outside.
         triangles: Vec<[u32; 3]>,
     },
+    /// A triangle mesh as it is (a mesh collider kept non-convex).
+    Mesh {
+        /// Vertices (m).
+        points_m: Vec<[f64; 3]>,
+        /// Triangles as vertex indices.
+        triangles: Vec<[u32; 3]>,
+    },
 }
 
 /// One revolute joint of the chain.

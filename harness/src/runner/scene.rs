@@ -160,6 +160,12 @@ fn shape(s: &SharedShape) -> Option<Shape> {
             radius_m: f64::from(c.radius),
         });
     }
+    if let Some(m) = s.as_trimesh() {
+        return Some(Shape::Mesh {
+            points_m: m.vertices().iter().copied().map(v).collect(),
+            triangles: m.indices().to_vec(),
+        });
+    }
     let (points, triangles) = s.as_convex_polyhedron()?.to_trimesh();
     Some(Shape::Hull {
         points_m: points.into_iter().map(v).collect(),
@@ -214,7 +220,7 @@ mod tests {
     }
 
     #[test]
-    fn a_mesh_colliders_hull_keeps_its_corners_and_closes_its_surface() {
+    fn a_hull_becomes_a_closed_surface_and_a_triangle_mesh_keeps_its_own_triangles() {
         let corners: Vec<parry3d::math::Vector> = [
             [0.0, 0.0, 0.0],
             [0.1, 0.0, 0.0],
@@ -243,6 +249,20 @@ mod tests {
             }
         }
         assert!(edges.values().all(|&n| n == 2), "{edges:?}");
+        let vertices = points_m
+            .iter()
+            .map(|p| parry3d::math::Vector::new(p[0] as f32, p[1] as f32, p[2] as f32))
+            .collect();
+        let mesh = SharedShape::trimesh(vertices, triangles.clone()).unwrap();
+        match shape(&mesh) {
+            Some(Shape::Mesh {
+                points_m: p,
+                triangles: t,
+            }) => {
+                assert_eq!((p.len(), t.len()), (4, 4), "a mesh keeps its own triangles")
+            }
+            other => panic!("a triangle mesh became {other:?}"),
+        }
     }
 
     #[test]

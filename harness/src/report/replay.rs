@@ -556,8 +556,17 @@ pub fn worst_episode_replays(
             worst,
         ));
     }
+    Ok(worst_table(rows))
+}
+
+/// One row of the worst-episodes table: scenario, cell, seed, system and its picks (or why the
+/// job has no replay).
+type WorstRow = (String, String, u64, String, Result<Worst, String>);
+
+/// The Markdown table of [`worst_episode_replays`]; empty without rows.
+fn worst_table(rows: Vec<WorstRow>) -> String {
     if rows.is_empty() {
-        return Ok(String::new());
+        return String::new();
     }
     let link = |p: &Option<(usize, String)>| match p {
         Some((ep, href)) => format!("[episode {ep}]({href})"),
@@ -588,7 +597,7 @@ pub fn worst_episode_replays(
             w.stuck.1,
         ));
     }
-    Ok(md)
+    md
 }
 
 /// The worst episodes of `controller` in `job`, replayed into `out_dir` (links relative to

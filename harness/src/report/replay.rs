@@ -662,19 +662,10 @@ fn worst_of(
     })
 }
 
-/// The file name of a replay page: `replay-<scenario>-<cell>-seed<k>-ep<n>.html`.
+/// The file name of a replay page: `replay-<scenario>-<cell>-seed<k>-ep<n>.html`, named by the
+/// figures' slug rule.
 pub fn replay_file_name(scenario: &str, cell: &str, seed: u64, episode: usize) -> String {
-    let slug = |s: &str| -> String {
-        s.chars()
-            .map(|c| {
-                if c.is_ascii_alphanumeric() || c == '-' {
-                    c
-                } else {
-                    '_'
-                }
-            })
-            .collect()
-    };
+    use super::figures::slug;
     format!(
         "replay-{}-{}-seed{seed}-ep{episode}.html",
         slug(scenario),
@@ -719,8 +710,8 @@ mod tests {
     #[test]
     fn a_replay_file_name_keeps_only_safe_characters() {
         assert_eq!(
-            replay_file_name("zoo/human", "cell 3", 2, 17),
-            "replay-zoo_human-cell_3-seed2-ep17.html"
+            replay_file_name("zoo/human", "Cell 3", 2, 17),
+            "replay-zoo-human-cell-3-seed2-ep17.html"
         );
     }
 

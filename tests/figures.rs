@@ -387,6 +387,17 @@ fn a_replay_refuses_a_scene_of_another_arm_and_names_a_missing_episode() {
     assert_eq!(r.status.code(), Some(96));
     let err = String::from_utf8_lossy(&r.stderr);
     assert!(err.contains("no recorded episode 99"), "{err}");
+    assert!(
+        err.contains("recorded there: ") && err.contains("episodes 0–2"),
+        "{err}"
+    );
+    let r = replay("head", 1, &out, &["--controller", "nonexistent"]);
+    assert_eq!(r.status.code(), Some(96));
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(
+        err.contains("nonexistent") && err.contains("straight_line"),
+        "{err}"
+    );
     // The same steps against a scene whose second joint sits 5 cm higher.
     let job = runs().join("head/figs-head/head/seed-0");
     let copy = runs().join("tampered/figs-head/head/seed-0");

@@ -370,7 +370,8 @@ fn rays(scene: &SceneFile, p: &Placed, s: &StepRec) -> Vec<Ray> {
 /// page's path.
 pub fn write_replay(args: &ReplayArgs) -> Result<PathBuf, ReportError> {
     let (run_dir, out_dir) = (args.run_dir.as_path(), args.out.as_path());
-    let mut seen_steps = false;
+    // What the matching jobs did record, for an error that says what there is instead.
+    let (mut seen_steps, mut recorded) = (false, Vec::<String>::new());
     for dir in dirs_with(run_dir, "steps.parquet")? {
         let job = read_job(&dir)?;
         if args.scenario.as_ref().is_some_and(|s| *s != job.scenario)
@@ -387,6 +388,17 @@ pub fn write_replay(args: &ReplayArgs) -> Result<PathBuf, ReportError> {
         if let Some(page) = replay_job(&job, &scene, args, out_dir)? {
             return Ok(page);
         }
+        let n = scene.episodes.len();
+        let controllers: std::collections::BTreeSet<&str> =
+            job.steps.iter().map(|s| s.controller.as_str()).collect();
+        recorded.push(format!(
+            "{} {} seed {}: episodes 0–{} of {}",
+            job.scenario,
+            job.cell,
+            job.seed,
+            n.saturating_sub(1),
+            controllers.into_iter().collect::<Vec<_>>().join(", ")
+        ));
     }
     let filter = format!(
         "{}{}{}",
@@ -404,15 +416,17 @@ pub fn write_replay(args: &ReplayArgs) -> Result<PathBuf, ReportError> {
             format!(" with controller(s) {}", args.controllers.join(", "))
         },
     );
+    let hint = if !recorded.is_empty() {
+        format!("; recorded there: {}", recorded.join("; "))
+    } else if seen_steps {
+        " (its jobs have no scene.json: runs written before replays; run the scenario again)".into()
+    } else {
+        " (run the scenario with eval.record_steps = true)".into()
+    };
     Err(ReportError::Io(format!(
-        "{}: no recorded episode {}{filter}{}",
+        "{}: no recorded episode {}{filter}{hint}",
         run_dir.display(),
         args.episode,
-        if seen_steps {
-            " with a scene.json (run the scenario again: runs written before replays have none)"
-        } else {
-            " (run the scenario with eval.record_steps = true)"
-        }
     )))
 }
 

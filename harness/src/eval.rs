@@ -9,7 +9,7 @@ use crate::backend::Backend;
 use crate::control::rrt_connect::EpisodeFeed;
 use crate::control::Policy;
 use crate::env::{EpisodeSpec, ReachAvoidEnv, StepRecord};
-use crate::results::rows::{HeadReading, StepRow};
+use crate::results::rows::{mask_of_first, HeadReading, StepRow};
 
 /// Outcome of one evaluation episode.
 #[derive(Debug, Clone, Serialize)]
@@ -129,7 +129,7 @@ pub fn evaluate_observed<B: Backend>(
                 row.obstacles_present_mask = env
                     .backend()
                     .present_mask()
-                    .unwrap_or_else(|| first_bits(r.meas.present));
+                    .unwrap_or_else(|| mask_of_first(r.meas.present));
                 rows.push(row);
             }
             obs = s.obs;
@@ -281,9 +281,4 @@ fn step_row(
         obstacles_present: r.meas.present as u32,
         obstacles_present_mask: 0,
     }
-}
-
-/// The mask of the first `n` obstacles (of 64): a backend that reports a count only.
-fn first_bits(n: usize) -> u64 {
-    (0..n.min(64)).fold(0, |m, i| m | 1 << i)
 }

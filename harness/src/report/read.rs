@@ -190,7 +190,7 @@ fn read_steps(file: &Path) -> Result<Vec<StepRec>, ReportError> {
     } else {
         present
             .iter()
-            .map(|&n| (0..n.min(64)).fold(0, |m, i| m | 1 << i))
+            .map(|&n| crate::results::rows::mask_of_first(n as usize))
             .collect()
     };
     let (d_obs, d_truth) = (c.f64("d_obs_m")?, c.f64("d_obs_truth_m")?);

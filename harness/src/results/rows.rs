@@ -225,6 +225,12 @@ pub struct StepRow {
     pub obstacles_present_mask: u64,
 }
 
+/// The presence mask of the first `n` obstacles (of 64): what `obstacles_present_mask` holds
+/// where only a count is known (a count-only backend, a run written before the column).
+pub fn mask_of_first(n: usize) -> u64 {
+    (0..n.min(64)).fold(0, |m, i| m | 1 << i)
+}
+
 /// What identifies the steps of one job: scenario, cell id and seed.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct JobKey<'a> {

@@ -7,6 +7,7 @@ use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 
 use crate::sim::check;
+use crate::sim::mesh::MeshColliders;
 use crate::sim::obstacle::ShapeSpec;
 use crate::sim::physics::PhysicsConfig;
 use crate::sim::robot::IkOptions;
@@ -27,8 +28,19 @@ pub use robot::{home_and_tool, load_robot, BuildError};
 pub struct RobotConfig {
     /// Built-in model name (`rv12sdl`, `offset6`), used when `urdf` is not set.
     pub model: String,
-    /// Path of a URDF file; overrides `model`.
+    /// Path of a URDF file (relative to the scenario file that names it); overrides `model`.
     pub urdf: Option<PathBuf>,
+    /// Folders searched for a mesh named `package://PKG/rest`, as `PKG/rest` (or `rest` in a
+    /// folder named `PKG`), before `ROS_PACKAGE_PATH`; relative to the scenario file. Empty
+    /// (default): the URDF's folder and its parents.
+    pub package_paths: Vec<PathBuf>,
+    /// What a mesh collider becomes: `convex_hull` (default), `convex_decomposition` (VHACD,
+    /// cached by content hash) or `trimesh`.
+    pub mesh_colliders: MeshColliders,
+    /// Values of joints off the base-to-TCP chain, such as a gripper's fingers, by URDF joint
+    /// name (rad for revolute, m for prismatic joints). A joint not named is held at 0, or at its
+    /// nearer limit when 0 is outside its limits; a mimic joint follows its leader.
+    pub hold_joints: std::collections::BTreeMap<String, f64>,
     /// Name of the tool-centre-point link.
     pub tcp_link: String,
     /// Home joint angles (degrees): IK seed and restart point. Default (0, 0, 90, 0, 90, 0).
@@ -47,6 +59,9 @@ impl Default for RobotConfig {
         Self {
             model: "rv12sdl".into(),
             urdf: None,
+            package_paths: Vec::new(),
+            mesh_colliders: MeshColliders::ConvexHull,
+            hold_joints: Default::default(),
             tcp_link: "tcp".into(),
             home_deg: vec![0.0, 0.0, 90.0, 0.0, 90.0, 0.0],
             tool_rpy_rad: None,

@@ -6,7 +6,8 @@ use nalgebra::UnitQuaternion;
 use std::path::Path;
 
 use super::{EnvConfig, FieldError, RobotConfig};
-use crate::sim::robot::{RobotError, RobotModel};
+use crate::sim::mesh::MeshOptions;
+use crate::sim::robot::{LoadOptions, RobotError, RobotModel};
 use crate::sim::{builtin_robot, BUILTIN_ROBOTS};
 
 /// Errors building the environment.
@@ -25,8 +26,16 @@ pub enum BuildError {
 
 /// Loads the robot named by the configuration.
 pub fn load_robot(cfg: &RobotConfig) -> Result<RobotModel, BuildError> {
+    let opt = LoadOptions {
+        meshes: MeshOptions {
+            package_paths: cfg.package_paths.clone(),
+            colliders: cfg.mesh_colliders,
+            cache_dir: None,
+        },
+        hold_joints: cfg.hold_joints.clone(),
+    };
     let model = match &cfg.urdf {
-        Some(path) => RobotModel::from_urdf_file(path, &cfg.tcp_link)?,
+        Some(path) => RobotModel::load(path, &cfg.tcp_link, &opt)?,
         None => {
             let text = builtin_robot(&cfg.model).ok_or_else(|| {
                 FieldError::new(
@@ -35,10 +44,11 @@ pub fn load_robot(cfg: &RobotConfig) -> Result<RobotModel, BuildError> {
                     format!("{:?}", cfg.model),
                 )
             })?;
-            RobotModel::from_urdf_str(
+            RobotModel::from_urdf_str_with(
                 text,
                 &cfg.tcp_link,
                 Path::new(&format!("<builtin {}>", cfg.model)),
+                &opt,
             )?
         }
     };

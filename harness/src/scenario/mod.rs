@@ -727,12 +727,40 @@ fn load_value_depth(path: &Path, depth: usize) -> Result<toml::Value, ScenarioEr
             toml::Value::String(abs.to_string_lossy().into_owned()),
         );
     }
+    resolve_robot_paths(&mut value, path);
     if let Some(t) = value.as_table_mut() {
         t.remove("extends");
     }
     merge_cells(&mut base, &mut value);
     merge(&mut base, value);
     Ok(base)
+}
+
+/// `env.robot.urdf` and `env.robot.package_paths` of the file at `path` made relative to the
+/// working folder, as the file names them relative to its own folder.
+fn resolve_robot_paths(value: &mut toml::Value, path: &Path) {
+    let Some(robot) = value
+        .get_mut("env")
+        .and_then(|e| e.get_mut("robot"))
+        .and_then(|r| r.as_table_mut())
+    else {
+        return;
+    };
+    let abs = |v: &mut toml::Value| {
+        if let Some(s) = v.as_str() {
+            *v = toml::Value::String(
+                relative_to(path, Path::new(s))
+                    .to_string_lossy()
+                    .into_owned(),
+            );
+        }
+    };
+    if let Some(u) = robot.get_mut("urdf") {
+        abs(u);
+    }
+    if let Some(toml::Value::Array(a)) = robot.get_mut("package_paths") {
+        a.iter_mut().for_each(abs);
+    }
 }
 
 /// Whether a file's own value types once the system names it uses, defined by it or its base,

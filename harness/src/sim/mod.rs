@@ -2,6 +2,7 @@
 //! time-of-flight sensor head. It knows nothing of runs, rewards or reports.
 
 pub mod check;
+pub mod mesh;
 pub mod obstacle;
 pub mod physics;
 pub mod robot;

@@ -7,7 +7,10 @@
 use nalgebra::{Isometry3, Matrix6, Translation3, Unit, UnitQuaternion, Vector3, Vector6};
 use parry3d::shape::SharedShape;
 use rapier3d_urdf::urdf_rs;
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+
+use super::mesh::{self, MeshOptions};
 
 /// Errors raised while loading a robot description.
 #[derive(Debug, thiserror::Error)]
@@ -87,8 +90,22 @@ pub struct RobotModel {
     /// Where every placed link sits: its chain frame (0 = base, k = after joint k) and its
     /// pose in that frame (m), by URDF link name.
     pub link_frames: std::collections::BTreeMap<String, (usize, Isometry3<f64>)>,
-    /// The parsed URDF, kept so the physics backend builds its multibody from the same data.
+    /// Joints off the base-to-TCP chain (grippers, other branches) and the values they are held
+    /// at (rad or m), mimic joints included, by URDF joint name.
+    pub held_joints: std::collections::BTreeMap<String, f64>,
+    /// The parsed URDF with every held joint turned fixed at its value, so the physics backend
+    /// builds its multibody from the same arm.
     pub urdf: urdf_rs::Robot,
+}
+
+/// How a robot description is read beyond its own text: its meshes and its held joints.
+#[derive(Debug, Clone, Default)]
+pub struct LoadOptions {
+    /// Where collision meshes are found and which shapes they become.
+    pub meshes: MeshOptions,
+    /// Values (rad for revolute, m for prismatic joints) of joints off the base-to-TCP chain;
+    /// a joint not named is held at 0, or at its nearer limit when 0 is outside its limits.
+    pub hold_joints: std::collections::BTreeMap<String, f64>,
 }
 
 /// A joint's unit axis and a point on it (m), base frame.
@@ -165,15 +182,32 @@ pub fn to_parry(p: &Isometry3<f64>) -> parry3d::math::Pose {
 impl RobotModel {
     /// Loads a URDF file; `tcp_link` names the tool-centre-point link.
     pub fn from_urdf_file(path: &Path, tcp_link: &str) -> Result<Self, RobotError> {
+        Self::load(path, tcp_link, &LoadOptions::default())
+    }
+
+    /// Loads a URDF file with its meshes (relative paths and `package://` URIs resolved from the
+    /// file's folder and `opt`) and its joints off the chain held as `opt` says.
+    pub fn load(path: &Path, tcp_link: &str, opt: &LoadOptions) -> Result<Self, RobotError> {
         let text = std::fs::read_to_string(path).map_err(|source| RobotError::Io {
             path: path.to_path_buf(),
             source,
         })?;
-        Self::from_urdf_str(&text, tcp_link, path)
+        Self::from_urdf_str_with(&text, tcp_link, path, opt)
     }
 
     /// Parses URDF text; `origin` is only used in error messages.
     pub fn from_urdf_str(text: &str, tcp_link: &str, origin: &Path) -> Result<Self, RobotError> {
+        Self::from_urdf_str_with(text, tcp_link, origin, &LoadOptions::default())
+    }
+
+    /// Parses URDF text as if read from `origin` (named in errors; meshes are found from its
+    /// folder), with `opt`'s meshes and held joints.
+    pub fn from_urdf_str_with(
+        text: &str,
+        tcp_link: &str,
+        origin: &Path,
+        opt: &LoadOptions,
+    ) -> Result<Self, RobotError> {
         let invalid = |what: String| RobotError::Invalid {
             path: origin.to_path_buf(),
             what,
@@ -209,7 +243,9 @@ impl RobotModel {
                 }
                 ref other => {
                     return Err(invalid(format!(
-                        "joint {:?}: type {other:?} is not supported on the chain (revolute, continuous, fixed)",
+                        "joint {:?}: type {other:?} is not supported on the base-to-TCP chain \
+                         (revolute, continuous, fixed; a prismatic joint may sit off the chain, \
+                         held)",
                         j.name
                     )))
                 }
@@ -222,7 +258,8 @@ impl RobotModel {
         if last != joints.len() {
             return Err(invalid("internal: TCP not after the last joint".into()));
         }
-        place_branches(&urdf, &mut place, &invalid)?;
+        let held = held_values(&urdf, &path, &opt.hold_joints, &invalid)?;
+        place_branches(&urdf, &mut place, &held);
         let mut shapes = Vec::new();
         for link in &urdf.links {
             let Some(&(frame, off)) = place.get(&link.name) else {
@@ -230,15 +267,19 @@ impl RobotModel {
             };
             for c in &link.collision {
                 let base = off * urdf_pose(&c.origin);
-                let (shape, local) = collider(&c.geometry, base, &link.name, &invalid)?;
-                shapes.push(LinkShape {
-                    link: link.name.clone(),
-                    frame,
-                    local,
-                    shape,
-                });
+                for (shape, local) in
+                    collider(&c.geometry, base, &link.name, origin, opt, &invalid)?
+                {
+                    shapes.push(LinkShape {
+                        link: link.name.clone(),
+                        frame,
+                        local,
+                        shape,
+                    });
+                }
             }
         }
+        let urdf = with_held_joints_fixed(urdf, &held);
         Ok(Self {
             name: urdf.name.clone(),
             joints,
@@ -246,6 +287,7 @@ impl RobotModel {
             shapes,
             tcp_link: tcp_link.to_string(),
             link_frames: place.into_iter().collect(),
+            held_joints: held,
             urdf,
         })
     }
@@ -525,12 +567,155 @@ fn chain_joint(
     })
 }
 
-/// Places the links off the base-to-TCP chain, which may hang on fixed joints only.
-fn place_branches(
+/// The motion of joint `j` at `value` (rad or m): a turn about, or a slide along, its axis.
+fn joint_motion(j: &urdf_rs::Joint, value: f64) -> Isometry3<f64> {
+    let axis = Unit::try_new(vec3(&j.axis.xyz), 1e-9).unwrap_or(Vector3::z_axis());
+    match j.joint_type {
+        urdf_rs::JointType::Prismatic => Isometry3::from_parts(
+            Translation3::from(axis.into_inner() * value),
+            UnitQuaternion::identity(),
+        ),
+        urdf_rs::JointType::Revolute | urdf_rs::JointType::Continuous => Isometry3::from_parts(
+            Translation3::identity(),
+            UnitQuaternion::from_axis_angle(&axis, value),
+        ),
+        _ => Isometry3::identity(),
+    }
+}
+
+/// The value of every movable joint off the base-to-TCP chain (`chain` holds the chain's joint
+/// indices): from `hold`, a mimic joint from its leader, any other at 0 or its nearer limit.
+/// Every name in `hold` must be such a joint, and its value within the joint's limits.
+fn held_values(
     urdf: &urdf_rs::Robot,
-    place: &mut Placement,
+    chain: &[usize],
+    hold: &BTreeMap<String, f64>,
     invalid: &dyn Fn(String) -> RobotError,
-) -> Result<(), RobotError> {
+) -> Result<BTreeMap<String, f64>, RobotError> {
+    use urdf_rs::JointType as T;
+    let off_chain: Vec<&urdf_rs::Joint> = (0..urdf.joints.len())
+        .filter(|i| !chain.contains(i))
+        .map(|i| &urdf.joints[i])
+        .filter(|j| j.joint_type != T::Fixed)
+        .collect();
+    if let Some(j) = off_chain
+        .iter()
+        .find(|j| !matches!(j.joint_type, T::Revolute | T::Continuous | T::Prismatic))
+    {
+        return Err(invalid(format!(
+            "joint {:?}: a {:?} joint off the base-to-TCP chain cannot be held (revolute, \
+             continuous or prismatic)",
+            j.name, j.joint_type
+        )));
+    }
+    let holdable: Vec<&str> = off_chain
+        .iter()
+        .filter(|j| j.mimic.is_none())
+        .map(|j| j.name.as_str())
+        .collect();
+    for (name, &v) in hold {
+        let Some(j) = urdf.joints.iter().find(|j| j.name == *name) else {
+            return Err(invalid(format!(
+                "robot.hold_joints: expected a joint off the base-to-TCP chain ({}), found \
+                 unknown joint {name:?}",
+                if holdable.is_empty() {
+                    "this arm has none".to_string()
+                } else {
+                    holdable.join(", ")
+                }
+            )));
+        };
+        if !off_chain.iter().any(|o| o.name == *name) {
+            return Err(invalid(format!(
+                "robot.hold_joints.{name}: expected a movable joint off the base-to-TCP chain; \
+                 {name:?} is {} (chain angles come from robot.home_deg)",
+                if j.joint_type == T::Fixed {
+                    "fixed"
+                } else {
+                    "on the chain"
+                }
+            )));
+        }
+        if let Some(m) = &j.mimic {
+            return Err(invalid(format!(
+                "robot.hold_joints.{name}: {name:?} mimics {:?}; hold that joint instead",
+                m.joint
+            )));
+        }
+        let unit = if j.joint_type == T::Prismatic {
+            "m"
+        } else {
+            "rad"
+        };
+        let limited = j.joint_type != T::Continuous;
+        if !v.is_finite() || (limited && !(j.limit.lower..=j.limit.upper).contains(&v)) {
+            return Err(invalid(format!(
+                "robot.hold_joints.{name}: expected a value within the joint's limits [{}, {}] \
+                 ({unit}), found {v}",
+                j.limit.lower, j.limit.upper
+            )));
+        }
+    }
+    let mut values = BTreeMap::new();
+    for j in &off_chain {
+        let v = held_value(urdf, j, chain, hold, 0, invalid)?;
+        values.insert(j.name.clone(), v);
+    }
+    Ok(values)
+}
+
+/// The held value of off-chain joint `j` (see [`held_values`]); `depth` guards mimic cycles.
+fn held_value(
+    urdf: &urdf_rs::Robot,
+    j: &urdf_rs::Joint,
+    chain: &[usize],
+    hold: &BTreeMap<String, f64>,
+    depth: usize,
+    invalid: &dyn Fn(String) -> RobotError,
+) -> Result<f64, RobotError> {
+    let Some(m) = &j.mimic else {
+        if let Some(&v) = hold.get(&j.name) {
+            return Ok(v);
+        }
+        return Ok(if j.joint_type == urdf_rs::JointType::Continuous {
+            0.0
+        } else {
+            0f64.clamp(
+                j.limit.lower.min(j.limit.upper),
+                j.limit.upper.max(j.limit.lower),
+            )
+        });
+    };
+    let leader = urdf
+        .joints
+        .iter()
+        .position(|l| l.name == m.joint)
+        .ok_or_else(|| {
+            invalid(format!(
+                "joint {:?}: mimics unknown joint {:?}",
+                j.name, m.joint
+            ))
+        })?;
+    if chain.contains(&leader) {
+        return Err(invalid(format!(
+            "joint {:?}: mimics {:?}, a joint of the base-to-TCP chain, which is not supported \
+             (a mimic joint off the chain must follow a held joint)",
+            j.name, m.joint
+        )));
+    }
+    if depth > urdf.joints.len() {
+        return Err(invalid(format!(
+            "joint {:?}: mimic joints form a cycle",
+            j.name
+        )));
+    }
+    let lead = held_value(urdf, &urdf.joints[leader], chain, hold, depth + 1, invalid)?;
+    Ok(m.multiplier.unwrap_or(1.0) * lead + m.offset.unwrap_or(0.0))
+}
+
+/// Places the links off the base-to-TCP chain: fixed joints as they are, movable ones at their
+/// `held` values.
+fn place_branches(urdf: &urdf_rs::Robot, place: &mut Placement, held: &BTreeMap<String, f64>) {
     let mut changed = true;
     while changed {
         changed = false;
@@ -539,29 +724,53 @@ fn place_branches(
                 continue;
             }
             if let Some(&(frame, off)) = place.get(&j.parent.link) {
-                if j.joint_type != urdf_rs::JointType::Fixed {
-                    return Err(invalid(format!(
-                        "joint {:?}: movable joint off the base-to-TCP chain is not supported",
-                        j.name
-                    )));
-                }
-                place.insert(j.child.link.clone(), (frame, off * urdf_pose(&j.origin)));
+                let motion = held
+                    .get(&j.name)
+                    .map_or(Isometry3::identity(), |&v| joint_motion(j, v));
+                place.insert(
+                    j.child.link.clone(),
+                    (frame, off * urdf_pose(&j.origin) * motion),
+                );
                 changed = true;
             }
         }
     }
-    Ok(())
 }
 
-/// The collision shape of a URDF `geometry` of `link` at `base`, and its pose in the link's
-/// chain frame (parry's cylinders stand along y, URDF's along z).
+/// `urdf` with every joint of `held` fixed at its value (its motion folded into its origin).
+fn with_held_joints_fixed(
+    mut urdf: urdf_rs::Robot,
+    held: &BTreeMap<String, f64>,
+) -> urdf_rs::Robot {
+    for j in &mut urdf.joints {
+        let Some(&v) = held.get(&j.name) else {
+            continue;
+        };
+        let pose = urdf_pose(&j.origin) * joint_motion(j, v);
+        let t = pose.translation.vector;
+        let (r, p, y) = pose.rotation.euler_angles();
+        j.origin = urdf_rs::Pose {
+            xyz: urdf_rs::Vec3([t.x, t.y, t.z]),
+            rpy: urdf_rs::Vec3([r, p, y]),
+        };
+        j.joint_type = urdf_rs::JointType::Fixed;
+        j.mimic = None;
+    }
+    urdf
+}
+
+/// The collision shapes of a URDF `geometry` of `link` at `base`, each with its pose in the
+/// link's chain frame (parry's cylinders stand along y, URDF's along z); a mesh is read from
+/// beside `urdf_file` as `opt` says, and may become several convex parts.
 fn collider(
     geometry: &urdf_rs::Geometry,
     base: Isometry3<f64>,
     link: &str,
+    urdf_file: &Path,
+    opt: &LoadOptions,
     invalid: &dyn Fn(String) -> RobotError,
-) -> Result<(SharedShape, Isometry3<f64>), RobotError> {
-    Ok(match geometry {
+) -> Result<Vec<(SharedShape, Isometry3<f64>)>, RobotError> {
+    Ok(vec![match geometry {
         urdf_rs::Geometry::Box { size } => {
             let h = vec3(size) / 2.0;
             check_positive(invalid, link, "box size", h.min())?;
@@ -590,13 +799,36 @@ fn collider(
             check_positive(invalid, link, "sphere", *radius)?;
             (SharedShape::ball(*radius as f32), base)
         }
-        urdf_rs::Geometry::Mesh { .. } => {
-            return Err(invalid(format!(
-                "link {:?}: mesh colliders are not supported; use box, cylinder, capsule or sphere",
-                link
-            )))
+        urdf_rs::Geometry::Mesh { filename, scale } => {
+            let scale = scale.as_ref().map_or([1.0; 3], |s| s.0);
+            return mesh_collider(filename, scale, base, link, urdf_file, opt, invalid);
         }
-    })
+    }])
+}
+
+/// The convex parts (or triangle mesh) of the collision mesh `filename` of `link`, scaled by
+/// `scale`, all at `base`.
+fn mesh_collider(
+    filename: &str,
+    scale: [f64; 3],
+    base: Isometry3<f64>,
+    link: &str,
+    urdf_file: &Path,
+    opt: &LoadOptions,
+    invalid: &dyn Fn(String) -> RobotError,
+) -> Result<Vec<(SharedShape, Isometry3<f64>)>, RobotError> {
+    if scale.iter().any(|c| !c.is_finite() || *c == 0.0) {
+        return Err(invalid(format!(
+            "link {link:?}: mesh {filename:?}: expected a non-zero finite scale, found {scale:?}"
+        )));
+    }
+    let shapes = mesh::resolve(filename, urdf_file, &opt.meshes)
+        .and_then(|file| {
+            let m = mesh::read(&file, scale)?;
+            mesh::colliders(&m, &file, &opt.meshes)
+        })
+        .map_err(|e| invalid(format!("link {link:?}: collision {e}")))?;
+    Ok(shapes.into_iter().map(|s| (s, base)).collect())
 }
 
 fn check_positive(

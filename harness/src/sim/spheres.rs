@@ -2,8 +2,9 @@
 //! from obstacles, and of how far the arm can move between two joint configurations.
 //!
 //! Every collider is enclosed by one bounding sphere and covered by a few smaller spheres (a
-//! capsule or cylinder by spheres along its axis, a box by a grid, a ball by itself), each
-//! sticking out of the shape by at most the model's overshoot. Spheres enclose the shape, so a
+//! capsule or cylinder by spheres along its axis, a box by a grid, a ball by itself, a hull or
+//! mesh by the cells of a grid it reaches), each sticking out of the shape by at most the
+//! model's overshoot (a hull's or mesh's by more where its grid is capped). Spheres enclose the shape, so a
 //! sphere's distance to an obstacle is never more than the shape's: a pose whose spheres keep a
 //! margin keeps it exactly. [`SphereModel::clearance`] decides "clear by the margin" with the
 //! bounding sphere against an obstacle part's bounding box first, the covering spheres next and
@@ -18,6 +19,10 @@ use super::robot::{to_parry, RobotModel};
 /// Slack (m) that absorbs parry's f32 rounding: a pair is cleared by a bound only when the
 /// bound exceeds the margin by this much.
 const SLACK_M: f64 = 1e-5;
+
+/// Most cells along one axis of a hull's or mesh's sphere grid: the grid is a filter in front
+/// of the exact distance, so a coarse one costs only exact queries, never a wrong answer.
+const GRID_CELLS_MAX: usize = 6;
 
 #[derive(Debug, Clone, Copy)]
 struct Sphere {
@@ -151,12 +156,42 @@ fn cover(shape: &SharedShape, overshoot: f64) -> Vec<Sphere> {
         }
         return out;
     }
-    let bs = shape.compute_local_bounding_sphere();
-    let c = bs.center();
-    vec![s(
-        Vector3::new(c.x, c.y, c.z).cast::<f64>(),
-        f64::from(bs.radius()),
-    )]
+    grid_cover(shape, overshoot)
+}
+
+/// Spheres over the cells of `shape`'s bounding box that the shape may reach (a hull, a mesh):
+/// cells about `overshoot` (m) across, at most [`GRID_CELLS_MAX`] per axis.
+fn grid_cover(shape: &SharedShape, overshoot: f64) -> Vec<Sphere> {
+    let bb = shape.compute_local_aabb();
+    let lo = Vector3::new(bb.mins.x, bb.mins.y, bb.mins.z).cast::<f64>();
+    let h = (Vector3::new(bb.maxs.x, bb.maxs.y, bb.maxs.z).cast::<f64>() - lo) / 2.0;
+    let a = overshoot / (3f64.sqrt() - 1.0);
+    let n = h.map(|hi| ((hi / a).ceil() as usize).clamp(1, GRID_CELLS_MAX));
+    let cell = Vector3::new(h.x / n.x as f64, h.y / n.y as f64, h.z / n.z as f64);
+    let r = cell.norm();
+    let mut out = Vec::new();
+    for i in 0..n.x {
+        for j in 0..n.y {
+            for k in 0..n.z {
+                let c = lo
+                    + Vector3::new(
+                        cell.x * (2 * i + 1) as f64,
+                        cell.y * (2 * j + 1) as f64,
+                        cell.z * (2 * k + 1) as f64,
+                    );
+                let p = parry3d::math::Vector::new(c.x as f32, c.y as f32, c.z as f32);
+                // A cell the shape does not reach needs no sphere: every point of the shape
+                // lies in a kept cell, and a cell's sphere encloses the cell.
+                if f64::from(shape.distance_to_local_point(p, true)) <= r {
+                    out.push(Sphere {
+                        centre: c,
+                        radius: r,
+                    });
+                }
+            }
+        }
+    }
+    out
 }
 
 impl SphereModel {

@@ -137,19 +137,32 @@ pub fn run(cmd: &BenchCmd) -> Result<serde_json::Value, BenchError> {
                 ModeArg::Physics => vec![SimMode::Physics],
                 ModeArg::All => vec![SimMode::Kinematic, SimMode::Physics],
             };
-            let (mut results, mut ratios) = (Vec::new(), Vec::new());
+            let (mut results, mut ratios, mut arms) = (Vec::new(), Vec::new(), Vec::new());
             for m in modes {
                 let (gt, sh, cmp) = bench_env_sources(&base, m, *steps, (*repeats).max(1), 7)?;
                 results.push(gt);
                 results.push(sh);
                 ratios.push(cmp);
+                if scenario.is_some() {
+                    arms.push(bench_env_against_paper_arm(
+                        &base,
+                        m,
+                        *steps,
+                        (*repeats).max(1),
+                        7,
+                    )?);
+                }
             }
-            serde_json::json!({
+            let mut out = serde_json::json!({
                 "bench": "env",
                 "threads": 1,
                 "results": results,
                 "sensor_head_vs_ground_truth": ratios,
-            })
+            });
+            if scenario.is_some() {
+                out["scenario_arm_vs_paper_arm"] = serde_json::json!(arms);
+            }
+            out
         }
         BenchCmd::Learner {
             rounds,
@@ -308,6 +321,64 @@ pub struct SourceComparison {
     pub sensor_head_step_time_ratio: f64,
     /// The per-repeat ratios.
     pub repeats_ratio: Vec<f64>,
+}
+
+/// A scenario's arm against the paper's RV-12SDL in one simulation mode, ground-truth `d_obs`,
+/// repeats interleaved (ABAB…).
+#[derive(Debug, Clone, Serialize)]
+pub struct ArmComparison {
+    /// `kinematic` or `physics`.
+    pub mode: String,
+    /// The scenario's robot (URDF name).
+    pub robot: String,
+    /// Median environment steps per second of the scenario's environment.
+    pub scenario_steps_per_s: f64,
+    /// Median environment steps per second of the same environment with the RV-12SDL.
+    pub paper_arm_steps_per_s: f64,
+    /// Median over the repeats of (scenario steps/s) / (paper arm steps/s).
+    pub steps_per_s_ratio: f64,
+    /// The per-repeat ratios.
+    pub repeats_ratio: Vec<f64>,
+}
+
+/// Runs [`bench_env`] on `base` and on `base` with the RV-12SDL in place of its arm (the
+/// paper's robot section, workspace and obstacle region), interleaved, ground-truth `d_obs` in
+/// both: how fast the scenario's arm simulates against the RV-12SDL.
+pub fn bench_env_against_paper_arm(
+    base: &EnvConfig,
+    mode: SimMode,
+    steps: u64,
+    repeats: usize,
+    seed: u64,
+) -> Result<ArmComparison, BenchError> {
+    let mut cfg = base.clone();
+    cfg.observation.d_obs_source = DObsSource::GroundTruth;
+    // The RV-12SDL in the scenario's own environment (observation, episode rules, control),
+    // with the paper's robot section and the regions its reach needs: only the arm differs.
+    let mut paper = cfg.clone();
+    let p = EnvConfig::paper();
+    paper.robot = p.robot;
+    paper.episode.workspace = p.episode.workspace;
+    paper.episode.obstacle_region = p.episode.obstacle_region;
+    paper.episode.obstacle_shape = p.episode.obstacle_shape;
+    let (mut ours, mut theirs, mut ratios) = (Vec::new(), Vec::new(), Vec::new());
+    for r in 0..repeats.max(1) {
+        let a = bench_env(&cfg, mode, steps, 1, seed + r as u64)?.env_steps_per_s;
+        let b = bench_env(&paper, mode, steps, 1, seed + r as u64)?.env_steps_per_s;
+        ours.push(a);
+        theirs.push(b);
+        ratios.push(a / b);
+    }
+    let robot = crate::config::load_robot(&cfg.robot)?.name;
+    let repeats_ratio = ratios.clone();
+    Ok(ArmComparison {
+        mode: format!("{mode:?}").to_lowercase(),
+        robot,
+        scenario_steps_per_s: median(&mut ours),
+        paper_arm_steps_per_s: median(&mut theirs),
+        steps_per_s_ratio: median(&mut ratios),
+        repeats_ratio,
+    })
 }
 
 /// Runs [`bench_env`] for both `d_obs` sources, interleaved, and returns both (ground truth

@@ -193,7 +193,6 @@ fn load_in(dir: &Path, urdf: &str, opt: &LoadOptions) -> Result<RobotModel, Stri
 
 /// Distance (m) from world point `p` to `m`'s colliders at q = 0.
 fn distance(m: &RobotModel, p: [f32; 3]) -> f64 {
-    use parry3d::query::PointQuery;
     let mut frames = Vec::new();
     m.frames(&[0.0, 0.0], &mut frames);
     m.shapes

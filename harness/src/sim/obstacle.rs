@@ -10,6 +10,9 @@ use serde::{Deserialize, Serialize};
 use super::check::FieldError;
 use super::robot::{to_parry, LinkShape};
 
+/// Slack (m) for parry's f32 rounding in a lower bound that lets a collider be skipped.
+const BOUND_SLACK_M: f64 = 1e-5;
+
 /// The geometry of one obstacle. Vertical extents are along base z.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
@@ -456,7 +459,17 @@ impl Scene {
     ) -> Option<(f64, usize, usize)> {
         let mut best: Option<(f64, usize, usize)> = None;
         for (k, (opose, oshape)) in parts.iter().enumerate() {
+            use parry3d::query::PointQuery;
+            let bb = oshape.compute_aabb(opose);
             for (i, (ls, lpose)) in links.iter().zip(link_poses).enumerate() {
+                // A collider whose enclosing sphere is no nearer than the best pair so far
+                // cannot be strictly nearer: skipping it leaves the answer as it was.
+                let (c, r) = ls.bound;
+                let centre = lpose.transform_point(parry3d::math::Vector::new(c[0], c[1], c[2]));
+                let lower = f64::from(bb.distance_to_local_point(centre, true)) - f64::from(r);
+                if best.is_some_and(|b| lower - BOUND_SLACK_M >= b.0) {
+                    continue;
+                }
                 let d = parry3d::query::distance(lpose, &*ls.shape, opose, &**oshape)
                     .map(|d| d.distance as f64)
                     .unwrap_or(f64::INFINITY);

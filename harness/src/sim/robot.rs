@@ -63,6 +63,9 @@ pub struct LinkShape {
     pub local: Isometry3<f64>,
     /// The parry shape (f32, metres).
     pub shape: SharedShape,
+    /// A sphere enclosing the shape, in the shape's own frame: centre and radius (m), the cheap
+    /// lower bound that lets a distance query skip a collider far from an obstacle.
+    pub bound: ([f32; 3], f32),
 }
 
 impl std::fmt::Debug for LinkShape {
@@ -260,25 +263,7 @@ impl RobotModel {
         }
         let held = held_values(&urdf, &path, &opt.hold_joints, &invalid)?;
         place_branches(&urdf, &mut place, &held);
-        let mut shapes = Vec::new();
-        for link in &urdf.links {
-            let Some(&(frame, off)) = place.get(&link.name) else {
-                continue;
-            };
-            for c in &link.collision {
-                let base = off * urdf_pose(&c.origin);
-                for (shape, local) in
-                    collider(&c.geometry, base, &link.name, origin, opt, &invalid)?
-                {
-                    shapes.push(LinkShape {
-                        link: link.name.clone(),
-                        frame,
-                        local,
-                        shape,
-                    });
-                }
-            }
-        }
+        let shapes = link_shapes(&urdf, &place, origin, opt, &invalid)?;
         let urdf = with_held_joints_fixed(urdf, &held);
         Ok(Self {
             name: urdf.name.clone(),
@@ -565,6 +550,38 @@ fn chain_joint(
         max_velocity: vmax,
         effort: j.limit.effort,
     })
+}
+
+/// The collision shapes of every placed link of `urdf` (`origin` is the URDF's file, from
+/// whose folder its meshes are found).
+fn link_shapes(
+    urdf: &urdf_rs::Robot,
+    place: &Placement,
+    origin: &Path,
+    opt: &LoadOptions,
+    invalid: &dyn Fn(String) -> RobotError,
+) -> Result<Vec<LinkShape>, RobotError> {
+    let mut shapes = Vec::new();
+    for link in &urdf.links {
+        let Some(&(frame, off)) = place.get(&link.name) else {
+            continue;
+        };
+        for c in &link.collision {
+            let base = off * urdf_pose(&c.origin);
+            for (shape, local) in collider(&c.geometry, base, &link.name, origin, opt, invalid)? {
+                let bs = shape.compute_local_bounding_sphere();
+                let c = bs.center();
+                shapes.push(LinkShape {
+                    link: link.name.clone(),
+                    frame,
+                    local,
+                    bound: ([c.x, c.y, c.z], bs.radius()),
+                    shape,
+                });
+            }
+        }
+    }
+    Ok(shapes)
 }
 
 /// The motion of joint `j` at `value` (rad or m): a turn about, or a slide along, its axis.

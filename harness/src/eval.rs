@@ -49,6 +49,8 @@ pub struct EpisodeResult {
     pub appeared_steps: Vec<u32>,
     /// Obstacles of the episode that never appeared (a run-time gate held them back).
     pub never_appeared: u32,
+    /// The first two links of the arm found touching each other (URDF names), if any did.
+    pub self_collision: Option<[String; 2]>,
 }
 
 /// Runs `ctrl` on every episode; per-step rows are appended to `steps` when given.
@@ -137,7 +139,8 @@ pub fn evaluate_observed<B: Backend>(
                 break;
             }
         }
-        out.push(tally.result(id, ep, env.record().tcp_m, t0.elapsed().as_secs_f64()));
+        let wall_s = t0.elapsed().as_secs_f64();
+        out.push(tally.result(id, ep, &env.model().shapes, env.record().tcp_m, wall_s));
         finished(out.len());
     }
     Ok(out)
@@ -146,6 +149,8 @@ pub fn evaluate_observed<B: Backend>(
 /// What an episode's steps add up to while it runs.
 struct Tally {
     contact: bool,
+    /// The first self-touching collider pair (indices into the model's shapes).
+    self_contact: Option<[usize; 2]>,
     /// Smallest true distance to an obstacle (m).
     min_d: f64,
     /// Smallest clearance of the arm's links (m).
@@ -171,6 +176,7 @@ impl Tally {
     fn new(r: &StepRecord) -> Self {
         Tally {
             contact: false,
+            self_contact: None,
             min_d: f64::INFINITY,
             min_l: f64::INFINITY,
             path: 0.0,
@@ -190,6 +196,7 @@ impl Tally {
     fn step(&mut self, r: &StepRecord, ep: &EpisodeSpec) -> [f64; 3] {
         self.steps += 1;
         self.contact |= r.meas.contact;
+        self.self_contact = self.self_contact.or(r.self_contact);
         self.min_d = self.min_d.min(r.d_obs_truth_m);
         self.min_l = self.min_l.min(r.meas.clearance_m);
         self.path += (0..3)
@@ -219,8 +226,16 @@ impl Tally {
         before
     }
 
-    /// The result of episode `id` (`ep`), ended with the TCP at `p` (m) after `wall_s` s.
-    fn result(self, id: usize, ep: &EpisodeSpec, p: [f64; 3], wall_s: f64) -> EpisodeResult {
+    /// The result of episode `id` (`ep`) of an arm with `shapes`, ended with the TCP at `p` (m)
+    /// after `wall_s` s.
+    fn result(
+        self,
+        id: usize,
+        ep: &EpisodeSpec,
+        shapes: &[crate::sim::robot::LinkShape],
+        p: [f64; 3],
+        wall_s: f64,
+    ) -> EpisodeResult {
         let off = [0, 1, 2].map(|i| p[i] - ep.goal_m[i]);
         EpisodeResult {
             id,
@@ -240,6 +255,9 @@ impl Tally {
             steps_to_goal: self.steps_to_goal,
             never_appeared: ep.obstacles.len().saturating_sub(self.appeared_steps.len()) as u32,
             appeared_steps: self.appeared_steps,
+            self_collision: self
+                .self_contact
+                .map(|[i, j]| [shapes[i].link.clone(), shapes[j].link.clone()]),
         }
     }
 }
@@ -275,6 +293,7 @@ fn step_row(
             })
             .collect(),
         contact: r.meas.contact,
+        self_contact: r.self_contact.is_some(),
         clearance_m: r.meas.clearance_m,
         reward,
         acting,

@@ -34,7 +34,7 @@ pub fn load_robot(cfg: &RobotConfig) -> Result<RobotModel, BuildError> {
         },
         hold_joints: cfg.hold_joints.clone(),
     };
-    let model = match &cfg.urdf {
+    let mut model = match &cfg.urdf {
         Some(path) => RobotModel::load(path, &cfg.tcp_link, &opt)?,
         None => {
             let text = builtin_robot(&cfg.model).ok_or_else(|| {
@@ -64,6 +64,8 @@ pub fn load_robot(cfg: &RobotConfig) -> Result<RobotModel, BuildError> {
         )
         .into());
     }
+    let home: Vec<f64> = cfg.home_deg.iter().map(|d| d.to_radians()).collect();
+    model.set_self_collision_pairs(&home);
     Ok(model)
 }
 

@@ -56,6 +56,9 @@ pub struct StepRecord {
     pub speed_limited: bool,
     /// Joint angles (rad).
     pub q: Vec<f64>,
+    /// The first pair of the arm's colliders (indices into the model's `shapes`) that touch
+    /// each other at `q`, among the pairs the model checks (`RobotModel::self_pairs`).
+    pub self_contact: Option<[usize; 2]>,
 }
 
 struct Running {
@@ -155,6 +158,7 @@ impl<B: Backend> ReachAvoidEnv<B> {
             },
             ik_err_m: 0.0,
             speed_limited: false,
+            self_contact: None,
             q: home.clone(),
             d_obs_truth_m: cfg.absent_distance_m,
             obstacle_approach_mps: 0.0,
@@ -337,8 +341,19 @@ impl<B: Backend> ReachAvoidEnv<B> {
             head: st.head.unwrap_or_default(),
             ik_err_m: st.ik_err_m,
             speed_limited: st.speed_limited,
+            self_contact: self.self_contact(&st.q),
             q: st.q,
         })
+    }
+
+    /// The first checked collider pair touching at `q` (rad); `None` for a model with none.
+    fn self_contact(&self, q: &[f64]) -> Option<[usize; 2]> {
+        if self.model.self_pairs.is_empty() {
+            return None;
+        }
+        let (mut frames, mut poses) = (Vec::new(), Vec::new());
+        crate::sim::pose_links(&self.model, q, &mut frames, &mut poses);
+        self.model.self_contact(&poses)
     }
 
     /// `m` as the sensor head sees it at step `t`: d_obs and the obstacle vector from its

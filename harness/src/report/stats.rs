@@ -34,11 +34,20 @@ struct Ep {
     /// e < 10 mm (contact or not).
     reached: bool,
     collision: bool,
+    /// Two of the arm's links touched; false in result files without the column.
+    self_collision: bool,
     clearance: f64,
     /// An obstacle of the episode never appeared; `None` in result files without the column.
     hidden: Option<bool>,
     /// Wall time per control step (µs).
     step_us: f64,
+}
+
+impl Ep {
+    /// Success: e < 10 mm, no contact with an obstacle and none of the arm with itself.
+    fn is_success(&self) -> bool {
+        self.reached && !self.collision && !self.self_collision
+    }
 }
 
 /// Reads every `episodes.parquet` below `run_dir` into one table.
@@ -115,6 +124,7 @@ fn read_groups(run_dir: &Path) -> Result<BTreeMap<GroupKey, Vec<Ep>>, ReportErro
             Err(_) => b("success")?,
         };
         let (obstacle, collision) = (b("obstacle")?, b("collision")?);
+        let self_collision = b("self_collision").ok();
         let eps = (0..part.height())
             .map(|i| Ep {
                 seed: seeds[i],
@@ -127,6 +137,7 @@ fn read_groups(run_dir: &Path) -> Result<BTreeMap<GroupKey, Vec<Ep>>, ReportErro
                 ax: [ex[i] * 1e3, ey[i] * 1e3, ez[i] * 1e3],
                 reached: reached[i],
                 collision: collision[i],
+                self_collision: self_collision.as_ref().is_some_and(|c| c[i]),
                 clearance: clear[i] * 1e3,
                 hidden: never.as_ref().map(|n| n[i] > 0),
                 step_us: wall[i] * 1e6 / f64::from(steps[i].max(1)),
@@ -167,9 +178,7 @@ fn across_seeds(eps: &[Ep]) -> Option<AcrossSeeds> {
         e_max: stat(&|g| g.iter().map(|x| x.e).fold(0.0, f64::max)),
         collisions: stat(&|g| g.iter().filter(|x| x.collision).count() as f64),
         d_tr: stat(&|g| mean(g, |x| x.d_tr)),
-        success: stat(&|g| {
-            g.iter().filter(|x| x.reached && !x.collision).count() as f64 / g.len() as f64
-        }),
+        success: stat(&|g| g.iter().filter(|x| x.is_success()).count() as f64 / g.len() as f64),
     })
 }
 
@@ -233,7 +242,7 @@ fn group_stats(key: GroupKey, eps: &[Ep]) -> GroupStats {
         collision_rate: collisions as f64 / n,
         collision_ci95_lo: collision_ci.0,
         collision_ci95_hi: collision_ci.1,
-        success_rate: Some(share(&|x| x.reached && !x.collision)),
+        success_rate: Some(share(&Ep::is_success)),
         stuck_rate: Some(share(&|x| x.e > crate::results::STUCK_M * 1000.0)),
         e_mean_clear_mm: (!clear_e.is_empty())
             .then(|| clear_e.iter().sum::<f64>() / clear_e.len() as f64),

@@ -309,3 +309,31 @@ mod tests {
         );
     }
 }
+
+/// `robot.json` of an eval job: the arm as the job loaded it — its joints, the joints held off
+/// the chain, and which link pairs the self-collision check covers and which it leaves out.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RobotRecord {
+    /// Robot name (the URDF's).
+    pub robot: String,
+    /// The chain's joints, base to tip (URDF names).
+    pub joints: Vec<String>,
+    /// Joints off the chain and the values they are held at (rad or m), mimic joints included.
+    pub held_joints: BTreeMap<String, f64>,
+    /// Collision shapes of the arm (a mesh's convex parts count one each).
+    pub colliders: usize,
+    /// Link pairs checked for self-collision.
+    pub self_collision_checked: Vec<[String; 2]>,
+    /// Link pairs left out of the check, and why (`adjacent`: rigidly joined or one joint
+    /// apart; `touching_at_home`: touching in the home pose).
+    pub self_collision_unchecked: Vec<UncheckedPair>,
+}
+
+/// A link pair the self-collision check leaves out.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct UncheckedPair {
+    /// The two URDF link names.
+    pub links: [String; 2],
+    /// `adjacent` or `touching_at_home`.
+    pub reason: String,
+}

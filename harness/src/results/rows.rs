@@ -130,10 +130,15 @@ pub struct EpisodeRow {
     pub ez_m: f64,
     /// e < [`super::SUCCESS_M`], contact or not.
     pub reached: bool,
-    /// Success: reached and no link–obstacle contact during the episode.
+    /// Success: reached, no link–obstacle contact and no self-collision during the episode.
     pub success: bool,
     /// Any link–obstacle contact during the episode.
     pub collision: bool,
+    /// Any contact of two of the arm's links with each other during the episode (pairs
+    /// adjacent or touching at home are not checked).
+    pub self_collision: bool,
+    /// The first two links found touching each other, `link_a|link_b`; empty when none did.
+    pub self_collision_links: String,
     /// Smallest link–obstacle distance (m).
     pub min_clearance_m: f64,
     /// Smallest ground-truth TCP–obstacle distance `d_obs` (m).
@@ -212,6 +217,8 @@ pub struct StepRow {
     pub head: Vec<HeadReading>,
     /// Any link contact after the step.
     pub contact: bool,
+    /// Two of the arm's links touch each other after the step.
+    pub self_contact: bool,
     /// Smallest link–obstacle distance (m).
     pub clearance_m: f64,
     /// Reward of the step.
@@ -373,9 +380,17 @@ pub(crate) fn test_row(controller: &str, e_m: f64) -> EpisodeRow {
     }
     v.insert("controller".into(), serde_json::json!(controller));
     v.insert("variant".into(), serde_json::json!("with_obstacle"));
-    for name in ["obstacle", "reached", "success", "collision", "diverged"] {
+    for name in [
+        "obstacle",
+        "reached",
+        "success",
+        "collision",
+        "self_collision",
+        "diverged",
+    ] {
         v.insert(name.into(), serde_json::json!(false));
     }
+    v.insert("self_collision_links".into(), serde_json::json!(""));
     v.insert("e_m".into(), serde_json::json!(e_m));
     serde_json::from_value(serde_json::Value::Object(v)).expect("every column is set")
 }

@@ -206,7 +206,34 @@ impl Pass<'_> {
     }
 }
 
-/// Writes an eval job's episode rows, the obstacles' outlines and (`eval.record_steps`) its
+/// What `robot.json` says of `model`.
+fn robot_record(model: &crate::sim::robot::RobotModel) -> crate::results::record::RobotRecord {
+    let mut checked: Vec<[String; 2]> = Vec::new();
+    for &[i, j] in &model.self_pairs {
+        let links = [model.shapes[i].link.clone(), model.shapes[j].link.clone()];
+        if !checked.contains(&links) {
+            checked.push(links);
+        }
+    }
+    crate::results::record::RobotRecord {
+        robot: model.name.clone(),
+        joints: model.joints.iter().map(|j| j.name.clone()).collect(),
+        held_joints: model.held_joints.clone(),
+        colliders: model.shapes.len(),
+        self_collision_checked: checked,
+        self_collision_unchecked: model
+            .self_excluded
+            .iter()
+            .map(|e| crate::results::record::UncheckedPair {
+                links: e.links.clone(),
+                reason: e.reason.clone(),
+            })
+            .collect(),
+    }
+}
+
+/// Writes an eval job's episode rows, the obstacles' outlines, the arm's record and
+/// (`eval.record_steps`) its
 /// step rows and the scene a replay draws into the job's folder.
 fn write_results(
     job: &Job,
@@ -222,8 +249,9 @@ fn write_results(
         sc.env.episode.max_steps,
     );
     write_json(&job.dir.join("obstacles.json"), &outlines)?;
+    let model = load_robot(&sc.env.robot).map_err(|e| ResultsError::format(&job.dir, e))?;
+    write_json(&job.dir.join("robot.json"), &robot_record(&model))?;
     if sc.eval.record_steps {
-        let model = load_robot(&sc.env.robot).map_err(|e| ResultsError::format(&job.dir, e))?;
         let scene = super::scene::scene_file(
             &model,
             Some(&sc.env.sensor_head),
@@ -280,8 +308,13 @@ fn episode_row(
         ey_m: r.final_offset_m[1].abs(),
         ez_m: r.final_offset_m[2].abs(),
         reached: r.final_error_m < SUCCESS_M,
-        success: r.final_error_m < SUCCESS_M && !r.contact,
+        success: r.final_error_m < SUCCESS_M && !r.contact && r.self_collision.is_none(),
         collision: r.contact,
+        self_collision: r.self_collision.is_some(),
+        self_collision_links: r
+            .self_collision
+            .as_ref()
+            .map_or(String::new(), |l| l.join("|")),
         min_clearance_m: r.min_clearance_m,
         min_d_obs_m: r.min_d_obs_m,
         path_length_m: r.path_length_m,

@@ -1024,6 +1024,16 @@ impl Scenario {
         self.env
             .validate()
             .map_err(|e| ScenarioError::from_config(file, "env.", e))?;
+        // The robot file and its meshes, before any work: a missing mesh is found here, not
+        // in the middle of a sweep.
+        if let Err(e) = crate::config::load_robot(&self.env.robot) {
+            return Err(ScenarioError::new(
+                file,
+                "env.robot",
+                "a robot description the harness can load",
+                e,
+            ));
+        }
         self.backend
             .validate()
             .map_err(|e| ScenarioError::from_config(file, "", e))?;

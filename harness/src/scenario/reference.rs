@@ -62,10 +62,20 @@ impl ReferenceModel {
     /// Joint angles (rad) that put the TCP at `p` (m) with the fixed tool orientation, solved
     /// from home; `None` when IK does not converge.
     pub fn pose_at(&self, p: [f64; 3]) -> Option<Vec<f64>> {
+        self.solve_at(p).ok()
+    }
+
+    /// [`Self::pose_at`], or the IK's remaining position (m) and orientation (rad) error where
+    /// it does not converge.
+    pub fn solve_at(&self, p: [f64; 3]) -> Result<Vec<f64>, (f64, f64)> {
         let home = self.env.home().to_vec();
         let tool = self.env.tool_rotation();
         let sol = (self.env.model()).ik_at(p, &tool, &home, &home, &self.cfg.robot.ik);
-        sol.converged.then_some(sol.q)
+        if sol.converged {
+            Ok(sol.q)
+        } else {
+            Err((sol.pos_err_m, sol.rot_err_rad))
+        }
     }
 
     /// Runs the straight line from the episode's start to its goal without obstacles.

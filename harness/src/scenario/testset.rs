@@ -166,9 +166,6 @@ fn check_geometry(
 ) -> Result<(), ScenarioError> {
     use super::reference::ReferenceModel;
     use nalgebra::Vector3;
-    if rows.iter().all(|(_, e)| e.obstacles.is_empty()) {
-        return Ok(());
-    }
     let reference = ReferenceModel::new(env).map_err(|e| {
         ScenarioError::new(
             path,
@@ -180,6 +177,24 @@ fn check_geometry(
     let at = |row: Row, field: &str, expected: &str, found: String| {
         geometry_error(path, row, field, expected, found)
     };
+    // Every start and goal must be a pose of the arm with the scenario's tool orientation: an
+    // unreachable one would score the arm's reach, not the controller.
+    for (row, e) in rows {
+        for (name, p) in [("start", e.start_m), ("goal", e.goal_m)] {
+            if let Err((pos, rot)) = reference.solve_at(p) {
+                return Err(at(
+                    *row,
+                    &format!("{name}_x/y/z"),
+                    "a point the arm reaches with the fixed tool orientation",
+                    format!(
+                        "{p:?}: inverse kinematics stops {:.1} mm and {:.2}° short",
+                        pos * 1e3,
+                        rot.to_degrees()
+                    ),
+                ));
+            }
+        }
+    }
     let end = env.episode.max_steps;
     for (row, e) in rows.iter().filter(|(_, e)| !e.obstacles.is_empty()) {
         let scene =

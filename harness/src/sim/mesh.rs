@@ -64,23 +64,41 @@ pub fn resolve(uri: &str, urdf: &Path, opt: &MeshOptions) -> Result<PathBuf, Str
         if let Some(ros) = std::env::var_os("ROS_PACKAGE_PATH") {
             folders.extend(std::env::split_paths(&ros));
         }
-        let mut tried = Vec::new();
+        let (mut tried, mut packages) = (Vec::<PathBuf>::new(), Vec::<PathBuf>::new());
         for f in &folders {
-            let mut candidates = vec![f.join(pkg).join(rel)];
+            let mut roots = vec![f.join(pkg)];
             if f.file_name().is_some_and(|n| n == pkg) {
-                candidates.push(f.join(rel));
+                roots.push(f.clone());
             }
-            for c in candidates {
+            for root in roots {
+                let c = root.join(rel);
                 if c.is_file() {
                     return Ok(c);
                 }
-                tried.push(c.display().to_string());
+                if root.is_dir() && !packages.contains(&root) {
+                    packages.push(root);
+                }
+                if !tried.contains(&c) {
+                    tried.push(c);
+                }
             }
+        }
+        let list = |v: &[PathBuf]| {
+            v.iter()
+                .map(|p| p.display().to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        if !packages.is_empty() {
+            return Err(format!(
+                "mesh {uri:?}: no file {rel:?} in package {pkg:?} (found at {})",
+                list(&packages)
+            ));
         }
         return Err(format!(
             "mesh {uri:?}: package {pkg:?} not found (looked for {}; set robot.package_paths \
              or ROS_PACKAGE_PATH)",
-            tried.join(", ")
+            list(&tried)
         ));
     }
     let path = Path::new(uri.strip_prefix("file://").unwrap_or(uri));

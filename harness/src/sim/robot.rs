@@ -96,9 +96,23 @@ pub struct RobotModel {
     /// Joints off the base-to-TCP chain (grippers, other branches) and the values they are held
     /// at (rad or m), mimic joints included, by URDF joint name.
     pub held_joints: std::collections::BTreeMap<String, f64>,
+    /// Collider pairs (indices into `shapes`) checked for self-collision; empty until
+    /// [`Self::set_self_collision_pairs`] chose them.
+    pub self_pairs: Vec<[usize; 2]>,
+    /// Link pairs left out of the self-collision check, and why.
+    pub self_excluded: Vec<ExcludedPair>,
     /// The parsed URDF with every held joint turned fixed at its value, so the physics backend
     /// builds its multibody from the same arm.
     pub urdf: urdf_rs::Robot,
+}
+
+/// A pair of links the self-collision check leaves out.
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct ExcludedPair {
+    /// The two URDF link names.
+    pub links: [String; 2],
+    /// `adjacent` (rigidly joined, or one joint apart) or `touching_at_home`.
+    pub reason: String,
 }
 
 /// How a robot description is read beyond its own text: its meshes and its held joints.
@@ -273,7 +287,80 @@ impl RobotModel {
             tcp_link: tcp_link.to_string(),
             link_frames: place.into_iter().collect(),
             held_joints: held,
+            self_pairs: Vec::new(),
+            self_excluded: Vec::new(),
             urdf,
+        })
+    }
+
+    /// Chooses the collider pairs checked for self-collision: every pair of colliders on
+    /// different links but those rigidly joined or one joint apart (they touch by construction)
+    /// and those already touching at `home` (rad), which the arm could never leave; the pairs
+    /// left out are listed, per link pair, in `self_excluded`.
+    pub fn set_self_collision_pairs(&mut self, home: &[f64]) {
+        let mut frames = Vec::new();
+        self.frames(home, &mut frames);
+        let poses: Vec<parry3d::math::Pose> = self
+            .shapes
+            .iter()
+            .map(|s| to_parry(&(frames[s.frame] * s.local)))
+            .collect();
+        let (mut pairs, mut excluded) = (Vec::new(), Vec::<ExcludedPair>::new());
+        for i in 0..self.shapes.len() {
+            for j in i + 1..self.shapes.len() {
+                let (a, b) = (&self.shapes[i], &self.shapes[j]);
+                if a.link == b.link {
+                    continue;
+                }
+                let reason = if a.frame.abs_diff(b.frame) <= 1 {
+                    Some("adjacent")
+                } else if parry3d::query::intersection_test(
+                    &poses[i], &*a.shape, &poses[j], &*b.shape,
+                )
+                .map_or(true, |t| t.intersecting)
+                {
+                    Some("touching_at_home")
+                } else {
+                    None
+                };
+                match reason {
+                    None => pairs.push([i, j]),
+                    Some(r) => {
+                        let links = [a.link.clone(), b.link.clone()];
+                        if !excluded.iter().any(|e| e.links == links) {
+                            excluded.push(ExcludedPair {
+                                links,
+                                reason: r.into(),
+                            });
+                        }
+                    }
+                }
+            }
+        }
+        // A link pair is checked only if none of its collider pairs had to be left out.
+        pairs.retain(|[i, j]| {
+            let links = [self.shapes[*i].link.clone(), self.shapes[*j].link.clone()];
+            !excluded.iter().any(|e| e.links == links)
+        });
+        self.self_pairs = pairs;
+        self.self_excluded = excluded;
+    }
+
+    /// The first checked collider pair (indices into `shapes`) that touches with the
+    /// colliders at world poses `poses` (same order as `shapes`), if any.
+    pub fn self_contact(&self, poses: &[parry3d::math::Pose]) -> Option<[usize; 2]> {
+        self.self_pairs.iter().copied().find(|&[i, j]| {
+            let (a, b) = (&self.shapes[i], &self.shapes[j]);
+            let (ca, cb) = (
+                poses[i].transform_point(parry3d::math::Vector::from(a.bound.0)),
+                poses[j].transform_point(parry3d::math::Vector::from(b.bound.0)),
+            );
+            // Enclosing spheres apart: the shapes are apart.
+            if ca.distance(cb) > a.bound.1 + b.bound.1 {
+                return false;
+            }
+            parry3d::query::intersection_test(&poses[i], &*a.shape, &poses[j], &*b.shape)
+                .is_ok_and(|t| t.intersecting)
         })
     }
 

@@ -190,7 +190,10 @@ fn the_shipped_scenarios_validate() {
     );
     let s = String::from_utf8(out.stdout).unwrap();
     assert!(
-        s.contains("quickstart.toml (1 cells × 2 seeds, 1 agents, 50 test episodes)"),
+        s.contains(
+            "quickstart.toml (1 cells × 2 seeds, 1 agents, 50 test episodes; the arm reaches \
+             100 % of env.episode.workspace, 125 of 125 grid points)"
+        ),
         "{s}"
     );
 }

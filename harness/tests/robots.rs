@@ -397,3 +397,190 @@ fn bad_robot_files_are_refused_naming_the_file_the_link_or_the_joint() {
     write_stl_binary(&dir.join("cube.stl"), &v, &t);
     load_in(&dir, &visual, &none).expect("a missing visual mesh is not an error");
 }
+
+/// arm7 as a scenario loads it (home pose from `ARM7_HOME_DEG`, self-collision pairs chosen).
+fn arm7_env_model() -> RobotModel {
+    let mut cfg = harness::config::RobotConfig {
+        urdf: Some(arm7_urdf()),
+        home_deg: ARM7_HOME_DEG.to_vec(),
+        ..Default::default()
+    };
+    cfg.tcp_link = "tcp".into();
+    harness::config::load_robot(&cfg).expect("arm7 loads")
+}
+
+#[test]
+fn a_folded_wrist_touches_its_own_forearm_and_adjacent_links_are_not_checked() {
+    let m = arm7_env_model();
+    let poses = |q: &[f64]| {
+        let (mut f, mut p) = (Vec::new(), Vec::new());
+        harness::sim::pose_links(&m, q, &mut f, &mut p);
+        p
+    };
+    let home: Vec<f64> = ARM7_HOME_DEG.iter().map(|d| d.to_radians()).collect();
+    assert_eq!(m.self_contact(&poses(&home)), None, "home is free");
+    assert_eq!(
+        m.self_contact(&poses(&[0.0; 7])),
+        None,
+        "straight up is free"
+    );
+    // The wrist bent to its limit folds the hand back onto link5.
+    let folded = [0.0, 0.0, 0.0, 0.0, 0.0, 120f64.to_radians(), 0.0];
+    let [i, j] = m
+        .self_contact(&poses(&folded))
+        .expect("the folded wrist self-collides");
+    let pair = [m.shapes[i].link.as_str(), m.shapes[j].link.as_str()];
+    assert!(pair.contains(&"link5"), "{pair:?}");
+    // Neighbours along the chain touch by construction and are left out, named in the record.
+    let adjacent: Vec<_> = m
+        .self_excluded
+        .iter()
+        .filter(|e| e.reason == "adjacent")
+        .map(|e| e.links.clone())
+        .collect();
+    assert!(adjacent.contains(&["link4".to_string(), "link5".to_string()]));
+    assert!(adjacent.contains(&["hand".to_string(), "finger_left".to_string()]));
+    assert!(!m.self_pairs.is_empty());
+}
+
+#[test]
+fn a_pair_touching_at_home_is_left_out_of_the_self_collision_check() {
+    let dir = common::tmpdir("robots-home-touch");
+    let (v, t) = cube(0.05);
+    write_stl_binary(&dir.join("cube.stl"), &v, &t);
+    // The base's box reaches up into link2's cube at q = 0: they touch at home, two joints apart.
+    let urdf = two_joint_urdf("cube.stl", "", "").replace(
+        "<link name=\"base\"/>",
+        "<link name=\"base\"><collision><origin xyz=\"0 0 0.5\"/><geometry><box size=\"0.1 0.1 0.6\"/></geometry></collision></link>",
+    );
+    let mut m = load_in(&dir, &urdf, &LoadOptions::default()).unwrap();
+    m.set_self_collision_pairs(&[0.0, 0.0]);
+    assert!(m.self_pairs.is_empty());
+    assert_eq!(
+        m.self_excluded,
+        vec![harness::sim::robot::ExcludedPair {
+            links: ["base".into(), "link2".into()],
+            reason: "touching_at_home".into()
+        }]
+    );
+}
+
+/// The harness binary run in the repository root: (exit code, stdout + stderr).
+fn run(args: &[&str]) -> (i32, String) {
+    let (code, out, err) = common::harness(args);
+    (code, out + &err)
+}
+
+#[test]
+fn arm7_validates_draws_a_test_set_that_needs_avoidance_and_runs_the_baselines() {
+    let dir = common::tmpdir("robots-cli");
+    let scenario = "scenarios/robots/arm7/static.toml";
+    let (code, out) = run(&["validate", scenario]);
+    assert_eq!(code, 0, "{out}");
+    assert!(out.contains("of env.episode.workspace"), "{out}");
+    let set = dir.join("static.csv");
+    let set_s = set.to_string_lossy().into_owned();
+    let (code, out) = run(&[
+        "testset",
+        scenario,
+        "--require-avoidance",
+        "--n",
+        "6",
+        "--seed",
+        "4501",
+        "--out",
+        &set_s,
+    ]);
+    assert_eq!(code, 0, "{out}");
+    let runs = dir.join("runs").to_string_lossy().into_owned();
+    let (code, out) = run(&[
+        "eval",
+        scenario,
+        "--out",
+        &runs,
+        "--name",
+        "arm7",
+        "--no-figures",
+        "-s",
+        &format!("testset.file={set_s:?}"),
+    ]);
+    assert_eq!(code, 0, "{out}");
+    let eps = common::episodes(&dir.join("runs/arm7"));
+    assert_eq!(eps.len(), 1);
+    let df = &eps[0].1;
+    let ctrl = df.column("controller").unwrap().str().unwrap();
+    let coll = df.column("collision").unwrap().bool().unwrap();
+    let variant = df.column("variant").unwrap().str().unwrap();
+    let mut seen = std::collections::BTreeSet::new();
+    for i in 0..df.height() {
+        let (c, v, hit) = (
+            ctrl.get(i).unwrap(),
+            variant.get(i).unwrap(),
+            coll.get(i).unwrap(),
+        );
+        seen.insert(c.to_string());
+        // Every episode needs avoidance: the straight line hits each obstacle, the planner none.
+        if v == "with_obstacle" && c == "straight_line" {
+            assert!(hit, "straight line row {i}");
+        }
+        if c == "rrt_connect" {
+            assert!(!hit, "rrt_connect row {i}");
+        }
+    }
+    let want: std::collections::BTreeSet<String> =
+        ["potential_field", "rrt_connect", "straight_line"]
+            .map(String::from)
+            .into();
+    assert_eq!(seen, want);
+    assert!(df.column("self_collision").is_ok());
+    // The job records which arm it loaded and which link pairs its self-collision check covers.
+    let robot: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(
+            dir.join("runs/arm7")
+                .join(eps[0].0.parent().unwrap())
+                .join("robot.json"),
+        )
+        .unwrap(),
+    )
+    .unwrap();
+    assert_eq!(robot["robot"], "arm7");
+    assert_eq!(robot["held_joints"]["finger_joint_right"], 0.02);
+    assert!(!robot["self_collision_checked"]
+        .as_array()
+        .unwrap()
+        .is_empty());
+}
+
+#[test]
+fn a_test_set_goal_the_arm_cannot_reach_is_refused_with_its_row_point_and_ik_residual() {
+    let dir = common::tmpdir("robots-unreachable");
+    let set = dir.join("far.csv");
+    let text =
+        std::fs::read_to_string(common::repo().join("scenarios/robots/arm7/testsets/static.csv"))
+            .unwrap();
+    let mut lines: Vec<String> = text.lines().take(3).map(String::from).collect();
+    // A goal 1.3 m straight above the base: with the tool pointing down its wrist would sit
+    // 1.55 m up, beyond the 1.15 m the shoulder and elbow reach.
+    let header: Vec<&str> = lines[0].split(',').collect();
+    let col = |n: &str| header.iter().position(|h| *h == n).unwrap();
+    let mut row: Vec<String> = lines[2].split(',').map(String::from).collect();
+    row[col("goal_x")] = "0.0".into();
+    row[col("goal_y")] = "0.0".into();
+    row[col("goal_z")] = "1.3".into();
+    lines[2] = row.join(",");
+    std::fs::write(&set, lines.join("\n") + "\n").unwrap();
+    let wide = "env.episode.workspace={min_m=[-0.7,-0.7,0.2],max_m=[0.7,0.7,1.35]}";
+    let (code, out) = run(&[
+        "validate",
+        "scenarios/robots/arm7/static.toml",
+        "-s",
+        &format!("testset.file={:?}", set.to_string_lossy()),
+        "-s",
+        wide,
+    ]);
+    assert_eq!(code, 96, "{out}");
+    assert!(
+        out.contains("far.csv:3") && out.contains("goal_x/y/z") && out.contains("mm and"),
+        "{out}"
+    );
+}

@@ -20,7 +20,7 @@ pub const OBS_DIM: usize = 11;
 pub use crate::sim::check::FieldError;
 
 pub use crate::sim::SimMode;
-pub use robot::{home_and_tool, load_robot, BuildError};
+pub use robot::{home_and_tool, load_robot, workspace_reach, BuildError};
 
 /// The robot: a URDF and how it is used.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

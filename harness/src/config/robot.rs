@@ -89,3 +89,30 @@ pub fn home_and_tool(
     };
     Ok((home, tool_rot))
 }
+
+/// Points of a grid over the workspace box per axis in [`workspace_reach`].
+pub const REACH_GRID: usize = 5;
+
+/// How much of `cfg.episode.workspace` (the box the TCP is kept in, and where starts and goals
+/// are drawn) the arm reaches with the tool orientation: of the [`REACH_GRID`]³ points of a
+/// grid over the box (corners included), the number where IK from home converges, and the
+/// total.
+pub fn workspace_reach(cfg: &EnvConfig) -> Result<(usize, usize), BuildError> {
+    let model = load_robot(&cfg.robot)?;
+    let (home, tool) = home_and_tool(cfg, &model)?;
+    let ws = &cfg.episode.workspace;
+    let at = |i: usize, k: usize| {
+        ws.min_m[k] + (ws.max_m[k] - ws.min_m[k]) * i as f64 / (REACH_GRID - 1) as f64
+    };
+    let mut reached = 0;
+    for i in 0..REACH_GRID {
+        for j in 0..REACH_GRID {
+            for k in 0..REACH_GRID {
+                let p = [at(i, 0), at(j, 1), at(k, 2)];
+                reached +=
+                    usize::from(model.ik_at(p, &tool, &home, &home, &cfg.robot.ik).converged);
+            }
+        }
+    }
+    Ok((reached, REACH_GRID.pow(3)))
+}

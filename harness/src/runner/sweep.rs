@@ -414,6 +414,9 @@ pub enum FileCheck {
         agents: usize,
         /// Test episodes (of the first cell).
         episodes: usize,
+        /// Grid points of `env.episode.workspace` the arm reaches with the tool orientation,
+        /// and the grid's size (the first cell).
+        reach: (usize, usize),
     },
     /// A fragment used through `extends` (no `schema`); checked for unknown fields only.
     Fragment(PathBuf),
@@ -431,10 +434,15 @@ impl std::fmt::Display for FileCheck {
                 seeds,
                 agents,
                 episodes,
+                reach,
             } => write!(
                 f,
-                "ok   {} ({cells} cells × {seeds} seeds, {agents} agents, {episodes} test episodes)",
-                file.display()
+                "ok   {} ({cells} cells × {seeds} seeds, {agents} agents, {episodes} test \
+                 episodes; the arm reaches {:.0} % of env.episode.workspace, {} of {} grid points)",
+                file.display(),
+                100.0 * reach.0 as f64 / reach.1.max(1) as f64,
+                reach.0,
+                reach.1
             ),
             FileCheck::Fragment(p) => write!(
                 f,
@@ -486,7 +494,10 @@ fn check_scenario(
         let n = sc.episodes(f)?.len();
         episodes.get_or_insert(n);
     }
+    let reach = crate::config::workspace_reach(&base.env)
+        .map_err(|e| ScenarioError::new(f, "env.robot", "a robot the harness can load", e))?;
     Ok(FileCheck::Scenario {
+        reach,
         file: f.to_path_buf(),
         cells: all_cells.len(),
         seeds: base.sweep.seeds.len(),

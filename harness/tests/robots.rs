@@ -125,8 +125,11 @@ fn cube(h: f32) -> (Vec<[f32; 3]>, Vec<[u32; 3]>) {
     (v, t)
 }
 
+/// A binary STL whose header starts with "solid", as some CAD exporters write it (a reader
+/// must not take it for ASCII).
 fn write_stl_binary(path: &Path, v: &[[f32; 3]], t: &[[u32; 3]]) {
-    let mut b = vec![0u8; 80];
+    let mut b = b"solid exported as binary".to_vec();
+    b.resize(80, b' ');
     b.extend_from_slice(&(t.len() as u32).to_le_bytes());
     for tri in t {
         b.extend_from_slice(&[0u8; 12]);
@@ -478,6 +481,13 @@ fn arm7_validates_draws_a_test_set_that_needs_avoidance_and_runs_the_baselines()
     let (code, out) = run(&["validate", scenario]);
     assert_eq!(code, 0, "{out}");
     assert!(out.contains("of env.episode.workspace"), "{out}");
+    // docs/robots.md quotes this line as it is printed.
+    let doc = std::fs::read_to_string(common::repo().join("docs/robots.md")).unwrap();
+    assert!(
+        doc.contains(out.trim()),
+        "docs/robots.md should quote: {}",
+        out.trim()
+    );
     let set = dir.join("static.csv");
     let set_s = set.to_string_lossy().into_owned();
     let (code, out) = run(&[
@@ -583,4 +593,41 @@ fn a_test_set_goal_the_arm_cannot_reach_is_refused_with_its_row_point_and_ik_res
         out.contains("far.csv:3") && out.contains("goal_x/y/z") && out.contains("mm and"),
         "{out}"
     );
+    // docs/robots.md quotes the refusal as it is printed.
+    let quoted = out
+        .split("far.csv:")
+        .nth(1)
+        .unwrap()
+        .lines()
+        .next()
+        .unwrap();
+    let doc = std::fs::read_to_string(common::repo().join("docs/robots.md")).unwrap();
+    let doc = doc.split_whitespace().collect::<Vec<_>>().join(" ");
+    assert!(
+        doc.contains(quoted.trim_end_matches('`')),
+        "docs/robots.md should quote: {quoted}"
+    );
+}
+
+#[test]
+fn arm7_with_mesh_colliders_steps_in_physics_mode_and_tracks_its_commands() {
+    use agents::GoalEnv;
+    let mut cfg = harness::config::EnvConfig::paper();
+    cfg.robot.urdf = Some(arm7_urdf());
+    cfg.robot.home_deg = ARM7_HOME_DEG.to_vec();
+    cfg.robot.hold_joints = BTreeMap::from([("finger_joint_left".to_string(), 0.02)]);
+    cfg.episode.workspace.min_m = [0.40, -0.34, 0.28];
+    cfg.episode.workspace.max_m = [0.66, 0.34, 0.50];
+    cfg.episode.obstacle_region.min_m = [0.51, -0.075, 0.40];
+    cfg.episode.obstacle_region.max_m = [0.66, 0.075, 0.40];
+    cfg.control.mode = harness::sim::SimMode::Physics;
+    let mut env = harness::env::ReachAvoidEnv::new(cfg, 5).expect("arm7 in physics mode");
+    env.reset(Some(3)).expect("reset");
+    let start = env.record().tcp_m;
+    for _ in 0..10 {
+        env.step(&[0.0, 1.0, 0.0]).expect("step");
+    }
+    let end = env.record().tcp_m;
+    // Ten steps of +y at 5 cm per step (clipped by the workspace): the multibody followed.
+    assert!(end[1] - start[1] > 0.1, "{start:?} -> {end:?}");
 }

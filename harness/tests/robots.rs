@@ -359,6 +359,18 @@ fn bad_robot_files_are_refused_naming_the_file_the_link_or_the_joint() {
         "{e}"
     );
     let e = refusal(
+        "millimetres",
+        &two_joint_urdf("mm.stl", "", ""),
+        &none,
+        &[("mm.stl", &{
+            let (v, t) = cube(50.0);
+            let f = std::env::temp_dir().join(format!("mm-{}.stl", std::process::id()));
+            write_stl_binary(&f, &v, &t);
+            std::fs::read(&f).unwrap()
+        })],
+    );
+    assert!(e.contains("mm.stl") && e.contains("millimetres"), "{e}");
+    let e = refusal(
         "zero-scale",
         &two_joint_urdf("cube.stl", r#"scale="1 0 1""#, ""),
         &none,
@@ -630,4 +642,24 @@ fn arm7_with_mesh_colliders_steps_in_physics_mode_and_tracks_its_commands() {
     let end = env.record().tcp_m;
     // Ten steps of +y at 5 cm per step (clipped by the workspace): the multibody followed.
     assert!(end[1] - start[1] > 0.1, "{start:?} -> {end:?}");
+}
+
+#[test]
+fn a_description_with_transmissions_gazebo_and_ros2_control_tags_loads() {
+    let dir = common::tmpdir("robots-extra-tags");
+    let (v, t) = cube(0.05);
+    write_stl_binary(&dir.join("cube.stl"), &v, &t);
+    let extra = r#"<material name="grey"><color rgba="0.5 0.5 0.5 1"/></material>
+  <transmission name="t1"><type>transmission_interface/SimpleTransmission</type>
+    <joint name="j1"><hardwareInterface>hardware_interface/PositionJointInterface</hardwareInterface></joint>
+    <actuator name="m1"><mechanicalReduction>1</mechanicalReduction></actuator></transmission>
+  <gazebo reference="link2"><material>Gazebo/Grey</material></gazebo>
+  <ros2_control name="arm" type="system"><hardware><plugin>mock_components/GenericSystem</plugin></hardware>
+    <joint name="j1"><command_interface name="position"/></joint></ros2_control>"#;
+    let urdf = two_joint_urdf("cube.stl", "", extra).replace(
+        r#"<axis xyz="0 0 1"/>"#,
+        r#"<axis xyz="0 0 1"/><dynamics damping="0.1" friction="0"/><safety_controller k_velocity="10" soft_lower_limit="-2.9" soft_upper_limit="2.9"/>"#,
+    );
+    let m = load_in(&dir, &urdf, &LoadOptions::default()).expect("extra tags are ignored");
+    assert_eq!(m.dof(), 2);
 }

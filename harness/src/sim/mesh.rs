@@ -49,6 +49,10 @@ pub struct Mesh {
 /// sheet, a line or a point, which cannot be a link's collision geometry.
 const MIN_VOLUME_M3: f64 = 1e-9;
 
+/// Largest bounding radius (m) of one collision mesh: no arm's link is 10 m across, but a
+/// mesh written in millimetres and read as metres is.
+const MAX_RADIUS_M: f64 = 5.0;
+
 /// The file `uri` of a `<mesh filename>` in the URDF at `urdf` names, or where it was sought.
 pub fn resolve(uri: &str, urdf: &Path, opt: &MeshOptions) -> Result<PathBuf, String> {
     let urdf_dir = urdf.parent().unwrap_or(Path::new("."));
@@ -170,6 +174,13 @@ fn hull(points: &[parry3d::math::Vector], what: &str) -> Result<SharedShape, Str
     let shape = SharedShape::convex_hull(points)
         .ok_or_else(|| format!("{what}: the mesh is flat or degenerate (no convex hull)"))?;
     let volume = f64::from(shape.mass_properties(1.0).mass());
+    let radius = f64::from(shape.compute_local_bounding_sphere().radius());
+    if radius > MAX_RADIUS_M {
+        return Err(format!(
+            "{what}: the mesh spans {radius:.1} m from its centre, expected a link of at most \
+             {MAX_RADIUS_M} m (is it in millimetres? set the URDF's scale to 0.001)"
+        ));
+    }
     if volume < MIN_VOLUME_M3 {
         return Err(format!(
             "{what}: the mesh encloses {volume:.3e} m³, expected a solid of at least \

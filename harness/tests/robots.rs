@@ -663,3 +663,41 @@ fn a_description_with_transmissions_gazebo_and_ros2_control_tags_loads() {
     let m = load_in(&dir, &urdf, &LoadOptions::default()).expect("extra tags are ignored");
     assert_eq!(m.dof(), 2);
 }
+
+#[test]
+fn an_eval_of_an_arm_with_a_missing_mesh_stops_before_any_job_with_exit_96() {
+    let dir = common::tmpdir("robots-cli-missing");
+    let urdf = std::fs::read_to_string(arm7_urdf())
+        .unwrap()
+        .replace("package://arm7/meshes/link3.stl", "meshes/link3-gone.stl");
+    let file = dir.join("arm7-broken.urdf");
+    std::fs::write(&file, urdf).unwrap();
+    // The other meshes are found through package_paths; link3's relative path is not there.
+    let scenario = dir.join("broken.toml");
+    std::fs::write(
+        &scenario,
+        format!(
+            "schema = 1\nextends = {:?}\nname = \"broken\"\n[env.robot]\nurdf = \"arm7-broken.urdf\"\n\
+             package_paths = [{:?}]\n[testset]\ngenerate = {{ n = 3, seed = 1 }}\n",
+            common::repo().join("scenarios/robots/arm7/common.toml"),
+            common::repo().join("harness/robots"),
+        ),
+    )
+    .unwrap();
+    let runs = dir.join("runs");
+    let (code, out) = run(&[
+        "eval",
+        &scenario.to_string_lossy(),
+        "--out",
+        &runs.to_string_lossy(),
+    ]);
+    assert_eq!(code, 96, "{out}");
+    assert!(
+        out.contains("env.robot") && out.contains("\"link3\"") && out.contains("link3-gone.stl"),
+        "{out}"
+    );
+    assert!(
+        !runs.exists() || common::episodes(&runs).is_empty(),
+        "no job ran"
+    );
+}

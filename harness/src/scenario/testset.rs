@@ -159,6 +159,33 @@ fn geometry_error(
 /// arm cannot reach with the fixed tool orientation, a goal inside or touching an obstacle, an
 /// arm posed at the goal that touches one (where a moving one ends), or a start pose touching
 /// an obstacle present from step 0. The error names the file, the line and the columns.
+/// Every start and goal of `rows` must be a pose of the arm with the scenario's tool
+/// orientation: an unreachable one would score the arm's reach, not the controller.
+fn check_reach(
+    path: &Path,
+    rows: &[(Row, EpisodeSpec)],
+    reference: &super::reference::ReferenceModel,
+) -> Result<(), ScenarioError> {
+    for (row, e) in rows {
+        for (name, p) in [("start", e.start_m), ("goal", e.goal_m)] {
+            if let Err((pos, rot)) = reference.solve_at(p) {
+                return Err(geometry_error(
+                    path,
+                    *row,
+                    &format!("{name}_x/y/z"),
+                    "a point the arm reaches with the fixed tool orientation",
+                    format!(
+                        "{p:?}: inverse kinematics stops {:.1} mm and {:.2}° short",
+                        pos * 1e3,
+                        rot.to_degrees()
+                    ),
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
 fn check_geometry(
     path: &Path,
     rows: &[(Row, EpisodeSpec)],
@@ -177,24 +204,7 @@ fn check_geometry(
     let at = |row: Row, field: &str, expected: &str, found: String| {
         geometry_error(path, row, field, expected, found)
     };
-    // Every start and goal must be a pose of the arm with the scenario's tool orientation: an
-    // unreachable one would score the arm's reach, not the controller.
-    for (row, e) in rows {
-        for (name, p) in [("start", e.start_m), ("goal", e.goal_m)] {
-            if let Err((pos, rot)) = reference.solve_at(p) {
-                return Err(at(
-                    *row,
-                    &format!("{name}_x/y/z"),
-                    "a point the arm reaches with the fixed tool orientation",
-                    format!(
-                        "{p:?}: inverse kinematics stops {:.1} mm and {:.2}° short",
-                        pos * 1e3,
-                        rot.to_degrees()
-                    ),
-                ));
-            }
-        }
-    }
+    check_reach(path, rows, &reference)?;
     let end = env.episode.max_steps;
     for (row, e) in rows.iter().filter(|(_, e)| !e.obstacles.is_empty()) {
         let scene =

@@ -302,6 +302,15 @@ fn package_uris_are_found_in_package_paths_ros_package_path_and_the_urdf_folders
         ..Default::default()
     };
     load_in(&dir, &urdf, &opt).expect("found in a folder named for the package");
+    // ROS_PACKAGE_PATH is searched after robot.package_paths (no other test of this process
+    // resolves a package that only it holds).
+    std::env::set_var(
+        "ROS_PACKAGE_PATH",
+        format!("/nonexistent:{}", dir.join("share").display()),
+    );
+    let found = load_in(&dir, &urdf, &LoadOptions::default());
+    std::env::remove_var("ROS_PACKAGE_PATH");
+    found.expect("found through ROS_PACKAGE_PATH");
     // The URDF inside the package (my_arm/urdf/robot.urdf) finds its own package's meshes.
     let inside = dir.join("share/my_arm/urdf");
     std::fs::create_dir_all(&inside).unwrap();

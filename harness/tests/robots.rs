@@ -128,7 +128,8 @@ fn cube(h: f32) -> (Vec<[f32; 3]>, Vec<[u32; 3]>) {
 /// A binary STL whose header starts with "solid", as some CAD exporters write it (a reader
 /// must not take it for ASCII).
 fn write_stl_binary(path: &Path, v: &[[f32; 3]], t: &[[u32; 3]]) {
-    let mut b = b"solid exported as binary".to_vec();
+    // A newline after the name, as some exporters write it: the loader then expects facets.
+    let mut b = b"solid exported as binary\n".to_vec();
     b.resize(80, b' ');
     b.extend_from_slice(&(t.len() as u32).to_le_bytes());
     for tri in t {

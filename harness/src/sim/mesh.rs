@@ -123,7 +123,9 @@ pub fn resolve(uri: &str, urdf: &Path, opt: &MeshOptions) -> Result<PathBuf, Str
 
 /// Reads the mesh file at `path` scaled by `scale`: every part merged, in metres.
 pub fn read(path: &Path, scale: [f64; 3]) -> Result<Mesh, String> {
-    let bytes = std::fs::read(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+    let mut bytes =
+        std::fs::read(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+    mark_binary_stl(&mut bytes);
     let scene = mesh_loader::Loader::default()
         .merge_meshes(true)
         .load_from_slice(&bytes, path)
@@ -167,6 +169,21 @@ pub fn read(path: &Path, scale: [f64; 3]) -> Result<Mesh, String> {
         ));
     }
     Ok(mesh)
+}
+
+/// A binary STL's 80-byte header may begin with "solid", as an ASCII STL does (CAD exporters
+/// write it so), and the loader then reads it as ASCII and fails. A file whose length is
+/// exactly that of a binary STL with the triangle count its header gives is binary: its header,
+/// which means nothing to the loader, is blanked.
+fn mark_binary_stl(bytes: &mut [u8]) {
+    let Some(count) = bytes.get(80..84) else {
+        return;
+    };
+    let n = u32::from_le_bytes([count[0], count[1], count[2], count[3]]) as usize;
+    let binary = n.checked_mul(50).and_then(|b| b.checked_add(84)) == Some(bytes.len());
+    if binary && bytes[..80].trim_ascii_start().starts_with(b"solid") {
+        bytes[..80].fill(b'_');
+    }
 }
 
 /// The convex hull of `points`, refused (with `what` named) when it has no volume.

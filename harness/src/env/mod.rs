@@ -82,6 +82,9 @@ pub struct ReachAvoidEnv<B: Backend = SimBackend> {
     /// Points the head's readings implied this episode (time seen in s, point in m, base
     /// frame), for `observation.head_memory_s`.
     head_points: Vec<(f64, [f64; 3])>,
+    /// Scratch chain frames and collider poses of the self-collision check, kept between
+    /// steps so that the check allocates nothing.
+    self_scratch: (Vec<Isometry3<f64>>, Vec<parry3d::math::Pose>),
     backend: B,
 }
 
@@ -173,6 +176,7 @@ impl<B: Backend> ReachAvoidEnv<B> {
             ep: None,
             record,
             head_points: Vec::new(),
+            self_scratch: Default::default(),
             backend,
         })
     }
@@ -347,13 +351,13 @@ impl<B: Backend> ReachAvoidEnv<B> {
     }
 
     /// The first checked collider pair touching at `q` (rad); `None` for a model with none.
-    fn self_contact(&self, q: &[f64]) -> Option<[usize; 2]> {
+    fn self_contact(&mut self, q: &[f64]) -> Option<[usize; 2]> {
         if self.model.self_pairs.is_empty() {
             return None;
         }
-        let (mut frames, mut poses) = (Vec::new(), Vec::new());
-        crate::sim::pose_links(&self.model, q, &mut frames, &mut poses);
-        self.model.self_contact(&poses)
+        let (frames, poses) = &mut self.self_scratch;
+        crate::sim::pose_links(&self.model, q, frames, poses);
+        self.model.self_contact(poses)
     }
 
     /// `m` as the sensor head sees it at step `t`: d_obs and the obstacle vector from its

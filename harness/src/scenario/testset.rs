@@ -160,30 +160,36 @@ fn geometry_error(
 /// arm posed at the goal that touches one (where a moving one ends), or a start pose touching
 /// an obstacle present from step 0. The error names the file, the line and the columns.
 /// Every start and goal of `rows` must be a pose of the arm with the scenario's tool
-/// orientation: an unreachable one would score the arm's reach, not the controller.
+/// orientation: an unreachable one would score the arm's reach, not the controller. Returns
+/// each row's joint angles at its start and at its goal (rad).
 fn check_reach(
     path: &Path,
     rows: &[(Row, EpisodeSpec)],
     reference: &super::reference::ReferenceModel,
-) -> Result<(), ScenarioError> {
-    for (row, e) in rows {
-        for (name, p) in [("start", e.start_m), ("goal", e.goal_m)] {
-            if let Err((pos, rot)) = reference.solve_at(p) {
-                return Err(geometry_error(
-                    path,
-                    *row,
-                    &format!("{name}_x/y/z"),
-                    "a point the arm reaches with the fixed tool orientation",
-                    format!(
-                        "{p:?}: inverse kinematics stops {:.1} mm and {:.2}° short",
-                        pos * 1e3,
-                        rot.to_degrees()
-                    ),
-                ));
-            }
-        }
-    }
-    Ok(())
+) -> Result<Vec<[Vec<f64>; 2]>, ScenarioError> {
+    let solve = |row: Row, name: &str, p: [f64; 3]| {
+        reference.solve_at(p).map_err(|(pos, rot)| {
+            geometry_error(
+                path,
+                row,
+                &format!("{name}_x/y/z"),
+                "a point the arm reaches with the fixed tool orientation",
+                format!(
+                    "{p:?}: inverse kinematics stops {:.1} mm and {:.2}° short",
+                    pos * 1e3,
+                    rot.to_degrees()
+                ),
+            )
+        })
+    };
+    rows.iter()
+        .map(|(row, e)| {
+            Ok([
+                solve(*row, "start", e.start_m)?,
+                solve(*row, "goal", e.goal_m)?,
+            ])
+        })
+        .collect()
 }
 
 fn check_geometry(
@@ -204,9 +210,12 @@ fn check_geometry(
     let at = |row: Row, field: &str, expected: &str, found: String| {
         geometry_error(path, row, field, expected, found)
     };
-    check_reach(path, rows, &reference)?;
+    let poses = check_reach(path, rows, &reference)?;
     let end = env.episode.max_steps;
-    for (row, e) in rows.iter().filter(|(_, e)| !e.obstacles.is_empty()) {
+    for ((row, e), [q_start, q_goal]) in rows.iter().zip(&poses) {
+        if e.obstacles.is_empty() {
+            continue;
+        }
         let scene =
             crate::sim::obstacle::Scene::all_present(&e.obstacles, end, env.control.control_dt_s);
         if scene
@@ -220,18 +229,7 @@ fn check_geometry(
                 format!("{:?}, inside or on the obstacle", e.goal_m),
             ));
         }
-        let pose = |name: &str, p: [f64; 3]| {
-            reference.pose_at(p).ok_or_else(|| {
-                at(
-                    *row,
-                    &format!("{name}_x/y/z"),
-                    "a point the arm reaches with the fixed tool orientation",
-                    format!("{p:?}"),
-                )
-            })
-        };
-        let (q_goal, q_start) = (pose("goal", e.goal_m)?, pose("start", e.start_m)?);
-        if reference.clearance(&q_goal, &e.obstacles, end).contact {
+        if reference.clearance(q_goal, &e.obstacles, end).contact {
             return Err(at(
                 *row,
                 "goal_x/y/z",
@@ -245,7 +243,7 @@ fn check_geometry(
             .filter(|o| o.appear_step == 0)
             .cloned()
             .collect();
-        if !at_start.is_empty() && reference.clearance(&q_start, &at_start, 0).contact {
+        if !at_start.is_empty() && reference.clearance(q_start, &at_start, 0).contact {
             return Err(at(
                 *row,
                 "start_x/y/z",
